@@ -1,0 +1,31 @@
+# Two commands set everything up on a fresh machine with only Python 3.11:
+#   make demo   -> creates/refreshes .venv, runs the main job (physics validation) into out/
+#   make test   -> creates/refreshes .venv, runs the test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+OUT ?= out
+
+.PHONY: demo test bench lint clean
+
+$(BIN)/.installed: pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $@
+
+demo: $(BIN)/.installed
+	$(BIN)/quadsim validate --out $(OUT)/validation
+
+test: $(BIN)/.installed
+	$(BIN)/python -m pytest
+
+bench: $(BIN)/.installed
+	$(BIN)/quadsim bench physics
+
+lint: $(BIN)/.installed
+	$(BIN)/ruff check quadsim assets envs agents tests examples
+	$(BIN)/ruff format --check quadsim assets envs agents tests examples
+
+clean:
+	rm -rf $(VENV) $(OUT) build *.egg-info

@@ -1,0 +1,1 @@
+"""Controller and estimator plug-ins of quadsim (installed as ``quadsim.agents``)."""

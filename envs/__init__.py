@@ -1,0 +1,1 @@
+"""Gymnasium environments of quadsim (installed as ``quadsim.envs``)."""

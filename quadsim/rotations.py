@@ -1,0 +1,84 @@
+"""Attitude conventions, in one place.
+
+* Euler angles eta = (phi, theta, psi), ZYX order: R_{B->E} = Rz(psi) Ry(theta) Rx(phi), eqs (4)-(5).
+  In scipy's notation this is the intrinsic sequence ``"ZYX"`` with angles (psi, theta, phi).
+* MuJoCo quaternions are scalar first (w, x, y, z); scipy and Rerun use scalar last (x, y, z, w).
+  Every conversion between the two goes through :func:`quat_wxyz_to_xyzw` / :func:`quat_xyzw_to_wxyz`.
+* W_eta maps Euler rates to body rates, theta_body = W_eta eta_dot, eq (14).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "attitude_error",
+    "euler_from_quat",
+    "euler_rate_matrix",
+    "euler_rate_matrix_inv",
+    "quat_from_euler",
+    "quat_wxyz_to_xyzw",
+    "quat_xyzw_to_wxyz",
+    "rotation_matrix",
+]
+
+
+def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
+    """MuJoCo (w, x, y, z) -> scipy/Rerun (x, y, z, w)."""
+    return np.roll(np.asarray(q, dtype=float), -1, axis=-1)
+
+
+def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
+    """scipy/Rerun (x, y, z, w) -> MuJoCo (w, x, y, z)."""
+    return np.roll(np.asarray(q, dtype=float), 1, axis=-1)
+
+
+def euler_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (phi, theta, psi) (rad) of MuJoCo quaternions (..., 4)."""
+    zyx = Rotation.from_quat(quat_wxyz_to_xyzw(q_wxyz)).as_euler("ZYX")
+    return zyx[..., ::-1]
+
+
+def quat_from_euler(eta: np.ndarray) -> np.ndarray:
+    """MuJoCo quaternion (w, x, y, z) of ZYX Euler angles (phi, theta, psi) (rad)."""
+    eta = np.asarray(eta, dtype=float)
+    return quat_xyzw_to_wxyz(Rotation.from_euler("ZYX", eta[..., ::-1]).as_quat())
+
+
+def rotation_matrix(eta: np.ndarray) -> np.ndarray:
+    """R_{B->E} = Rz(psi) Ry(theta) Rx(phi), eq (5)."""
+    phi, theta, psi = eta
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.array(
+        [
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
+
+
+def euler_rate_matrix(eta: np.ndarray) -> np.ndarray:
+    """W_eta of eq (14): body rates (p, q, r) = W_eta @ (phi_dot, theta_dot, psi_dot)."""
+    phi, theta, _ = eta
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    return np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
+
+
+def euler_rate_matrix_inv(eta: np.ndarray) -> np.ndarray:
+    """W_eta^{-1} of eq (14): Euler rates = W_eta^{-1} @ (p, q, r). Singular at theta = +-pi/2."""
+    phi, theta, _ = eta
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, tt = np.cos(theta), np.tan(theta)
+    return np.array([[1.0, sf * tt, cf * tt], [0.0, cf, -sf], [0.0, sf / ct, cf / ct]])
+
+
+def attitude_error(q1_wxyz: np.ndarray, q2_wxyz: np.ndarray) -> np.ndarray:
+    """Angle (rad) of the rotation between two attitudes (geodesic distance), free of Euler wrapping."""
+    r1 = Rotation.from_quat(quat_wxyz_to_xyzw(q1_wxyz))
+    r2 = Rotation.from_quat(quat_wxyz_to_xyzw(q2_wxyz))
+    return (r1.inv() * r2).magnitude()
