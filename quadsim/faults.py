@@ -1,0 +1,434 @@
+"""Fault models and fault schedules: the fault-injection hooks of the simulator (paper §III, §VI, NOTES 9-10).
+
+A fault is a frozen, validated :class:`FaultSpec`: a target :class:`Channel`, a :class:`FaultKind`, an onset time
+and an optional end time. A :class:`FaultSchedule` holds several and, at any time t, maps a nominal signal s to the
+faulty signal s_f and the true additive fault f = s_f - s (the ground truth estimates are judged against, §III).
+
+Channels (NOTES erratum 9):
+
+* actuator channels ``T, tau_phi, tau_theta, tau_psi`` act on the generalised input u (N, N m) *before* the mixer
+  (F_a = columns of B in eq 28). The signal is the physical one (total thrust T, not its deviation from m g): a
+  loss of effectiveness alpha scales the thrust the vehicle actually produces.
+* sensor channels ``z, phi, theta, psi`` act on the measured output y (m, rad), F_s = columns of I_p.
+* rotor channels ``rotor1..rotor4`` act on the rotor thrusts (N) *after* the mixer.
+
+Kinds (``s`` nominal signal, ``t0`` onset):
+
+``bias_gain``       s_f = alpha s + beta (the paper's model; alpha = 1 is a pure bias)
+``stuck``           s_f = value, or the nominal value at the first call at/after onset when ``value`` is None
+``drift``           s_f = s + rate (t - t0) (a ramp, units of s per second)
+``noise``           s_f = s + sigma n, n ~ N(0, 1) from a seeded :class:`numpy.random.Generator`
+``intermittent``    bias_gain during the first ``duty`` fraction of every ``period`` after onset, nominal otherwise
+``loss_of_effectiveness``  (rotor only) s_f = effectiveness s, effectiveness in [0, 1]
+``rotor_off``       (rotor only) s_f = 0
+
+Several faults on one channel compose in list order (each acts on the output of the previous one). Two faults of
+the same kind on the same channel with overlapping active intervals are ambiguous and rejected. A fault is active
+for ``onset <= t < end`` (with a tolerance of 1e-9 s so that t = k dt hits the onset exactly).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "Channel",
+    "ChannelGroup",
+    "FaultKind",
+    "FaultSchedule",
+    "FaultSpec",
+    "available_presets",
+    "paper_1",
+    "paper_2",
+    "paper_3",
+    "preset",
+]
+
+_TIME_TOL = 1e-9
+
+
+class ChannelGroup(enum.Enum):
+    """Where a fault acts: on u before the mixer, on y, or on the rotor thrusts after the mixer."""
+
+    ACTUATOR = "actuator"
+    SENSOR = "sensor"
+    ROTOR = "rotor"
+
+
+class Channel(enum.Enum):
+    """A fault target; ``group`` and ``index`` locate it in u = [T, tau_phi, tau_theta, tau_psi],
+    y = [z, phi, theta, psi] or the rotor thrusts [f1, f2, f3, f4]."""
+
+    T = "T"
+    TAU_PHI = "tau_phi"
+    TAU_THETA = "tau_theta"
+    TAU_PSI = "tau_psi"
+    Z = "z"
+    PHI = "phi"
+    THETA = "theta"
+    PSI = "psi"
+    ROTOR1 = "rotor1"
+    ROTOR2 = "rotor2"
+    ROTOR3 = "rotor3"
+    ROTOR4 = "rotor4"
+
+    @property
+    def group(self) -> ChannelGroup:
+        """The signal this channel belongs to."""
+        return _CHANNEL_LOCATION[self][0]
+
+    @property
+    def index(self) -> int:
+        """Index of the channel within its signal (0-3)."""
+        return _CHANNEL_LOCATION[self][1]
+
+    @classmethod
+    def parse(cls, value: Channel | str, *, field_name: str = "target") -> Channel:
+        """A channel from itself or its name (``"tau_phi"``); unknown names raise ValueError naming the field."""
+        if isinstance(value, Channel):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            allowed = [c.value for c in cls]
+            raise ValueError(f"FaultSpec.{field_name}: unknown channel {value!r}; allowed: {allowed}") from None
+
+    @classmethod
+    def of(cls, group: ChannelGroup, index: int) -> Channel:
+        """The channel at ``index`` of ``group``."""
+        return _CHANNEL_AT[(group, index)]
+
+
+_CHANNEL_LOCATION = {
+    c: (g, i)
+    for g, names in (
+        (ChannelGroup.ACTUATOR, ("T", "tau_phi", "tau_theta", "tau_psi")),
+        (ChannelGroup.SENSOR, ("z", "phi", "theta", "psi")),
+        (ChannelGroup.ROTOR, ("rotor1", "rotor2", "rotor3", "rotor4")),
+    )
+    for i, c in enumerate(Channel(n) for n in names)
+}
+_CHANNEL_AT = {loc: c for c, loc in _CHANNEL_LOCATION.items()}
+
+
+class FaultKind(enum.Enum):
+    """The fault models (see the module docstring for the formulas)."""
+
+    BIAS_GAIN = "bias_gain"
+    STUCK = "stuck"
+    DRIFT = "drift"
+    NOISE = "noise"
+    INTERMITTENT = "intermittent"
+    LOSS_OF_EFFECTIVENESS = "loss_of_effectiveness"
+    ROTOR_OFF = "rotor_off"
+
+
+_ROTOR_KINDS = {FaultKind.LOSS_OF_EFFECTIVENESS, FaultKind.ROTOR_OFF}
+
+
+def _finite(name: str, value: float, *, lo: float = -math.inf, lo_open: bool = False, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"FaultSpec.{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"FaultSpec.{name} must be finite, got {value!r}")
+    if value < lo or (lo_open and value == lo) or value > hi:
+        lo_s = "(" if lo_open else "["
+        raise ValueError(f"FaultSpec.{name} must lie in {lo_s}{lo:g}, {hi:g}], got {value!r}")
+    return value
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultSpec:
+    """One fault: what, where and when.
+
+    Parameters
+    ----------
+    target
+        :class:`Channel` or its name (``"T"``, ``"tau_phi"``, ``"z"``, ``"rotor3"``...).
+    kind
+        :class:`FaultKind` or its name; default ``bias_gain``.
+    onset
+        Start time (s), >= 0.
+    end
+        End time (s), > onset, or None (the fault stays).
+    alpha
+        Multiplicative part (``bias_gain``, ``intermittent``), finite and >= 0 (alpha = 1: no gain change).
+    beta
+        Additive part (units of the channel: N, N m, m or rad), finite.
+    value
+        ``stuck`` value (channel units), or None to hold the nominal value seen at onset.
+    rate
+        ``drift`` rate (channel units per second), finite.
+    sigma
+        ``noise`` standard deviation (channel units), finite and >= 0.
+    period, duty
+        ``intermittent`` period (s, > 0) and the active fraction of each period, in (0, 1].
+    effectiveness
+        ``loss_of_effectiveness`` factor in [0, 1] (1 = healthy rotor).
+    """
+
+    target: Channel | str
+    kind: FaultKind | str = FaultKind.BIAS_GAIN
+    onset: float = 0.0
+    end: float | None = None
+    alpha: float = 1.0
+    beta: float = 0.0
+    value: float | None = None
+    rate: float = 0.0
+    sigma: float = 0.0
+    period: float = 1.0
+    duty: float = 0.5
+    effectiveness: float = 1.0
+
+    def __post_init__(self) -> None:
+        target = Channel.parse(self.target)
+        object.__setattr__(self, "target", target)
+        if isinstance(self.kind, FaultKind):
+            kind = self.kind
+        else:
+            try:
+                kind = FaultKind(self.kind)
+            except ValueError:
+                allowed = [k.value for k in FaultKind]
+                raise ValueError(f"FaultSpec.kind: unknown fault kind {self.kind!r}; allowed: {allowed}") from None
+        object.__setattr__(self, "kind", kind)
+        object.__setattr__(self, "onset", _finite("onset", self.onset, lo=0.0))
+        if self.end is not None:
+            end = _finite("end", self.end)
+            if end <= self.onset:
+                raise ValueError(f"FaultSpec.end must be > onset = {self.onset:g} s (or None), got {end!r}")
+            object.__setattr__(self, "end", end)
+        object.__setattr__(self, "alpha", _finite("alpha", self.alpha, lo=0.0))
+        object.__setattr__(self, "beta", _finite("beta", self.beta))
+        if self.value is not None:
+            object.__setattr__(self, "value", _finite("value", self.value))
+        object.__setattr__(self, "rate", _finite("rate", self.rate))
+        object.__setattr__(self, "sigma", _finite("sigma", self.sigma, lo=0.0))
+        object.__setattr__(self, "period", _finite("period", self.period, lo=0.0, lo_open=True))
+        object.__setattr__(self, "duty", _finite("duty", self.duty, lo=0.0, lo_open=True, hi=1.0))
+        object.__setattr__(self, "effectiveness", _finite("effectiveness", self.effectiveness, lo=0.0, hi=1.0))
+        is_rotor = target.group is ChannelGroup.ROTOR
+        if kind in _ROTOR_KINDS and not is_rotor:
+            raise ValueError(
+                f"FaultSpec.kind {kind.value!r} needs a rotor target (rotor1..rotor4), got target {target.value!r}"
+            )
+        if is_rotor and kind not in _ROTOR_KINDS | {FaultKind.STUCK}:
+            allowed = sorted(k.value for k in _ROTOR_KINDS | {FaultKind.STUCK})
+            raise ValueError(f"FaultSpec.kind for rotor target {target.value!r} must be one of {allowed}, got {kind.value!r}")
+
+    def is_active(self, t: float) -> bool:
+        """Whether the fault acts at time t (s): ``onset <= t < end``, and inside the duty window if intermittent."""
+        if t < self.onset - _TIME_TOL:
+            return False
+        if self.end is not None and t >= self.end - _TIME_TOL:
+            return False
+        if self.kind is FaultKind.INTERMITTENT:
+            phase = ((t - self.onset + _TIME_TOL) % self.period) / self.period
+            return phase < self.duty
+        return True
+
+    def overlaps(self, other: FaultSpec) -> bool:
+        """Whether the active intervals [onset, end) of the two faults intersect."""
+        a_end = math.inf if self.end is None else self.end
+        b_end = math.inf if other.end is None else other.end
+        return self.onset < b_end and other.onset < a_end
+
+
+@dataclass
+class _State:
+    stuck: float | None = None
+    rng: np.random.Generator | None = None
+
+
+@dataclass
+class FaultSchedule:
+    """A set of faults; maps nominal signals to faulty ones and returns the true additive fault.
+
+    Parameters
+    ----------
+    faults
+        The fault specs. Same-kind faults on one channel must not overlap in time (ValueError naming both).
+    seed
+        Seed of the noise generators (one :class:`numpy.random.Generator` per fault, spawned from it).
+    name
+        Label (the preset name for the paper scenarios).
+
+    Notes
+    -----
+    ``stuck`` faults without a value and ``noise`` faults are stateful: call :meth:`reset` at the start of every
+    run (it re-seeds the generators and forgets held values).
+    """
+
+    faults: Sequence[FaultSpec] = ()
+    seed: int | None = 0
+    name: str = "custom"
+    _state: list[_State] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        faults = tuple(self.faults)
+        for i, f in enumerate(faults):
+            if not isinstance(f, FaultSpec):
+                raise ValueError(f"FaultSchedule.faults[{i}] must be a FaultSpec, got {type(f).__name__}")
+        for i, a in enumerate(faults):
+            for j in range(i + 1, len(faults)):
+                b = faults[j]
+                if a.target is b.target and a.kind is b.kind and a.overlaps(b):
+                    raise ValueError(
+                        f"FaultSchedule.faults[{i}] and faults[{j}]: two {a.kind.value!r} faults on channel "
+                        f"{a.target.value!r} overlap in time (ambiguous); give them disjoint [onset, end) intervals"
+                    )
+        self.faults = faults
+        self._by_group = {g: [(i, f) for i, f in enumerate(faults) if f.target.group is g] for g in ChannelGroup}
+        self.reset(seed=self.seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget held ``stuck`` values and re-seed the noise generators (``seed`` None keeps the schedule's)."""
+        if seed is not None:
+            self.seed = seed
+        children = np.random.SeedSequence(self.seed).spawn(len(self.faults))
+        self._state = [_State(rng=np.random.default_rng(c)) for c in children]
+
+    # ------------------------------------------------------------------ queries
+    def channels(self, group: ChannelGroup | str) -> tuple[Channel, ...]:
+        """The distinct channels of ``group`` that carry a fault, in signal order (e.g. for the observer design)."""
+        group = ChannelGroup(group)
+        idx = sorted({f.target.index for _, f in self._by_group[group]})
+        return tuple(Channel.of(group, i) for i in idx)
+
+    @property
+    def onsets(self) -> tuple[float, ...]:
+        """Sorted distinct onset times (s)."""
+        return tuple(sorted({f.onset for f in self.faults}))
+
+    def active(self, t: float) -> tuple[FaultSpec, ...]:
+        """The faults acting at time t (s)."""
+        return tuple(f for f in self.faults if f.is_active(t))
+
+    # ------------------------------------------------------------------ injection
+    def apply(self, t: float, group: ChannelGroup | str, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The faulty signal s_f and the true additive fault f = s_f - s of one signal at time t (s).
+
+        Parameters
+        ----------
+        t
+            Time (s).
+        group
+            Which signal ``signal`` is (actuator u, sensor y or rotor thrusts).
+        signal
+            Nominal signal, shape (4,).
+
+        Returns
+        -------
+        s_f, f
+            Faulty signal and additive fault, both shape (4,).
+        """
+        group = ChannelGroup(group)
+        s = np.asarray(signal, dtype=float)
+        if s.shape != (4,):
+            raise ValueError(f"{group.value} signal must have shape (4,), got {s.shape}")
+        out = s.copy()
+        for i, spec in self._by_group[group]:
+            if spec.is_active(t):
+                j = spec.target.index
+                out[j] = self._apply_one(i, spec, t, out[j])
+        return out, out - s
+
+    def apply_actuator(self, t: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u_f and f_a for u = [T, tau_phi, tau_theta, tau_psi] (N, N m), before the mixer."""
+        return self.apply(t, ChannelGroup.ACTUATOR, u)
+
+    def apply_sensor(self, t: float, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """y_f and f_s for y = [z, phi, theta, psi] (m, rad)."""
+        return self.apply(t, ChannelGroup.SENSOR, y)
+
+    def apply_rotor(self, t: float, thrusts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Faulty rotor thrusts and their deviation (N), after the mixer."""
+        return self.apply(t, ChannelGroup.ROTOR, thrusts)
+
+    def _apply_one(self, i: int, spec: FaultSpec, t: float, s: float) -> float:
+        kind = spec.kind
+        if kind is FaultKind.BIAS_GAIN or kind is FaultKind.INTERMITTENT:
+            return spec.alpha * s + spec.beta
+        if kind is FaultKind.STUCK:
+            if spec.value is not None:
+                return spec.value
+            state = self._state[i]
+            if state.stuck is None:
+                state.stuck = s
+            return state.stuck
+        if kind is FaultKind.DRIFT:
+            return s + spec.rate * (t - spec.onset)
+        if kind is FaultKind.NOISE:
+            return s + spec.sigma * float(self._state[i].rng.standard_normal())
+        if kind is FaultKind.LOSS_OF_EFFECTIVENESS:
+            return spec.effectiveness * s
+        return 0.0  # ROTOR_OFF
+
+
+# ---------------------------------------------------------------------- the paper's scenarios (§VI, NOTES 10)
+_ACT = (Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI)
+_BETA_12 = (2.0, 0.3, 0.15, 0.1)
+
+
+def paper_1(*, time_shift: float = 0.0) -> FaultSchedule:
+    """Scenario 1 (§VI): all four actuator channels fault at t = 50 s with alpha = 0.5, beta = [2, 0.3, 0.15, 0.1].
+
+    Interpretation: u_f = 0.5 u + beta on the physical input (total thrust T in N, torques in N m), so the thrust
+    fault right after onset is f_T = -0.5 m g + 2 ~ -0.295 N. ``time_shift`` (s) moves every onset (e.g. -45 s
+    to make short test runs); the paper's timing is ``time_shift = 0``.
+    """
+    faults = [FaultSpec(target=c, onset=50.0 + time_shift, alpha=0.5, beta=b) for c, b in zip(_ACT, _BETA_12, strict=True)]
+    return FaultSchedule(faults, name="paper-1")
+
+
+def paper_2(*, time_shift: float = 0.0) -> FaultSchedule:
+    """Scenario 2 (§VI): the four actuator channels fault at t = [50, 60, 70, 80] s (T, tau_phi, tau_theta,
+    tau_psi in that order), alpha = 0.75, beta = [2, 0.3, 0.15, 0.1].
+
+    Interpretation: the onset list is read in the channel order of u; the model is the same as :func:`paper_1`.
+    """
+    onsets = (50.0, 60.0, 70.0, 80.0)
+    faults = [
+        FaultSpec(target=c, onset=t + time_shift, alpha=0.75, beta=b)
+        for c, t, b in zip(_ACT, onsets, _BETA_12, strict=True)
+    ]
+    return FaultSchedule(faults, name="paper-2")
+
+
+def paper_3(*, time_shift: float = 0.0) -> FaultSchedule:
+    """Scenario 3 (§VI): f = [f_a, f_a, f_s, f_s] with alpha = 1 and beta = [5, 0.3, 0.15, 0.01].
+
+    Interpretation (NOTES item 10; the paper only says "2 f_a in 50 s, 2 f_s in [60 s, 70 s]"): the k-th entry of
+    f is a fault on the k-th channel of its signal's vector, i.e. actuator faults on T (+5 N) and tau_phi
+    (+0.3 N m) at 50 s, sensor faults on theta (+0.15 rad) at 60 s and psi (+0.01 rad) at 70 s. Pure biases.
+    This choice puts every fault on a different axis, which the observer's rank condition requires (an actuator
+    and a sensor fault on one axis are not jointly estimable from that axis' single output).
+    """
+    faults = [
+        FaultSpec(target=Channel.T, onset=50.0 + time_shift, alpha=1.0, beta=5.0),
+        FaultSpec(target=Channel.TAU_PHI, onset=50.0 + time_shift, alpha=1.0, beta=0.3),
+        FaultSpec(target=Channel.THETA, onset=60.0 + time_shift, alpha=1.0, beta=0.15),
+        FaultSpec(target=Channel.PSI, onset=70.0 + time_shift, alpha=1.0, beta=0.01),
+    ]
+    return FaultSchedule(faults, name="paper-3")
+
+
+_PRESETS: dict[str, Callable[..., FaultSchedule]] = {"paper-1": paper_1, "paper-2": paper_2, "paper-3": paper_3}
+
+
+def available_presets() -> tuple[str, ...]:
+    """Names accepted by :func:`preset`."""
+    return tuple(_PRESETS)
+
+
+def preset(name: str, *, time_shift: float = 0.0) -> FaultSchedule:
+    """A named fault scenario (``paper-1``, ``paper-2``, ``paper-3``), onsets shifted by ``time_shift`` (s)."""
+    if name not in _PRESETS:
+        raise ValueError(f"unknown fault preset {name!r}; allowed: {list(_PRESETS)}")
+    return _PRESETS[name](time_shift=time_shift)

@@ -1,0 +1,213 @@
+"""The linearised attitude/altitude sub-model of paper §II-C and §VI, analytic and from MuJoCo.
+
+State, output and input (deviations from hover, paper §II-C):
+
+    x = [z, phi, theta, psi, w, p, q, r]      (m, rad, rad, rad, m/s, rad/s, rad/s, rad/s)
+    y = [z, phi, theta, psi]                  (m, rad)
+    u = [T - m g, tau_phi, tau_theta, tau_psi] (N, N m)
+
+Analytic continuous model (§VI, with the damping sign of NOTES erratum 1: drag opposes motion)::
+
+    A = [[0_4, I_4], [0_4, -diag(Psi * Psi_A)]],  B = [[0_4], [diag(Psi)]],  C = [I_4, 0_4]
+    Psi = [1/m, 1/Ixx, 1/Iyy, 1/Izz],  Psi_A = [Az, Ar, Ar, Ar]
+
+At hover the Euler rates equal the body rates (W_eta = I, eq 14), the vertical thrust component is T (eq 10), and
+the gyroscopic term of eq (13) vanishes to first order (q Omega_Gamma with q = 0 and Omega_Gamma = 0), so the eight
+states decouple exactly from x, y, their velocities and the flywheel.
+
+The same matrices are obtained numerically from the MuJoCo model by :func:`mujoco_linearisation`
+(``mjd_transitionFD`` at the ``hover`` keyframe); the test compares them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.signal import cont2discrete
+
+from quadsim.mixer import Mixer
+from quadsim.params import QuadParams
+
+__all__ = [
+    "INPUT_NAMES",
+    "OUTPUT_NAMES",
+    "STATE_NAMES",
+    "DiscreteLinearModel",
+    "continuous_matrices",
+    "discretize",
+    "linear_model",
+    "mujoco_linear_model",
+    "mujoco_linearisation",
+]
+
+STATE_NAMES = ("z", "phi", "theta", "psi", "w", "p", "q", "r")
+OUTPUT_NAMES = ("z", "phi", "theta", "psi")
+INPUT_NAMES = ("T", "tau_phi", "tau_theta", "tau_psi")
+
+#: Default control / observer period (s).
+DEFAULT_DT = 0.01
+
+
+@dataclass(frozen=True, kw_only=True)
+class DiscreteLinearModel:
+    """A discrete LTI model x_{k+1} = A x_k + B u_k, y_k = C x_k (eq 28 without faults).
+
+    Attributes
+    ----------
+    A, B, C
+        State (n x n), input (n x m) and output (p x n) matrices.
+    dt
+        Sampling period (s).
+    u_trim
+        Input at the operating point (here [m g, 0, 0, 0], N and N m): the physical input is ``u_trim + u``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    dt: float
+    u_trim: np.ndarray
+
+    def __post_init__(self) -> None:
+        A, B, C = (np.asarray(a, dtype=float) for a in (self.A, self.B, self.C))
+        n = A.shape[0]
+        if A.shape != (n, n) or B.shape[0] != n or C.shape[1] != n:
+            raise ValueError(f"inconsistent shapes A {A.shape}, B {B.shape}, C {C.shape}")
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"DiscreteLinearModel.dt must be > 0 s, got {self.dt!r}")
+        u_trim = np.asarray(self.u_trim, dtype=float)
+        if u_trim.shape != (B.shape[1],):
+            raise ValueError(f"DiscreteLinearModel.u_trim must have shape ({B.shape[1]},), got {u_trim.shape}")
+        for name, value in (("A", A), ("B", B), ("C", C), ("u_trim", u_trim)):
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @property
+    def n(self) -> int:
+        """Number of states."""
+        return self.A.shape[0]
+
+    @property
+    def m(self) -> int:
+        """Number of inputs."""
+        return self.B.shape[1]
+
+    @property
+    def p(self) -> int:
+        """Number of outputs."""
+        return self.C.shape[0]
+
+
+def continuous_matrices(params: QuadParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Analytic continuous (A, B, C) of the 8-state sub-model (§VI, NOTES erratum 1).
+
+    Parameters
+    ----------
+    params
+        Vehicle parameters (uses m, Ixx, Iyy, Izz, Az, Ar).
+
+    Returns
+    -------
+    A, B, C
+        (8 x 8) in 1/s, (8 x 4) in 1/kg and 1/(kg m^2), (4 x 8) dimensionless.
+    """
+    psi = np.array([1.0 / params.m, 1.0 / params.Ixx, 1.0 / params.Iyy, 1.0 / params.Izz])
+    psi_a = np.array([params.Az, params.Ar, params.Ar, params.Ar])
+    A = np.zeros((8, 8))
+    A[:4, 4:] = np.eye(4)
+    A[4:, 4:] = -np.diag(psi * psi_a)  # erratum 1: -diag(Psi_i Psi_A_i), drag opposes motion
+    B = np.zeros((8, 4))
+    B[4:, :] = np.diag(psi)
+    C = np.hstack([np.eye(4), np.zeros((4, 4))])
+    return A, B, C
+
+
+def discretize(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, *, dt: float, u_trim: np.ndarray | None = None
+) -> DiscreteLinearModel:
+    """Zero-order-hold discretisation (scipy ``cont2discrete``, method ``zoh``) at period ``dt`` (s)."""
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0 s, got {dt!r}")
+    B = np.asarray(B, dtype=float)
+    Ad, Bd, Cd, _, _ = cont2discrete((A, B, C, np.zeros((C.shape[0], B.shape[1]))), dt, method="zoh")
+    trim = np.zeros(B.shape[1]) if u_trim is None else u_trim
+    return DiscreteLinearModel(A=Ad, B=Bd, C=Cd, dt=float(dt), u_trim=trim)
+
+
+def linear_model(params: QuadParams | None = None, *, dt: float = DEFAULT_DT) -> DiscreteLinearModel:
+    """The analytic sub-model discretised by ZOH at the control period ``dt`` (s), trim u* = [m g, 0, 0, 0]."""
+    params = params or QuadParams.preset("paper")
+    A, B, C = continuous_matrices(params)
+    return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
+
+
+def mujoco_linearisation(
+    params: QuadParams | None = None, *, physics_dt: float = 0.001, eps: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous (A, B, C) of the sub-model from MuJoCo's ``mjd_transitionFD`` at the ``hover`` keyframe.
+
+    ``mjd_transitionFD`` does not support the RK4 integrator of :class:`~quadsim.plant.QuadPlant`, so the
+    linearisation runs on the same compiled model switched to MuJoCo's semi-implicit ``Euler`` integrator (no joint
+    damping, so nothing is treated implicitly). For one semi-implicit Euler step ``v+ = v + h a(q, v, f)``,
+    ``q+ = q (+) h K v+`` the velocity rows of the discrete Jacobians give the continuous ones *exactly* (up to the
+    finite-difference error): ``da/dq = A_d[v, q] / h``, ``da/dv = (A_d[v, v] - I) / h``, ``da/df = B_d[v] / h``, and
+    the kinematic map is ``K = A_d[q, v] A_d[v, v]^{-1} / h``. Centred differences with step ``eps``.
+
+    MuJoCo's tangent space is ``[dpos (3, world), drot (3, body), flywheel angle, dvel (3, world), d(p, q, r),
+    flywheel rate]``. At hover (identity attitude) the rotation tangent equals (dphi, dtheta, dpsi) to first order
+    and the world vertical velocity equals w, so the reduction keeps [2, 3, 4, 5] of q and v. The rotor-thrust input
+    matrix (per newton of each rotor) is mapped to u through the mixer, ``B_u = B_f @ Mixer.inverse`` (eq 26).
+
+    Parameters
+    ----------
+    params
+        Vehicle parameters (default: ``paper`` preset).
+    physics_dt
+        Physics step h (s) of the model that is differentiated.
+    eps
+        Finite-difference step.
+
+    Returns
+    -------
+    A, B, C
+        Continuous matrices with the layout of :func:`continuous_matrices`.
+    """
+    from quadsim.plant import QuadPlant  # local import: the plant pulls in the MJCF builder
+
+    params = params or QuadParams.preset("paper")
+    plant = QuadPlant(params, physics_dt=physics_dt)
+    model, data = plant.model, plant.data
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    nv, nu, na = model.nv, model.nu, model.na
+    nx = 2 * nv + na
+    Ad = np.zeros((nx, nx))
+    Bd = np.zeros((nx, nu))
+    mujoco.mjd_transitionFD(model, data, eps, True, Ad, Bd, None, None)
+    h = float(model.opt.timestep)
+    q, v = slice(0, nv), slice(nv, 2 * nv)
+    a_q = Ad[v, q] / h
+    a_v = (Ad[v, v] - np.eye(nv)) / h
+    a_f = Bd[v, :] / h
+    kin = Ad[q, v] @ np.linalg.inv(Ad[v, v]) / h
+    root = int(model.joint("root").dofadr[0])
+    keep = [root + 2, root + 3, root + 4, root + 5]
+    rotor_ids = [model.actuator(f"rotor{i}").id for i in range(1, 5)]
+    A = np.zeros((8, 8))
+    A[:4, 4:] = kin[np.ix_(keep, keep)]
+    A[4:, :4] = a_q[np.ix_(keep, keep)]
+    A[4:, 4:] = a_v[np.ix_(keep, keep)]
+    B = np.zeros((8, 4))
+    B[4:, :] = a_f[np.ix_(keep, rotor_ids)] @ Mixer(params).inverse
+    C = np.hstack([np.eye(4), np.zeros((4, 4))])
+    return A, B, C
+
+
+def mujoco_linear_model(
+    params: QuadParams | None = None, *, dt: float = DEFAULT_DT, eps: float = 1e-6
+) -> DiscreteLinearModel:
+    """:func:`mujoco_linearisation` discretised by ZOH at ``dt`` (s), trim u* = [m g, 0, 0, 0]."""
+    params = params or QuadParams.preset("paper")
+    A, B, C = mujoco_linearisation(params, eps=eps)
+    return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
