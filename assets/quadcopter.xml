@@ -37,7 +37,6 @@
   <worldbody>
     <light name="sun" pos="0 0 10" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="grid"/>
-    <site name="world" pos="0 0 0" size="0.01"/>
     <camera name="overview" pos="2.5 -2.5 2.5" xyaxes="1 1 0 -0.4 0.4 1" mode="fixed"/>
 
     <body name="quad" pos="0 0 1">
@@ -51,7 +50,6 @@
       <geom name="prop2" class="visual" type="cylinder" size="0.1 0.004" material="prop_cw"/>
       <geom name="prop3" class="visual" type="cylinder" size="0.1 0.004" material="prop_ccw"/>
       <geom name="prop4" class="visual" type="cylinder" size="0.1 0.004" material="prop_cw"/>
-      <site name="com" pos="0 0 0" size="0.005"/>
       <site name="imu" pos="0 0 0" size="0.01" rgba="0 1 0 1"/>
       <site name="rotor1" size="0.01"/>
       <site name="rotor2" size="0.01"/>
@@ -70,14 +68,17 @@
     <general name="rotor2" site="rotor2" group="0"/>
     <general name="rotor3" site="rotor3" group="0"/>
     <general name="rotor4" site="rotor4" group="0"/>
-    <!-- Translational drag -A zeta_dot, world frame (refsite = world), eq (24)-(25). -->
-    <general name="drag_x" site="com" refsite="world" gear="1 0 0 0 0 0" group="1" gainprm="0" biastype="affine"/>
-    <general name="drag_y" site="com" refsite="world" gear="0 1 0 0 0 0" group="1" gainprm="0" biastype="affine"/>
-    <general name="drag_z" site="com" refsite="world" gear="0 0 1 0 0 0" group="1" gainprm="0" biastype="affine"/>
-    <!-- Rotational drag -Ar omega, body frame (no refsite), NOTES erratum 2. -->
-    <general name="drag_p" site="com" gear="0 0 0 1 0 0" group="1" gainprm="0" biastype="affine"/>
-    <general name="drag_q" site="com" gear="0 0 0 0 1 0" group="1" gainprm="0" biastype="affine"/>
-    <general name="drag_r" site="com" gear="0 0 0 0 0 1" group="1" gainprm="0" biastype="affine"/>
+    <!-- Drag as affine velocity-bias actuators on the free joint. A free joint's first three dofs are the world-frame
+         linear velocity, its last three the body-frame angular velocity, so a joint transmission gives exactly the
+         frames of the equations without a site Jacobian per actuator.
+         Translational drag -A zeta_dot, world frame, eq (24)-(25). -->
+    <general name="drag_x" joint="root" gear="1 0 0 0 0 0" group="1" gainprm="0" biastype="affine"/>
+    <general name="drag_y" joint="root" gear="0 1 0 0 0 0" group="1" gainprm="0" biastype="affine"/>
+    <general name="drag_z" joint="root" gear="0 0 1 0 0 0" group="1" gainprm="0" biastype="affine"/>
+    <!-- Rotational drag -Ar omega, body frame, NOTES erratum 2. -->
+    <general name="drag_p" joint="root" gear="0 0 0 1 0 0" group="1" gainprm="0" biastype="affine"/>
+    <general name="drag_q" joint="root" gear="0 0 0 0 1 0" group="1" gainprm="0" biastype="affine"/>
+    <general name="drag_r" joint="root" gear="0 0 0 0 0 1" group="1" gainprm="0" biastype="affine"/>
   </actuator>
 
   <sensor>

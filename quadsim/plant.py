@@ -8,6 +8,8 @@ eta (rad, ZYX), world velocity zeta_dot (m/s) and body rates (p, q, r) (rad/s).
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -38,7 +40,8 @@ class QuadPlant:
         self.data = mujoco.MjData(self.model)
         self.mixer = Mixer(self.params)
         m = self.model
-        self._rotor_ids = np.array([m.actuator(n).id for n in ROTOR_ACTUATORS])
+        if [m.actuator(n).id for n in ROTOR_ACTUATORS] != [0, 1, 2, 3]:
+            raise ValueError(f"the MJCF must list the actuators {ROTOR_ACTUATORS} first, in that order")
         root = m.joint("root")
         self._qpos = int(root.qposadr[0])
         self._qvel = int(root.dofadr[0])
@@ -47,6 +50,8 @@ class QuadPlant:
         except KeyError:
             self._flywheel_dof = None
         self._lagged = self.params.motor_tau > 0
+        self._inv_sqrt_k = 1.0 / math.sqrt(self.params.k)
+        self._thrust_min, self._thrust_max = self.mixer.thrust_min, self.mixer.thrust_max
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -89,8 +94,8 @@ class QuadPlant:
     def thrusts(self) -> np.ndarray:
         """Rotor thrusts acting now (N): the commands, or the lagged thrusts when ``motor_tau > 0``."""
         if self._lagged:
-            return self.data.act[: len(self._rotor_ids)].copy()
-        return self.data.ctrl[self._rotor_ids].copy()
+            return self.data.act[:4].copy()
+        return self.data.ctrl[:4].copy()
 
     @property
     def drag_enabled(self) -> bool:
@@ -138,24 +143,28 @@ class QuadPlant:
 
         Out-of-range or non-finite commands raise: MuJoCo would otherwise clip them silently.
         """
-        thrusts = np.asarray(thrusts, dtype=float)
-        lo, hi = self.mixer.thrust_min, self.mixer.thrust_max
-        if thrusts.shape != (4,) or not np.all(np.isfinite(thrusts)):
-            raise ValueError(f"thrusts must be 4 finite numbers (N), got {thrusts!r}")
-        if np.any(thrusts < lo) or np.any(thrusts > hi):
-            raise ValueError(f"thrusts must lie in [{lo:g}, {hi:g}] N (saturate with Mixer.mix), got {thrusts}")
-        self.data.ctrl[self._rotor_ids] = thrusts
-        self._sync_gyroscopic()
+        values = np.asarray(thrusts, dtype=float).tolist()  # four Python floats: cheaper than NumPy for 4 values
+        lo, hi = self._thrust_min, self._thrust_max
+        # The chained comparison also rejects NaN (every comparison with NaN is False).
+        if len(values) != 4 or not all(lo <= v <= hi for v in values):
+            raise ValueError(
+                f"thrusts must be 4 finite numbers in [{lo:g}, {hi:g}] N (saturate with Mixer.mix), got {thrusts!r}"
+            )
+        self.data.ctrl[:4] = values
+        self._sync_gyroscopic(values)
 
-    def _sync_gyroscopic(self) -> None:
+    def _sync_gyroscopic(self, thrusts: list[float] | None = None) -> None:
         """Give the flywheel the rotors' net angular momentum h = I_r Omega_Gamma (about body z).
 
-        The flywheel's absolute spin rate is r + its hinge rate; it must equal Omega_Gamma.
+        The flywheel's absolute spin rate is r + its hinge rate; it must equal Omega_Gamma = sum(spin_i w_i),
+        w_i = sqrt(f_i / k), from ``thrusts`` (default: the thrusts acting now).
         """
         if self._flywheel_dof is None:
             return
-        omega_gamma = self.mixer.omega_gamma(self.thrusts)
-        self.data.qvel[self._flywheel_dof] = omega_gamma - self.data.qvel[self._qvel + 5]
+        f1, f2, f3, f4 = self.thrusts.tolist() if thrusts is None else thrusts
+        omega_gamma = (math.sqrt(f1) - math.sqrt(f2) + math.sqrt(f3) - math.sqrt(f4)) * self._inv_sqrt_k
+        qvel = self.data.qvel
+        qvel[self._flywheel_dof] = omega_gamma - qvel[self._qvel + 5]
 
     def step(self, nstep: int = 1) -> None:
         """Advance ``nstep`` physics steps with the current commands (one C call, no Python per step)."""

@@ -1,0 +1,126 @@
+"""The ``quadsim`` command line.
+
+Subcommands
+-----------
+``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary (the current main job)
+``quadsim params [--preset P]``  the parameter table with units and sources
+``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
+``quadsim bench NAME``           benchmarks (``physics``; ``observer`` once available), one JSON line each
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import platform
+import sys
+import time
+
+from quadsim.params import PRESETS, QuadParams
+
+__all__ = ["main"]
+
+log = logging.getLogger("quadsim")
+
+BENCHMARKS = ("physics", "observer")
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    import mujoco
+
+    from quadsim.validation import run_validation, write_report
+
+    params = QuadParams.preset(args.preset)
+    start = time.perf_counter()
+    results = run_validation(args.cases, seed=args.seed, params=params, progress=not args.quiet)
+    meta = {
+        "preset": args.preset,
+        "seed": args.seed,
+        "mujoco": mujoco.__version__,
+        "python": platform.python_version(),
+        "wall_time_s": round(time.perf_counter() - start, 2),
+    }
+    summary = write_report(results, args.out, meta=meta)
+    print(
+        f"{summary['cases']} cases: max position error {summary['max_position_error_m']:.2e} m, "
+        f"max attitude error {summary['max_attitude_error_rad']:.2e} rad -> "
+        f"{'PASS' if summary['passed'] else 'FAIL'}; wrote {args.out}/validation.png, summary.json, summary.md"
+    )
+    return 0 if summary["passed"] else 1
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    params = QuadParams.preset(args.preset)
+    sources = {name: (unit, source) for name, _, unit, source in QuadParams.describe()}
+    print(f"| field | {args.preset} | unit | source |\n|---|---|---|---|")
+    for name, (unit, source) in sources.items():
+        print(f"| {name} | {getattr(params, name):g} | {unit} | {source} |")
+    return 0
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    from quadsim.model import build_spec
+
+    spec = build_spec(QuadParams.preset(args.preset))
+    spec.compile()
+    with open(args.out, "w") as fh:
+        fh.write(spec.to_xml())
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    try:
+        module = importlib.import_module(f"quadsim.benchmarks.{args.name}")
+    except ModuleNotFoundError:
+        print(f"error: benchmark {args.name!r} is not available in this version", file=sys.stderr)
+        return 2
+    module.main(args.rest)
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="quadsim", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("validate", help="compare the MuJoCo model with the reference equations")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--cases", type=_positive_int, default=20, help="number of random cases (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="vehicle preset (default paper)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("params", help="print the parameter table")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    p.set_defaults(func=_cmd_params)
+
+    p = sub.add_parser("model", help="write the MJCF filled from a preset")
+    p.add_argument("--out", required=True, help="output .xml path")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("bench", help="run a benchmark (prints one JSON line)")
+    p.add_argument("name", choices=BENCHMARKS)
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""Physics validation: MuJoCo against the reference integration of the paper's equations.
+
+Each case starts from a random attitude (|phi|, |theta| <= 0.5 rad, any psi), body rates and velocity, and flies
+piecewise-constant random rotor thrusts near hover (each rotor within +-5 % of m g / 4, a new draw every 50 ms)
+for 3 s. The same commands drive :class:`~quadsim.plant.QuadPlant` and :func:`quadsim.reference.simulate_reference`;
+position and attitude (geodesic angle between the two attitudes) are compared every 10 ms.
+
+``quadsim validate --out DIR`` runs it and writes ``validation.png``, ``summary.json`` and ``summary.md``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadsim.params import QuadParams
+from quadsim.plant import QuadPlant
+from quadsim.reference import simulate_reference
+from quadsim.rotations import attitude_error, quat_from_euler
+
+__all__ = ["CaseResult", "ValidationCase", "random_case", "run_case", "run_validation", "write_report"]
+
+#: Agreement required by the test suite (m and rad).
+POSITION_TOLERANCE = 1e-3
+ATTITUDE_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class ValidationCase:
+    """Initial state and piecewise-constant rotor thrusts of one comparison."""
+
+    seed: int
+    position: np.ndarray
+    euler: np.ndarray
+    velocity: np.ndarray
+    body_rates: np.ndarray
+    thrusts: np.ndarray  # (segments, 4) N
+    segment_duration: float  # s
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """Both trajectories of one case and their disagreement."""
+
+    case: ValidationCase
+    t: np.ndarray
+    mujoco_position: np.ndarray
+    mujoco_quat: np.ndarray
+    reference_state: np.ndarray
+    position_error: np.ndarray  # (n,) m
+    attitude_error: np.ndarray  # (n,) rad
+
+    @property
+    def max_position_error(self) -> float:
+        return float(self.position_error.max())
+
+    @property
+    def max_attitude_error(self) -> float:
+        return float(self.attitude_error.max())
+
+
+def random_case(
+    seed: int,
+    params: QuadParams,
+    *,
+    duration: float = 3.0,
+    segment_duration: float = 0.05,
+    amplitude: float = 0.05,
+    max_tilt: float = 0.5,
+    max_rate: float = 1.0,
+    max_speed: float = 1.0,
+) -> ValidationCase:
+    """A random case drawn from ``numpy.random.default_rng(seed)`` (ranges in rad, rad/s, m/s)."""
+    rng = np.random.default_rng(seed)
+    segments = round(duration / segment_duration)
+    hover = params.hover_thrust / 4
+    return ValidationCase(
+        seed=seed,
+        position=np.array([0.0, 0.0, 10.0]),
+        euler=np.array([*rng.uniform(-max_tilt, max_tilt, 2), rng.uniform(-np.pi, np.pi)]),
+        velocity=rng.uniform(-max_speed, max_speed, 3),
+        body_rates=rng.uniform(-max_rate, max_rate, 3),
+        thrusts=hover * (1.0 + amplitude * rng.uniform(-1.0, 1.0, (segments, 4))),
+        segment_duration=segment_duration,
+    )
+
+
+def run_case(
+    case: ValidationCase, params: QuadParams, *, physics_dt: float = 0.001, sample_dt: float = 0.01, **model_kwargs
+) -> CaseResult:
+    """Fly one case in MuJoCo and in the reference model and compare them every ``sample_dt`` seconds."""
+    samples = round(case.segment_duration / sample_dt)
+    steps = round(sample_dt / physics_dt)
+    if not np.isclose(samples * steps * physics_dt, case.segment_duration):
+        raise ValueError("segment_duration must be a multiple of sample_dt, itself a multiple of physics_dt")
+    plant = QuadPlant(params, physics_dt=physics_dt, **model_kwargs)
+    plant.set_state(position=case.position, euler=case.euler, velocity=case.velocity, body_rates=case.body_rates)
+    positions, quats = [plant.position], [plant.quat]
+    for thrusts in case.thrusts:
+        plant.apply_thrusts(thrusts)
+        for _ in range(samples):
+            plant.step(steps)
+            positions.append(plant.position)
+            quats.append(plant.quat)
+    x0 = np.concatenate([case.position, case.velocity, case.euler, case.body_rates])
+    t, x = simulate_reference(x0, case.thrusts, case.segment_duration, params, samples_per_segment=samples)
+    positions, quats = np.array(positions), np.array(quats)
+    return CaseResult(
+        case=case,
+        t=t,
+        mujoco_position=positions,
+        mujoco_quat=quats,
+        reference_state=x,
+        position_error=np.linalg.norm(positions - x[:, :3], axis=1),
+        attitude_error=attitude_error(quats, quat_from_euler(x[:, 6:9])),
+    )
+
+
+def run_validation(
+    cases: int = 20, *, seed: int = 0, params: QuadParams | None = None, progress: bool = False, **kwargs
+) -> list[CaseResult]:
+    """Run ``cases`` random cases with seeds ``seed .. seed + cases - 1``."""
+    params = params or QuadParams.preset("paper")
+    seeds = range(seed, seed + cases)
+    if progress:
+        from tqdm import tqdm
+
+        seeds = tqdm(seeds, desc="validation cases", unit="case")
+    return [run_case(random_case(s, params), params, **kwargs) for s in seeds]
+
+
+def summarize(results: list[CaseResult]) -> dict:
+    """Worst-case agreement over all cases, with the tolerances the tests require."""
+    pos = max(r.max_position_error for r in results)
+    att = max(r.max_attitude_error for r in results)
+    return {
+        "cases": len(results),
+        "duration_s": float(results[0].t[-1]),
+        "max_position_error_m": pos,
+        "max_attitude_error_rad": att,
+        "position_tolerance_m": POSITION_TOLERANCE,
+        "attitude_tolerance_rad": ATTITUDE_TOLERANCE,
+        "passed": bool(pos <= POSITION_TOLERANCE and att <= ATTITUDE_TOLERANCE),
+        "per_case": [
+            {
+                "seed": r.case.seed,
+                "max_position_error_m": r.max_position_error,
+                "max_attitude_error_rad": r.max_attitude_error,
+            }
+            for r in results
+        ],
+    }
+
+
+def write_report(results: list[CaseResult], out_dir: str | Path, *, meta: dict | None = None) -> dict:
+    """Write ``validation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``; return the summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results) | {"meta": meta or {}}
+
+    first = results[0]
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    labels = ("x", "y", "z")
+    for i, label in enumerate(labels):
+        axes[0, 0].plot(first.t, first.mujoco_position[:, i], label=f"{label} MuJoCo")
+        axes[0, 0].plot(first.t, first.reference_state[:, i], "--", label=f"{label} reference")
+    axes[0, 0].set(title=f"Case seed {first.case.seed}: position", xlabel="time (s)", ylabel="position (m)")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    from quadsim.rotations import euler_from_quat
+
+    eta_mj = np.unwrap(euler_from_quat(first.mujoco_quat), axis=0)
+    for i, label in enumerate(("phi", "theta", "psi")):
+        axes[0, 1].plot(first.t, eta_mj[:, i], label=f"{label} MuJoCo")
+        axes[0, 1].plot(first.t, first.reference_state[:, 6 + i], "--", label=f"{label} reference")
+    axes[0, 1].set(title=f"Case seed {first.case.seed}: attitude", xlabel="time (s)", ylabel="angle (rad)")
+    axes[0, 1].legend(fontsize=7, ncol=2)
+    floor = 1e-16
+    for r in results:
+        axes[1, 0].semilogy(r.t, np.maximum(r.position_error, floor), lw=0.8)
+        axes[1, 1].semilogy(r.t, np.maximum(r.attitude_error, floor), lw=0.8)
+    axes[1, 0].axhline(POSITION_TOLERANCE, color="k", ls=":", label="tolerance")
+    axes[1, 1].axhline(ATTITUDE_TOLERANCE, color="k", ls=":", label="tolerance")
+    axes[1, 0].set(title=f"|position error|, {len(results)} cases", xlabel="time (s)", ylabel="error (m)")
+    axes[1, 1].set(title=f"attitude error, {len(results)} cases", xlabel="time (s)", ylabel="error (rad)")
+    axes[1, 0].legend()
+    axes[1, 1].legend()
+    fig.suptitle("MuJoCo model vs the paper's Newton-Euler equations (solve_ivp, DOP853, rtol 1e-11)")
+    fig.savefig(out / "validation.png", dpi=110)
+    plt.close(fig)
+
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    lines = [
+        "# Physics validation: MuJoCo vs reference",
+        "",
+        f"{summary['cases']} random cases of {summary['duration_s']:.1f} s, compared every 10 ms.",
+        "",
+        "| quantity | worst case | tolerance |",
+        "|---|---|---|",
+        f"| position error (m) | {summary['max_position_error_m']:.3e} | {POSITION_TOLERANCE:g} |",
+        f"| attitude error (rad) | {summary['max_attitude_error_rad']:.3e} | {ATTITUDE_TOLERANCE:g} |",
+        "",
+        f"Result: {'PASS' if summary['passed'] else 'FAIL'}",
+        "",
+    ]
+    (out / "summary.md").write_text("\n".join(lines))
+    return summary
+
+
+def _json_default(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if hasattr(value, "__dataclass_fields__"):
+        return asdict(value)
+    raise TypeError(f"not JSON serialisable: {type(value)}")

@@ -1,0 +1,57 @@
+"""The wheel holds the MJCF and the three subpackages mapped from the top-level folders."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> zipfile.ZipFile:
+    out = tmp_path_factory.mktemp("wheel")
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(out),
+            str(ROOT),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    (path,) = out.glob("quadsim-*.whl")
+    return zipfile.ZipFile(path)
+
+
+def test_wheel_contains_assets_and_subpackages(wheel):
+    names = set(wheel.namelist())
+    for required in (
+        "quadsim/__init__.py",
+        "quadsim/assets/__init__.py",
+        "quadsim/assets/quadcopter.xml",
+        "quadsim/envs/__init__.py",
+        "quadsim/agents/__init__.py",
+        "quadsim/benchmarks/__init__.py",
+    ):
+        assert required in names, required
+    # Nothing installs under generic top-level names.
+    assert not {n.split("/")[0] for n in names} & {"envs", "agents", "assets", "tests", "examples"}
+
+
+def test_installed_package_finds_its_template():
+    from quadsim.model import template_path
+
+    assert Path(template_path()).is_file()
+    assert Path(template_path()).read_text().lstrip().startswith("<!--")
