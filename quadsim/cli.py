@@ -41,7 +41,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         "python": platform.python_version(),
         "wall_time_s": round(time.perf_counter() - start, 2),
     }
-    summary = write_report(results, args.out, meta=meta)
+    summary = write_report(results, args.out, params=params, meta=meta)
     print(
         f"{summary['cases']} cases: max position error {summary['max_position_error_m']:.2e} m, "
         f"max attitude error {summary['max_attitude_error_rad']:.2e} rad -> "

@@ -37,6 +37,7 @@ from quadsim.rotations import euler_rate_matrix, euler_rate_matrix_inv, rotation
 
 __all__ = [
     "body_rate_derivative",
+    "body_torque",
     "euler_accel_lagrange",
     "euler_accel_newton_euler",
     "euler_rate_matrix_inv_dot",

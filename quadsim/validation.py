@@ -5,7 +5,8 @@ piecewise-constant random rotor thrusts near hover (each rotor within +-5 % of m
 for 3 s. The same commands drive :class:`~quadsim.plant.QuadPlant` and :func:`quadsim.reference.simulate_reference`;
 position and attitude (geodesic angle between the two attitudes) are compared every 10 ms.
 
-``quadsim validate --out DIR`` runs it and writes ``validation.png``, ``summary.json`` and ``summary.md``.
+``quadsim validate --out DIR`` runs it and writes ``validation.png``, ``summary.json`` and ``summary.md``; the
+summary also holds the Newton-Euler vs Lagrange agreement (:func:`newton_euler_vs_lagrange`) and the hover drift.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
-from quadsim.reference import simulate_reference
+from quadsim.reference import euler_accel_lagrange, euler_accel_newton_euler, simulate_reference
 from quadsim.rotations import attitude_error, quat_from_euler
 
 __all__ = ["CaseResult", "ValidationCase", "random_case", "run_case", "run_validation", "write_report"]
@@ -132,7 +133,33 @@ def run_validation(
     return [run_case(random_case(s, params), params, **kwargs) for s in seeds]
 
 
-def summarize(results: list[CaseResult]) -> dict:
+def newton_euler_vs_lagrange(states: int = 200, *, seed: int = 0, params: QuadParams | None = None) -> float:
+    """Largest |eta_ddot| difference (rad/s^2) between eq (15) and eqs (19)-(22) over random states.
+
+    States: |phi|, |theta| <= 1.2 rad, any psi, Euler rates within +-4 rad/s, torques within +-0.2 N m,
+    Omega_Gamma within +-300 rad/s.
+    """
+    params = params or QuadParams.preset("paper")
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(states):
+        eta = np.array([*rng.uniform(-1.2, 1.2, 2), rng.uniform(-np.pi, np.pi)])
+        eta_dot, tau, omega_gamma = rng.uniform(-4, 4, 3), rng.uniform(-0.2, 0.2, 3), rng.uniform(-300, 300)
+        ne = euler_accel_newton_euler(eta, eta_dot, tau, omega_gamma, params)
+        la = euler_accel_lagrange(eta, eta_dot, tau, omega_gamma, params)
+        worst = max(worst, float(np.max(np.abs(ne - la))))
+    return worst
+
+
+def hover_drift(duration: float = 10.0, *, params: QuadParams | None = None) -> float:
+    """Largest position change (m) of the ``hover`` keyframe over ``duration`` seconds in MuJoCo."""
+    plant = QuadPlant(params)
+    start = plant.position
+    plant.step(round(duration / plant.physics_dt))
+    return float(np.max(np.abs(plant.position - start)))
+
+
+def summarize(results: list[CaseResult], *, params: QuadParams | None = None) -> dict:
     """Worst-case agreement over all cases, with the tolerances the tests require."""
     pos = max(r.max_position_error for r in results)
     att = max(r.max_attitude_error for r in results)
@@ -143,6 +170,8 @@ def summarize(results: list[CaseResult]) -> dict:
         "max_attitude_error_rad": att,
         "position_tolerance_m": POSITION_TOLERANCE,
         "attitude_tolerance_rad": ATTITUDE_TOLERANCE,
+        "newton_euler_vs_lagrange_rad_s2": newton_euler_vs_lagrange(params=params),
+        "hover_drift_10s_m": hover_drift(params=params),
         "passed": bool(pos <= POSITION_TOLERANCE and att <= ATTITUDE_TOLERANCE),
         "per_case": [
             {
@@ -155,7 +184,9 @@ def summarize(results: list[CaseResult]) -> dict:
     }
 
 
-def write_report(results: list[CaseResult], out_dir: str | Path, *, meta: dict | None = None) -> dict:
+def write_report(
+    results: list[CaseResult], out_dir: str | Path, *, params: QuadParams | None = None, meta: dict | None = None
+) -> dict:
     """Write ``validation.png``, ``summary.json`` and ``summary.md`` into ``out_dir``; return the summary."""
     import matplotlib
 
@@ -164,7 +195,7 @@ def write_report(results: list[CaseResult], out_dir: str | Path, *, meta: dict |
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize(results) | {"meta": meta or {}}
+    summary = summarize(results, params=params) | {"meta": meta or {}}
 
     first = results[0]
     fig, axes = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
@@ -206,6 +237,9 @@ def write_report(results: list[CaseResult], out_dir: str | Path, *, meta: dict |
         "|---|---|---|",
         f"| position error (m) | {summary['max_position_error_m']:.3e} | {POSITION_TOLERANCE:g} |",
         f"| attitude error (rad) | {summary['max_attitude_error_rad']:.3e} | {ATTITUDE_TOLERANCE:g} |",
+        f"| Newton-Euler vs Lagrange, 200 random states (rad/s^2) | "
+        f"{summary['newton_euler_vs_lagrange_rad_s2']:.3e} | 1e-09 |",
+        f"| hover keyframe drift over 10 s (m) | {summary['hover_drift_10s_m']:.3e} | 1e-06 |",
         "",
         f"Result: {'PASS' if summary['passed'] else 'FAIL'}",
         "",

@@ -15,6 +15,7 @@ def test_validate_writes_plot_and_summary(tmp_path, capsys):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["cases"] == 2 and summary["passed"] is True
     assert summary["max_position_error_m"] <= summary["position_tolerance_m"]
+    assert summary["newton_euler_vs_lagrange_rad_s2"] <= 1e-9 and summary["hover_drift_10s_m"] <= 1e-6
     assert (tmp_path / "validation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "PASS" in (tmp_path / "summary.md").read_text()
     assert "PASS" in capsys.readouterr().out

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from quadsim.reference import (
+    body_torque,
     euler_accel_lagrange,
     euler_accel_newton_euler,
     euler_rate_matrix_inv_dot,
@@ -21,6 +22,7 @@ from quadsim.rotations import (
     quat_xyzw_to_wxyz,
     rotation_matrix,
 )
+from quadsim.validation import newton_euler_vs_lagrange
 
 
 def _central_difference(fn, h=1e-6):
@@ -37,12 +39,21 @@ def _states(n, seed=0):
 
 def test_newton_euler_and_lagrange_agree(params):
     """Eq (15) and eqs (19)-(22) give the same Euler-angle accelerations (drag and gyroscopic term included)."""
-    worst = 0.0
-    for eta, eta_dot, tau, omega_gamma in _states(200):
-        ne = euler_accel_newton_euler(eta, eta_dot, tau, omega_gamma, params)
-        la = euler_accel_lagrange(eta, eta_dot, tau, omega_gamma, params)
-        worst = max(worst, float(np.max(np.abs(ne - la))))
-    assert worst <= 1e-9
+    assert newton_euler_vs_lagrange(200, seed=0, params=params) <= 1e-9
+    assert newton_euler_vs_lagrange(200, seed=1, params=params.replace(Ixx=3e-3, Izz=9e-3)) <= 1e-9
+
+
+def test_lagrange_form_without_the_w_transpose_correction_disagrees(params):
+    """Erratum 5c matters: with tau_B in place of W^T tau (eq 21 as printed) the two forms part at a tilt."""
+    eta, eta_dot, tau = np.array([0.4, 0.3, 0.1]), np.array([0.5, -0.2, 0.3]), np.array([0.02, -0.01, 0.005])
+    J = inertia_matrix_J(eta, params)[0]
+    ne = euler_accel_newton_euler(eta, eta_dot, tau, 0.0, params)
+    la = euler_accel_lagrange(eta, eta_dot, tau, 0.0, params)
+    W = euler_rate_matrix(eta)
+    tau_total = body_torque(W @ eta_dot, tau, 0.0, params)
+    misprinted = la + np.linalg.solve(J, tau_total - W.T @ tau_total)  # J^-1 (tau - C eta_dot) as printed
+    assert np.max(np.abs(ne - la)) <= 1e-12
+    assert np.max(np.abs(ne - misprinted)) > 1e-2
 
 
 def test_inverse_rate_matrix_derivative_by_finite_differences():
