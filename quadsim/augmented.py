@@ -184,7 +184,9 @@ def augment(
             raise ValueError(f"filter_gain must be a scalar or a finite ({p}, {p}) matrix, got shape {M.shape}")
         rho = float(np.max(np.abs(np.linalg.eigvals(np.eye(p) - M))))
         if rho >= 1.0:
-            raise ValueError(f"filter_gain: eig(I - M) must lie inside the unit circle (scalar: 0 < M < 2), got {rho:.3g}")
+            raise ValueError(
+                f"filter_gain: eig(I - M) must lie inside the unit circle (scalar: 0 < M < 2), got {rho:.3g}"
+            )
     channels = act + sen
     r = len(channels)
     if r > p:
@@ -227,9 +229,8 @@ def _culprits(plant, act, sen, M, tol) -> tuple[Channel, ...]:
     def ok(chs: Sequence[Channel]) -> bool:
         a = tuple(c for c in chs if c.group is ChannelGroup.ACTUATOR)
         s = tuple(c for c in chs if c.group is ChannelGroup.SENSOR)
-        return _ok(plant, a, s, M if M is not None else None, tol)
+        return _ok(plant, a, s, M, tol)
 
-    single = [c for c in channels if not ok(c2 for c2 in channels if c2 is not c)]
     # a channel that fails alone
     alone = [c for c in channels if not ok([c])]
     if alone:
@@ -238,7 +239,6 @@ def _culprits(plant, act, sen, M, tol) -> tuple[Channel, ...]:
     if restoring:
         # the culprits: channels whose removal restores estimability, i.e. the conflicting group
         return tuple(restoring)
-    del single
     kept: list[Channel] = []
     for c in channels:
         if not ok([*kept, c]):
@@ -259,5 +259,5 @@ def check_fault_estimability(
     sensor_channels: Sequence[Channel | str] = (),
     filter_gain: float | np.ndarray = 0.5,
 ) -> None:
-    """Raise :class:`FaultObservabilityError` if the chosen fault channels are not estimable; return None if they are."""
+    """Raise :class:`FaultObservabilityError` if the chosen fault channels are not estimable (else None)."""
     augment(plant, actuator_channels=actuator_channels, sensor_channels=sensor_channels, filter_gain=filter_gain)
