@@ -220,7 +220,9 @@ class FaultSpec:
             )
         if is_rotor and kind not in _ROTOR_KINDS | {FaultKind.STUCK}:
             allowed = sorted(k.value for k in _ROTOR_KINDS | {FaultKind.STUCK})
-            raise ValueError(f"FaultSpec.kind for rotor target {target.value!r} must be one of {allowed}, got {kind.value!r}")
+            raise ValueError(
+                f"FaultSpec.kind for rotor target {target.value!r} must be one of {allowed}, got {kind.value!r}"
+            )
 
     def is_active(self, t: float) -> bool:
         """Whether the fault acts at time t (s): ``onset <= t < end``, and inside the duty window if intermittent."""
@@ -383,7 +385,9 @@ def paper_1(*, time_shift: float = 0.0) -> FaultSchedule:
     fault right after onset is f_T = -0.5 m g + 2 ~ -0.295 N. ``time_shift`` (s) moves every onset (e.g. -45 s
     to make short test runs); the paper's timing is ``time_shift = 0``.
     """
-    faults = [FaultSpec(target=c, onset=50.0 + time_shift, alpha=0.5, beta=b) for c, b in zip(_ACT, _BETA_12, strict=True)]
+    faults = [
+        FaultSpec(target=c, onset=50.0 + time_shift, alpha=0.5, beta=b) for c, b in zip(_ACT, _BETA_12, strict=True)
+    ]
     return FaultSchedule(faults, name="paper-1")
 
 

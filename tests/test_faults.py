@@ -1,0 +1,203 @@
+"""Fault specs, schedules and the paper presets."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from quadsim.faults import (
+    Channel,
+    ChannelGroup,
+    FaultKind,
+    FaultSchedule,
+    FaultSpec,
+    available_presets,
+    preset,
+)
+
+SIGNAL = np.array([4.6, 0.01, -0.02, 0.003])
+
+
+# ---------------------------------------------------------------------- validation
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"target": "thrust"}, "target"),
+        ({"target": "T", "kind": "explode"}, "kind"),
+        ({"target": "T", "alpha": math.nan}, "alpha"),
+        ({"target": "T", "alpha": math.inf}, "alpha"),
+        ({"target": "T", "alpha": -0.1}, "alpha"),
+        ({"target": "T", "beta": math.nan}, "beta"),
+        ({"target": "T", "beta": -math.inf}, "beta"),
+        ({"target": "T", "onset": -1.0}, "onset"),
+        ({"target": "T", "onset": 5.0, "end": 5.0}, "end"),
+        ({"target": "T", "onset": 5.0, "end": 4.0}, "end"),
+        ({"target": "z", "kind": "noise", "sigma": -1.0}, "sigma"),
+        ({"target": "z", "kind": "intermittent", "period": 0.0}, "period"),
+        ({"target": "z", "kind": "intermittent", "duty": 1.5}, "duty"),
+        ({"target": "rotor1", "kind": "loss_of_effectiveness", "effectiveness": 1.2}, "effectiveness"),
+        ({"target": "T", "kind": "rotor_off"}, "kind"),
+        ({"target": "rotor2", "kind": "bias_gain"}, "kind"),
+        ({"target": "T", "alpha": "0.5"}, "alpha"),
+    ],
+)
+def test_invalid_spec_names_the_field(kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=rf"FaultSpec\.{field}"):
+        FaultSpec(**kwargs)
+
+
+def test_range_in_message() -> None:
+    with pytest.raises(ValueError, match=r"alpha must lie in \[0, inf\]"):
+        FaultSpec(target="T", alpha=-1.0)
+    with pytest.raises(ValueError, match=r"allowed:.*tau_phi"):
+        FaultSpec(target="roll")
+
+
+def test_overlapping_same_kind_same_channel_is_rejected() -> None:
+    a = FaultSpec(target="T", onset=1.0, end=3.0, beta=1.0)
+    b = FaultSpec(target="T", onset=2.0, beta=0.5)
+    with pytest.raises(ValueError, match=r"faults\[0\] and faults\[1\].*'T'"):
+        FaultSchedule([a, b])
+    # disjoint intervals, other channels or other kinds are fine
+    FaultSchedule([a, FaultSpec(target="T", onset=3.0, beta=0.5)])
+    FaultSchedule([a, FaultSpec(target="tau_phi", onset=2.0, beta=0.5)])
+    FaultSchedule([a, FaultSpec(target="T", kind="noise", onset=2.0, sigma=0.1)])
+
+
+# ---------------------------------------------------------------------- semantics
+@settings(max_examples=60, deadline=None)
+@given(
+    alpha=st.floats(0.0, 3.0),
+    beta=st.floats(-5.0, 5.0),
+    s=st.lists(st.floats(-10, 10), min_size=4, max_size=4),
+    channel=st.sampled_from([c for c in Channel if c.group is not ChannelGroup.ROTOR]),
+    onset=st.floats(0.0, 10.0),
+)
+def test_bias_gain_and_true_fault(alpha: float, beta: float, s: list[float], channel: Channel, onset: float) -> None:
+    sched = FaultSchedule([FaultSpec(target=channel, onset=onset, end=onset + 1.0, alpha=alpha, beta=beta)])
+    s = np.array(s)
+    group, j = channel.group, channel.index
+    for t, active in ((onset - 0.5, False), (onset, True), (onset + 0.5, True), (onset + 1.0, False)):
+        s_f, f = sched.apply(t, group, s)
+        np.testing.assert_array_equal(f, s_f - s)
+        others = np.arange(4) != j
+        np.testing.assert_array_equal(s_f[others], s[others])
+        expected = alpha * s[j] + beta if active else s[j]
+        assert s_f[j] == pytest.approx(expected, abs=1e-12)
+        assert f[j] == pytest.approx((alpha - 1.0) * s[j] + beta if active else 0.0, abs=1e-12)
+
+
+def test_stuck_drift_intermittent() -> None:
+    sched = FaultSchedule(
+        [
+            FaultSpec(target="z", kind="stuck", onset=1.0),
+            FaultSpec(target="phi", kind="stuck", onset=1.0, value=0.2),
+            FaultSpec(target="theta", kind="drift", onset=1.0, rate=0.05),
+            FaultSpec(target="psi", kind="intermittent", onset=1.0, period=1.0, duty=0.25, beta=0.1),
+        ]
+    )
+    y1 = np.array([1.0, 0.0, 0.0, 0.0])
+    y2 = np.array([2.0, 0.5, 0.5, 0.5])
+    out1, _ = sched.apply_sensor(1.0, y1)
+    out2, _ = sched.apply_sensor(3.1, y2)
+    assert out1[0] == 1.0 and out2[0] == 1.0  # held at the value seen at onset
+    assert out2[1] == 0.2
+    assert out2[2] == pytest.approx(0.5 + 0.05 * 2.1)
+    assert out2[3] == pytest.approx(0.6)  # 3.1 s: phase 0.1 < duty
+    out3, _ = sched.apply_sensor(3.5, y2)
+    assert out3[3] == pytest.approx(0.5)  # phase 0.5 > duty: nominal
+    sched.reset()
+    out4, _ = sched.apply_sensor(2.0, y2)
+    assert out4[0] == 2.0  # reset forgets the held value
+
+
+def test_noise_is_seeded_and_has_sigma() -> None:
+    spec = FaultSpec(target="phi", kind="noise", sigma=0.02)
+    a = FaultSchedule([spec], seed=7)
+    b = FaultSchedule([spec], seed=7)
+    y = np.zeros(4)
+    fa = np.array([a.apply_sensor(0.01 * k, y)[1][1] for k in range(20000)])
+    fb = np.array([b.apply_sensor(0.01 * k, y)[1][1] for k in range(20000)])
+    np.testing.assert_array_equal(fa, fb)
+    assert abs(fa.std() / 0.02 - 1.0) < 0.03  # 20000 samples: std error of the std ~0.5 %
+    assert abs(fa.mean()) < 4 * 0.02 / math.sqrt(20000)
+    a.reset()
+    np.testing.assert_array_equal(a.apply_sensor(0.0, y)[1][1], fa[0])
+    c = FaultSchedule([spec], seed=8)
+    assert c.apply_sensor(0.0, y)[1][1] != fa[0]
+
+
+def test_rotor_faults_act_on_thrusts() -> None:
+    sched = FaultSchedule(
+        [
+            FaultSpec(target="rotor1", kind="loss_of_effectiveness", effectiveness=0.7, onset=1.0),
+            FaultSpec(target="rotor3", kind="rotor_off", onset=2.0),
+        ]
+    )
+    f = np.full(4, 1.2)
+    np.testing.assert_allclose(sched.apply_rotor(0.5, f)[0], f)
+    np.testing.assert_allclose(sched.apply_rotor(1.5, f)[0], [0.84, 1.2, 1.2, 1.2])
+    out, df = sched.apply_rotor(2.5, f)
+    np.testing.assert_allclose(out, [0.84, 1.2, 0.0, 1.2])
+    np.testing.assert_allclose(df, out - f)
+    # rotor faults do not touch u or y
+    np.testing.assert_array_equal(sched.apply_actuator(2.5, SIGNAL)[1], np.zeros(4))
+
+
+def test_faults_on_one_channel_compose_in_order() -> None:
+    sched = FaultSchedule(
+        [FaultSpec(target="T", alpha=0.5, beta=1.0), FaultSpec(target="T", kind="drift", rate=2.0, onset=0.0)]
+    )
+    s_f, _ = sched.apply_actuator(1.0, SIGNAL)
+    assert s_f[0] == pytest.approx(0.5 * SIGNAL[0] + 1.0 + 2.0)
+
+
+def test_wrong_signal_shape() -> None:
+    with pytest.raises(ValueError, match=r"shape \(4,\)"):
+        FaultSchedule([]).apply_actuator(0.0, np.zeros(3))
+
+
+# ---------------------------------------------------------------------- presets (NOTES item 10)
+def test_presets_registry() -> None:
+    assert set(available_presets()) == {"paper-1", "paper-2", "paper-3"}
+    with pytest.raises(ValueError, match="allowed"):
+        preset("paper-4")
+    for name in available_presets():
+        sched = preset(name)
+        assert sched.name == name
+        assert all(isinstance(f, FaultSpec) and f.kind is FaultKind.BIAS_GAIN for f in sched.faults)
+        assert preset(name).__class__ is FaultSchedule
+
+
+def test_paper_scenarios_match_notes() -> None:
+    beta = [2.0, 0.3, 0.15, 0.1]
+    act = [Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI]
+    s1 = preset("paper-1")
+    assert [f.target for f in s1.faults] == act
+    assert all(f.onset == 50.0 and f.alpha == 0.5 for f in s1.faults)
+    assert [f.beta for f in s1.faults] == beta
+    s2 = preset("paper-2")
+    assert [f.onset for f in s2.faults] == [50.0, 60.0, 70.0, 80.0]
+    assert all(f.alpha == 0.75 for f in s2.faults) and [f.beta for f in s2.faults] == beta
+    s3 = preset("paper-3")
+    assert s3.channels("actuator") == (Channel.T, Channel.TAU_PHI)
+    assert s3.channels("sensor") == (Channel.THETA, Channel.PSI)
+    assert [f.onset for f in s3.faults] == [50.0, 50.0, 60.0, 70.0]
+    assert [f.beta for f in s3.faults] == [5.0, 0.3, 0.15, 0.01]
+    assert all(f.alpha == 1.0 for f in s3.faults)
+    shifted = preset("paper-2", time_shift=-45.0)
+    assert shifted.onsets == (5.0, 15.0, 25.0, 35.0)
+
+
+def test_scenario_1_thrust_fault_on_physical_thrust() -> None:
+    """alpha acts on the total thrust T (not its deviation from m g): f_T = (alpha - 1) T + beta."""
+    sched = preset("paper-1")
+    u = np.array([4.59, 0.0, 0.0, 0.0])
+    _, f = sched.apply_actuator(50.0, u)
+    np.testing.assert_allclose(f, [-0.5 * 4.59 + 2.0, 0.3, 0.15, 0.1])
+    _, f_before = sched.apply_actuator(49.99, u)
+    np.testing.assert_array_equal(f_before, np.zeros(4))
