@@ -5,6 +5,7 @@ Subcommands
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary (the current main job)
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
+``quadsim steps``                PID step responses on the MuJoCo plant
 ``quadsim bench NAME``           benchmarks (``physics``; ``observer`` once available), one JSON line each
 """
 
@@ -70,6 +71,22 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_steps(args: argparse.Namespace) -> int:
+    from quadsim.step_response import DEFAULT_STEPS, step_response
+
+    params = QuadParams.preset(args.preset)
+    print("| axis | step | overshoot | 2 % settling time | steady-state error | saturated periods |")
+    print("|---|---|---|---|---|---|")
+    for axis, step in DEFAULT_STEPS.items():
+        r = step_response(axis, step, params=params)
+        unit = "m" if axis == "z" else "rad"
+        print(
+            f"| {axis} | {step:g} {unit} | {r.overshoot_pct:.1f} % | {r.settling_time_s:.2f} s | "
+            f"{r.steady_state_error:.1e} {unit} | {r.saturated_periods} |"
+        )
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     try:
         module = importlib.import_module(f"quadsim.benchmarks.{args.name}")
@@ -108,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .xml path")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("steps", help="PID step responses on the MuJoCo plant (Markdown table)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    p.set_defaults(func=_cmd_steps)
 
     p = sub.add_parser("bench", help="run a benchmark (prints one JSON line)")
     p.add_argument("name", choices=BENCHMARKS)

@@ -1,0 +1,37 @@
+"""Feedback linearisation, eq (27) with gravity (NOTES erratum 3).
+
+The controllers of every channel (PID, or a learned policy) output a *virtual acceleration*
+v = [v_z (m/s^2), v_phi, v_theta, v_psi (rad/s^2)]; eq (27) turns it into the generalised input
+
+    T         = m (g + v_z) / (cos phi cos theta)      (the printed form drops g)
+    tau_phi   = Ixx v_phi
+    tau_theta = Iyy v_theta
+    tau_psi   = Izz v_psi
+
+so that, about hover and with the drag of the linear model, each channel behaves as
+``s_ddot = -(A_s / I_s) s_dot + v_s`` (A_s = Az, Ar; I_s = m, Ixx, Iyy, Izz).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadsim.params import QuadParams
+
+__all__ = ["MIN_TILT_COSINE", "channel_damping", "generalised_input"]
+
+#: cos(phi) cos(theta) below this (tilt beyond about 84 deg) is clamped so T stays finite; the caller sees it
+#: through the saturation report of the mixer, which then clips the rotor thrusts.
+MIN_TILT_COSINE = 0.1
+
+
+def generalised_input(v: np.ndarray, eta: np.ndarray, params: QuadParams) -> np.ndarray:
+    """u = [T (N), tau_phi, tau_theta, tau_psi (N m)] from virtual accelerations ``v`` at attitude ``eta`` (rad)."""
+    v = np.asarray(v, dtype=float)
+    tilt = max(np.cos(eta[0]) * np.cos(eta[1]), MIN_TILT_COSINE)
+    return np.array([params.m * (params.g + v[0]) / tilt, params.Ixx * v[1], params.Iyy * v[2], params.Izz * v[3]])
+
+
+def channel_damping(params: QuadParams) -> np.ndarray:
+    """Linear damping rate of each channel after linearisation, (Az/m, Ar/Ixx, Ar/Iyy, Ar/Izz) (1/s)."""
+    return np.array([params.Az / params.m, params.Ar / params.Ixx, params.Ar / params.Iyy, params.Ar / params.Izz])

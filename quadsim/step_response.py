@@ -1,0 +1,83 @@
+"""Closed-loop step responses of the PID channels on the MuJoCo plant (what the PID gains are judged by).
+
+``quadsim steps`` prints the table the README quotes: for each of z, phi, theta, psi a set-point step from hover,
+the others held, 1 ms RK4 physics, 10 ms control period, no faults or noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadsim.agents.pid import AXES, AttitudeAltitudePID
+from quadsim.model import HOVER_HEIGHT
+from quadsim.params import QuadParams
+from quadsim.plant import QuadPlant
+
+__all__ = ["DEFAULT_STEPS", "StepMetrics", "step_response"]
+
+#: Step sizes used for the README table (m for z, rad for the angles).
+DEFAULT_STEPS = {"z": 0.5, "phi": 0.2, "theta": 0.2, "psi": 0.5}
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Overshoot (% of the step), 2 % settling time (s), steady-state error (units of the axis) and saturation."""
+
+    axis: str
+    step: float
+    overshoot_pct: float
+    settling_time_s: float
+    steady_state_error: float
+    saturated_periods: int
+    t: np.ndarray
+    response: np.ndarray
+
+
+def step_response(
+    axis: str,
+    step: float | None = None,
+    *,
+    params: QuadParams | None = None,
+    duration: float = 4.0,
+    control_dt: float = 0.01,
+    physics_dt: float = 0.001,
+) -> StepMetrics:
+    """Fly a set-point step on one channel from the hover keyframe and measure it."""
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {AXES}, got {axis!r}")
+    params = params or QuadParams.preset("paper")
+    step = DEFAULT_STEPS[axis] if step is None else step
+    plant = QuadPlant(params, physics_dt=physics_dt)
+    controller = AttitudeAltitudePID(params, control_dt)
+    i = AXES.index(axis)
+    reference = np.array([HOVER_HEIGHT, 0.0, 0.0, 0.0])
+    reference[i] += step
+    substeps = round(control_dt / physics_dt)
+    periods = round(duration / control_dt)
+    response = np.empty(periods + 1)
+    saturated = 0
+    for k in range(periods):
+        y = np.concatenate([[plant.position[2]], plant.euler])
+        response[k] = y[i] - (HOVER_HEIGHT if i == 0 else 0.0)
+        mix = plant.mixer.mix(controller.update(reference, y))
+        saturated += int(mix.saturation.any)
+        plant.apply_thrusts(mix.thrusts)
+        plant.step(substeps)
+    response[periods] = (plant.position[2] - HOVER_HEIGHT) if i == 0 else plant.euler[i - 1]
+    t = np.arange(periods + 1) * control_dt
+    outside = np.flatnonzero(np.abs(response - step) > 0.02 * abs(step))
+    settling = float(t[outside[-1] + 1]) if outside.size and outside[-1] + 1 < t.size else float(t[0])
+    if outside.size and outside[-1] == t.size - 1:
+        settling = float("inf")
+    return StepMetrics(
+        axis=axis,
+        step=step,
+        overshoot_pct=float(max(0.0, (np.max(np.sign(step) * response) - abs(step)) / abs(step) * 100)),
+        settling_time_s=settling,
+        steady_state_error=float(step - response[-1]),
+        saturated_periods=saturated,
+        t=t,
+        response=response,
+    )
