@@ -1,0 +1,105 @@
+"""The closed loop on the MuJoCo plant: faults, PI observer and FTC with the paper's scenarios (onsets shifted)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadsim.augmented import FaultObservabilityError
+from quadsim.faults import preset
+from quadsim.simulation import SimulationConfig, simulate
+
+SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
+
+
+def _convergence_times(rollout, schedule, tolerance=0.02):
+    """Per (channel, onset): time after the onset until |f_hat - f| stays within tolerance * |f| at the window end."""
+    times = {}
+    onsets = sorted(schedule.onsets)
+    for j, channel in enumerate(rollout.channels):
+        for onset in sorted({f.onset for f in schedule.faults if f.target.value == channel}):
+            later = [o for o in onsets if o > onset]
+            end = later[0] if later else rollout.t[-1]
+            window = (rollout.t >= onset) & (rollout.t < end)
+            err = np.abs(rollout.f_hat[window, j] - rollout.f_true[window, j])
+            scale = abs(rollout.f_true[window, j][-1])
+            outside = np.flatnonzero(err > tolerance * scale)
+            times[(channel, onset)] = 0.0 if outside.size == 0 else (outside[-1] + 1) * 0.01
+    return times
+
+
+@pytest.mark.parametrize(("name", "duration", "limit"), [("paper-1", 6.0, 1.5), ("paper-2", 36.0, 1.0)])
+def test_observer_captures_the_faults_on_mujoco(name, duration, limit):
+    schedule = preset(name, time_shift=SHIFT)
+    rollout = simulate(SimulationConfig(duration=duration, faults=schedule))
+    assert rollout.terminated is None
+    assert rollout.channels == ("T", "tau_phi", "tau_theta", "tau_psi")
+    times = _convergence_times(rollout, schedule)
+    assert len(times) == 4
+    for key, t in times.items():
+        assert t <= limit, (key, t)
+
+
+@pytest.mark.parametrize("name", ["paper-1", "paper-2"])
+def test_ftc_keeps_flying_where_no_ftc_fails(name):
+    schedule = preset(name, time_shift=SHIFT)
+    duration = 36.0
+    with_ftc = simulate(SimulationConfig(duration=duration, faults=schedule, ftc=True))
+    without = simulate(SimulationConfig(duration=duration, faults=schedule, ftc=False))
+    assert with_ftc.terminated is None
+    settled = with_ftc.t > max(schedule.onsets) + 3.0
+    assert np.max(np.abs(with_ftc.y_true - with_ftc.reference)[settled]) <= 1e-3
+    # Without compensation the saturated PID loses the vehicle (paper Fig. 5: "without FTC").
+    assert without.terminated is not None and without.terminated.startswith("flip")
+
+
+def test_paper_3_sensor_biases_are_not_estimable_and_remain():
+    """A constant bias on a measured angle looks like a real attitude offset: the rank condition fails.
+
+    With the observer on the actuator channels only, the actuator faults are compensated and the sensor biases
+    pass into the attitude (the controller tracks the biased measurement).
+    """
+    schedule = preset("paper-3", time_shift=SHIFT)
+    with pytest.raises(FaultObservabilityError, match="theta"):
+        simulate(SimulationConfig(duration=1.0, faults=schedule))
+    rollout = simulate(SimulationConfig(duration=30.0, faults=schedule, observer_channels=("T", "tau_phi")))
+    assert rollout.terminated is None
+    late = rollout.t > 27.0
+    offset = rollout.y_true[late] - rollout.reference[late]
+    np.testing.assert_allclose(offset[:, 2], -0.15, atol=1e-3)  # theta flies 0.15 rad below the set-point
+    np.testing.assert_allclose(offset[:, 3], -0.01, atol=1e-3)
+    np.testing.assert_allclose(offset[:, :2], 0.0, atol=1e-3)  # T and tau_phi faults compensated
+
+
+def test_rollout_records_and_saves(tmp_path):
+    rollout = simulate(SimulationConfig(duration=0.5, faults=preset("paper-1", time_shift=-49.8)))
+    n = rollout.t.size
+    assert n == 50
+    for name in ("position", "euler", "u_cmd", "u_applied", "thrusts", "f_true", "f_hat", "saturation"):
+        assert getattr(rollout, name).shape[0] == n and np.all(np.isfinite(getattr(rollout, name)))
+    path = tmp_path / "rollout.npz"
+    rollout.save(str(path))
+    data = np.load(path)
+    np.testing.assert_array_equal(data["f_hat"], rollout.f_hat)
+    assert list(data["channels"]) == list(rollout.channels)
+
+
+def test_same_seed_same_rollout_with_noise():
+    config = SimulationConfig(duration=1.0, sensor_noise_std=(0.01, 0.002, 0.002, 0.002), seed=3)
+    a, b = simulate(config), simulate(config)
+    np.testing.assert_array_equal(a.y_meas, b.y_meas)
+    np.testing.assert_array_equal(a.position, b.position)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"duration": 0.0}, "SimulationConfig.duration must be"),
+        ({"control_dt": 0.0105}, "must be a whole multiple of physics_dt"),
+        ({"sensor_noise_std": (0, 0, -1, 0)}, "sensor_noise_std must be 4 numbers >= 0"),
+        ({"observer": False, "ftc": True}, "ftc needs observer=True"),
+    ],
+)
+def test_bad_config(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SimulationConfig(**kwargs)
