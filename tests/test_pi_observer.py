@@ -259,3 +259,15 @@ def test_random_sensor_subsets_raise_on_the_sub_model(act: list[str], sen: list[
     named = set(getattr(info.value, "channels", ()))
     assert named and named <= {Channel(s) for s in sen} | {Channel(a) for a in act}
     assert named & {Channel(s) for s in sen}
+
+
+def test_observer_benchmark_runs_and_reports() -> None:
+    """Smoke test of the benchmark record (no wall-clock threshold: the numbers depend on the machine)."""
+    from quadsim.benchmarks.observer import run
+
+    record = run(periods=20, rounds=1)
+    for key in ("physics_us_per_period", "observer_us_per_update", "fault_injector_us_per_call", "ratio"):
+        assert record[key] > 0
+    assert record["ratio"] == pytest.approx(
+        record["observer_us_per_update"] / record["physics_us_per_period"], rel=0.01
+    )
