@@ -19,8 +19,11 @@ alpha > 0, and u_f = u_cmd exactly. The loop f_hat -> f has static gain (1 - alp
 |1 - alpha| ||H||_inf < 1 (small-gain theorem), i.e. for every alpha in (0, 2) when ||H||_inf <= 1, and at least
 for alpha in :func:`guaranteed_alpha_range`. Assumed: alpha constant between onsets, alpha > 0 (alpha = 0 removes
 the channel, nothing can compensate it), no actuator saturation (the compensated command stays within the rotor
-limits), and the fault channels pass the estimability checks of :mod:`quadsim.augmented`. The same argument
-holds on the output side with y in place of u.
+limits; on the vehicle the compensated thrust is about m g / alpha, beyond the 4 k omega_max^2 = 11.9 N of the
+``paper`` preset for alpha < ~0.39), and the fault channels pass the estimability checks of :mod:`quadsim.augmented`.
+The default pole-placement design has ||H||_inf = 1.0 (measured), so the small-gain range is the whole of (0, 2);
+the loop settles more slowly as alpha -> 0 or 2 (the contraction factor per observer time constant is
+|1 - alpha|). The same argument holds on the output side with y in place of u.
 """
 
 from __future__ import annotations

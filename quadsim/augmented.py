@@ -16,6 +16,16 @@ and the filter state z is what the observer measures. Either way the fault-exten
 
 The checks of §III-IV are run on construction: r <= p, rank [[A_o - I, E_o], [C_o, 0]] = n_o + r, and observability
 of (A_bar, C_bar); a failure raises :class:`FaultObservabilityError` naming the fault channels that break it.
+
+Sensor faults on the paper's sub-model
+--------------------------------------
+Every output of the 8-state sub-model (z, phi, theta, psi) is the integral of a velocity state, so A has the
+eigenvalue 1 on each output axis and a constant sensor bias is indistinguishable from a constant offset of the state
+(x = -F_s f_s with zero velocities is an equilibrium that gives the same measurement). The rank condition therefore
+fails for *any* sensor channel, with or without the filter (29), and the sensor faults of the paper's scenario 3
+cannot be estimated on this model. The checks say so; sensor faults become estimable on plants without that
+invariant zero at z = 1 (e.g. with additional measurements of the integrated states), which the tests show on a
+stabilised plant.
 """
 
 from __future__ import annotations

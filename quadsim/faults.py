@@ -412,7 +412,9 @@ def paper_3(*, time_shift: float = 0.0) -> FaultSchedule:
     f is a fault on the k-th channel of its signal's vector, i.e. actuator faults on T (+5 N) and tau_phi
     (+0.3 N m) at 50 s, sensor faults on theta (+0.15 rad) at 60 s and psi (+0.01 rad) at 70 s. Pure biases.
     This choice puts every fault on a different axis, which the observer's rank condition requires (an actuator
-    and a sensor fault on one axis are not jointly estimable from that axis' single output).
+    and a sensor fault on one axis are not jointly estimable from that axis' single output). Even so, on the
+    8-state sub-model the two sensor faults fail the rank condition (every output is an integrated state; see
+    :mod:`quadsim.augmented`): only the actuator part of this scenario can be estimated and compensated.
     """
     faults = [
         FaultSpec(target=Channel.T, onset=50.0 + time_shift, alpha=1.0, beta=5.0),

@@ -154,9 +154,10 @@ def test_paper_scenarios_estimates_converge(name: str, compensate: bool) -> None
         compensate=compensate,
     )
     times = loop_convergence(res, schedule, sys)
-    # With compensation (the paper's scheme) every channel meets 1.0 s. Without it the thrust channel of
-    # scenario 1 needs slightly longer (the uncompensated z loop keeps moving u_T, hence f_T = (alpha-1) u_T).
-    limit = 1.0 if compensate else 1.3
+    # With compensation (the paper's scheme) every channel meets 1.0 s (worst: T in paper-1, 0.93 s). Without it
+    # the thrust channel of paper-1 takes 0.99 s (the uncompensated z loop keeps moving u_T, hence
+    # f_T = (alpha - 1) u_T): too close to 1.0 s for a robust bound, so 1.1 s there.
+    limit = 1.0 if compensate else 1.1
     assert max(times.values()) <= limit, times
 
 
