@@ -32,8 +32,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from quadsim.agents.pi_observer import PIObserver, PIObserverDesign
 
+from quadsim.agents.pi_observer import PIObserver, PIObserverDesign
 from quadsim.augmented import AugmentedSystem
 from quadsim.faults import ChannelGroup, FaultSchedule
 from quadsim.linear_model import DiscreteLinearModel

@@ -6,6 +6,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+
 from quadsim.agents.ftc import (
     FaultTolerantCompensator,
     LinearLoopResult,
@@ -15,7 +16,6 @@ from quadsim.agents.ftc import (
     run_linear_loop,
 )
 from quadsim.agents.pi_observer import PIObserverDesign, design_pi_observer
-
 from quadsim.augmented import augment
 from quadsim.faults import ChannelGroup, FaultSchedule, FaultSpec, preset
 from quadsim.linear_model import linear_model

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+
 from quadsim.agents.ftc import LinearLoopResult, nominal_controller, run_linear_loop
 from quadsim.agents.pi_observer import PIObserver, PIObserverDesign, default_poles, design_pi_observer
-
 from quadsim.augmented import AugmentedSystem, augment
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec, preset
 from quadsim.linear_model import DiscreteLinearModel, linear_model

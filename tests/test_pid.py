@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from quadsim.agents.pid import PID, AttitudeAltitudePID, PIDGains, default_limits, design_pid
 from scipy.signal import cont2discrete
 
+from quadsim.agents.pid import PID, AttitudeAltitudePID, PIDGains, default_limits, design_pid
 from quadsim.feedback_linearization import channel_damping, generalised_input
 from quadsim.mixer import Mixer
 from quadsim.plant import QuadPlant
