@@ -22,6 +22,7 @@ test: $(BIN)/.installed
 
 bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics
+	$(BIN)/quadsim bench observer
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check quadsim assets envs agents tests examples
