@@ -18,7 +18,8 @@ What the compiled model contains
   spin (and h) is conserved and it exerts no yaw torque; the body's own inertia is reduced by the flywheel's
   transverse part, diag(Ixx - I_r/2, Iyy - I_r/2, Izz), so the total is exactly the paper's. Then
   d/dt(I omega) + omega x (I omega + h) = tau, which is eq (11)-(12). :class:`~quadsim.plant.QuadPlant` sets h
-  whenever the rotor thrusts change (the paper's ideal motors, eq 7 with w_dot = 0).
+  whenever the rotor thrusts change (the paper's ideal motors, eq 7 with w_dot = 0); with ``motor_tau > 0`` the
+  thrusts change within a control period and it resets h after every physics step (a Python loop: slower).
 * ``imu`` site with ``gyro``, ``accelerometer``, ``orientation`` (framequat), ``position`` and ``velocimeter``.
 * keyframe ``hover``: at rest 1 m above the floor with every rotor at m g / 4.
 

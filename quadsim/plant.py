@@ -162,6 +162,8 @@ class QuadPlant:
         if self._flywheel_dof is None:
             return
         f1, f2, f3, f4 = self.thrusts.tolist() if thrusts is None else thrusts
+        # Spin signs of mixer.ROTOR_SPIN, written out: plain floats are several times faster than NumPy here
+        # (tests/test_model.py checks the result against Mixer.omega_gamma).
         omega_gamma = (math.sqrt(f1) - math.sqrt(f2) + math.sqrt(f3) - math.sqrt(f4)) * self._inv_sqrt_k
         qvel = self.data.qvel
         qvel[self._flywheel_dof] = omega_gamma - qvel[self._qvel + 5]
