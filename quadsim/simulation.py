@@ -10,7 +10,8 @@ One control period k (DESIGN.md, "The data flow")::
     thrust = rotor faults(mixer(u_f))                    -> MuJoCo ctrl, control_dt / physics_dt physics steps
     (x_hat, f_hat)_{k+1} = observer.update(u_k, y_f,k)   (PI observer, eq 33)
 
-:func:`simulate` returns a :class:`Rollout` holding every signal of every period.
+:class:`ClosedLoop` runs one period at a time (the env's hook); :func:`simulate` runs a whole flight and
+returns a :class:`Rollout` holding every signal of every period.
 """
 
 from __future__ import annotations
@@ -25,12 +26,13 @@ from quadsim.agents.pi_observer import PIObserver, design_pi_observer
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.augmented import augment
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
+from quadsim.feedback_linearization import generalised_input
 from quadsim.linear_model import linear_model
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
 
-__all__ = ["Rollout", "SimulationConfig", "constant_reference", "simulate"]
+__all__ = ["ClosedLoop", "Rollout", "SimulationConfig", "constant_reference", "simulate"]
 
 Reference = Callable[[float], np.ndarray]
 
@@ -114,106 +116,131 @@ class Rollout:
         )
 
 
+_RECORDED = (
+    "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas",
+    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat",
+)  # fmt: skip
+
+
+class ClosedLoop:
+    """The loop of one control period at a time (module docstring); :func:`simulate` and the env drive it.
+
+    Parameters
+    ----------
+    config
+        What to fly.
+    controller
+        Controller with ``reset()`` and ``virtual_acceleration(reference, y) -> v`` (default: the PID of
+        :class:`~quadsim.agents.pid.AttitudeAltitudePID`); eq (27) turns v into u.
+    """
+
+    def __init__(self, config: SimulationConfig, *, controller=None) -> None:
+        self.config = config
+        params = config.params
+        self.plant = QuadPlant(params, physics_dt=config.physics_dt)
+        self.controller = controller or AttitudeAltitudePID(params, config.control_dt)
+        self.faults = config.faults or FaultSchedule(())
+        self._noise_std = np.asarray(config.sensor_noise_std, dtype=float)
+        self._substeps = round(config.control_dt / config.physics_dt)
+
+        faults = self.faults
+        if config.observer_channels is None:
+            channels = faults.channels(ChannelGroup.ACTUATOR) + faults.channels(ChannelGroup.SENSOR)
+        else:
+            channels = tuple(Channel.parse(c, field_name="observer_channels") for c in config.observer_channels)
+        act = tuple(c for c in channels if c.group is ChannelGroup.ACTUATOR)
+        sen = tuple(c for c in channels if c.group is ChannelGroup.SENSOR)
+        if len(act) + len(sen) != len(channels):
+            raise ValueError(
+                "SimulationConfig.observer_channels: the observer estimates actuator and sensor channels only"
+            )
+        self.channels = act + sen
+        self._act_idx, self._sen_idx = [c.index for c in act], [c.index for c in sen]
+        self.observer = self.compensator = None
+        if config.observer:
+            system = augment(linear_model(params, dt=config.control_dt), actuator_channels=act, sensor_channels=sen)
+            self.observer = PIObserver(design_pi_observer(system))
+            self.compensator = FaultTolerantCompensator(system, enabled=config.ftc)
+        self.reset()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Back to the hover keyframe at t = 0; ``seed`` (default: the config's) seeds noise and fault generators."""
+        seed = self.config.seed if seed is None else seed
+        self.plant.reset()
+        self.controller.reset()
+        self.faults.reset(seed=seed)
+        self._rng = np.random.default_rng(seed)
+        if self.observer is not None:
+            self.observer.reset(x0=np.r_[HOVER_HEIGHT, np.zeros(7)])
+        self.f_hat = np.zeros(len(self.channels))
+        self.k = 0
+        self.terminated: str | None = None
+
+    @property
+    def t(self) -> float:
+        """Time of the next control period (s)."""
+        return self.k * self.config.control_dt
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(y, y_f, f_s): true output, measured output (noise, sensor faults) and the sensor faults now."""
+        plant = self.plant
+        y = np.concatenate([[plant.position[2]], plant.euler])
+        noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
+        y_f, f_s = self.faults.apply_sensor(self.t, noisy)
+        return y, y_f, f_s
+
+    def step(self, reference: np.ndarray, *, override: dict[int, float] | None = None) -> dict[str, np.ndarray]:
+        """One control period with set-point ``reference``; returns what was measured and applied.
+
+        ``override`` replaces the controller's virtual acceleration of some channels ({index: v}, index 0-3 of
+        [z, phi, theta, psi]; m/s^2 or rad/s^2): the hook through which an agent drives one axis.
+        """
+        if self.terminated:
+            raise RuntimeError(f"the run has terminated ({self.terminated}); call reset()")
+        plant, t = self.plant, self.t
+        y, y_f, f_s = self.measure()
+        y_c = self.compensator.output(y_f, self.f_hat) if self.compensator else y_f
+        r = np.asarray(reference, dtype=float)
+        v = self.controller.virtual_acceleration(r, y_c)
+        for i, value in (override or {}).items():
+            v[i] = value
+        u_cmd = generalised_input(v, y_c[1:], self.config.params)
+        u = self.compensator.input(u_cmd, self.f_hat) if self.compensator else u_cmd
+        u_f, f_a = self.faults.apply_actuator(t, u)
+        mix = plant.mixer.mix(u_f)
+        thrusts, _ = self.faults.apply_rotor(t, mix.thrusts)
+        thrusts = np.clip(thrusts, plant.mixer.thrust_min, plant.mixer.thrust_max)
+        record = {
+            "t": t, "position": plant.position, "quat": plant.quat, "euler": y[1:], "velocity": plant.velocity,
+            "body_rates": plant.body_rates, "reference": r, "y_true": y, "y_meas": y_f, "u_cmd": u_cmd, "u": u,
+            "u_applied": u_f, "thrusts": thrusts, "saturation": mix.saturation.excess,
+            "f_true": np.r_[f_a[self._act_idx], f_s[self._sen_idx]], "f_hat": self.f_hat.copy(),
+        }  # fmt: skip
+        plant.apply_thrusts(thrusts)
+        plant.step(self._substeps)
+        if self.observer is not None:
+            _, self.f_hat = self.observer.update(u, y_f)
+        self.k += 1
+        self.terminated = _termination(plant)
+        return record
+
+
 def simulate(config: SimulationConfig, reference: Reference | None = None, *, controller=None) -> Rollout:
     """Fly ``config`` from the hover keyframe; stop early if the vehicle crashes, flips or goes non-finite."""
-    params = config.params
     reference = reference or constant_reference()
-    plant = QuadPlant(params, physics_dt=config.physics_dt)
-    controller = controller or AttitudeAltitudePID(params, config.control_dt)
-    controller.reset()
-    faults = config.faults or FaultSchedule(())
-    faults.reset(seed=config.seed)
-    rng = np.random.default_rng(config.seed)
-    noise_std = np.asarray(config.sensor_noise_std, dtype=float)
-
-    if config.observer_channels is None:
-        channels = faults.channels(ChannelGroup.ACTUATOR) + faults.channels(ChannelGroup.SENSOR)
-    else:
-        channels = tuple(Channel.parse(c, field_name="observer_channels") for c in config.observer_channels)
-    act = tuple(c for c in channels if c.group is ChannelGroup.ACTUATOR)
-    sen = tuple(c for c in channels if c.group is ChannelGroup.SENSOR)
-    if len(act) + len(sen) != len(channels):
-        raise ValueError("SimulationConfig.observer_channels: the observer estimates actuator and sensor channels only")
-    channels = act + sen
-    act_idx, sen_idx = [c.index for c in act], [c.index for c in sen]
-    observer = compensator = None
-    if config.observer:
-        system = augment(linear_model(params, dt=config.control_dt), actuator_channels=act, sensor_channels=sen)
-        observer = PIObserver(design_pi_observer(system))
-        observer.reset(x0=np.r_[HOVER_HEIGHT, np.zeros(7)])
-        compensator = FaultTolerantCompensator(system, enabled=config.ftc)
-
-    substeps = round(config.control_dt / config.physics_dt)
-    periods = round(config.duration / config.control_dt)
-    rec = {
-        k: []
-        for k in (
-            "t",
-            "position",
-            "quat",
-            "euler",
-            "velocity",
-            "body_rates",
-            "reference",
-            "y_true",
-            "y_meas",
-            "u_cmd",
-            "u",
-            "u_applied",
-            "thrusts",
-            "saturation",
-            "f_true",
-            "f_hat",
-        )
-    }
-    f_hat = np.zeros(len(channels))
-    terminated = None
-    for k in range(periods):
-        t = k * config.control_dt
-        euler = plant.euler
-        y = np.concatenate([[plant.position[2]], euler])
-        y_noisy = y + noise_std * rng.standard_normal(4) if noise_std.any() else y
-        y_f, f_s = faults.apply_sensor(t, y_noisy)
-        y_c = compensator.output(y_f, f_hat) if compensator else y_f
-        r = np.asarray(reference(t), dtype=float)
-        u_cmd = controller.update(r, y_c)
-        u = compensator.input(u_cmd, f_hat) if compensator else u_cmd
-        u_f, f_a = faults.apply_actuator(t, u)
-        mix = plant.mixer.mix(u_f)
-        thrusts, _ = faults.apply_rotor(t, mix.thrusts)
-        thrusts = np.clip(thrusts, plant.mixer.thrust_min, plant.mixer.thrust_max)
-
-        rec["t"].append(t)
-        rec["position"].append(plant.position)
-        rec["quat"].append(plant.quat)
-        rec["euler"].append(euler)
-        rec["velocity"].append(plant.velocity)
-        rec["body_rates"].append(plant.body_rates)
-        rec["reference"].append(r)
-        rec["y_true"].append(y)
-        rec["y_meas"].append(y_f)
-        rec["u_cmd"].append(u_cmd)
-        rec["u"].append(u)
-        rec["u_applied"].append(u_f)
-        rec["thrusts"].append(thrusts)
-        rec["saturation"].append(mix.saturation.excess)
-        rec["f_true"].append(np.r_[f_a[act_idx], f_s[sen_idx]])
-        rec["f_hat"].append(f_hat.copy())
-
-        plant.apply_thrusts(thrusts)
-        plant.step(substeps)
-        if observer is not None:
-            _, f_hat = observer.update(u, y_f)
-        terminated = _termination(plant)
-        if terminated:
+    loop = ClosedLoop(config, controller=controller)
+    rec: dict[str, list] = {k: [] for k in _RECORDED}
+    for _ in range(round(config.duration / config.control_dt)):
+        for key, value in loop.step(reference(loop.t)).items():
+            rec[key].append(value)
+        if loop.terminated:
             break
-
     arrays = {k: np.array(v, dtype=float).reshape(len(v), -1) if k != "t" else np.array(v) for k, v in rec.items()}
     return Rollout(
         **arrays,
-        channels=tuple(c.value for c in channels),
-        terminated=terminated,
-        meta={"faults": faults.name, "observer": config.observer, "ftc": config.ftc, "seed": config.seed},
+        channels=tuple(c.value for c in loop.channels),
+        terminated=loop.terminated,
+        meta={"faults": loop.faults.name, "observer": config.observer, "ftc": config.ftc, "seed": config.seed},
     )
 
 

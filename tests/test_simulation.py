@@ -7,7 +7,7 @@ import pytest
 
 from quadsim.augmented import FaultObservabilityError
 from quadsim.faults import preset
-from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
 
 SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
 
@@ -103,3 +103,27 @@ def test_same_seed_same_rollout_with_noise():
 def test_bad_config(kwargs, message):
     with pytest.raises(ValueError, match=message):
         SimulationConfig(**kwargs)
+
+
+def test_closed_loop_override_drives_one_axis_and_resets(params):
+    """The agent hook: a constant yaw virtual acceleration v gives psi = v t^2 / 2 at first (drag still small)."""
+    loop = ClosedLoop(SimulationConfig(observer=False, ftc=False))
+    reference = np.array([1.0, 0.0, 0.0, 0.0])
+    for _ in range(5):
+        loop.step(reference, override={3: 2.0})
+    t = loop.t
+    psi = loop.plant.euler[2]
+    damping = params.Ar / params.Izz
+    expected = 2.0 / damping * (t - (1 - np.exp(-damping * t)) / damping)  # s_ddot = -a s_dot + v from rest
+    assert psi == pytest.approx(expected, rel=0.05)
+    loop.reset()
+    assert loop.t == 0.0 and loop.plant.euler[2] == 0.0
+
+
+def test_closed_loop_refuses_to_step_after_termination():
+    loop = ClosedLoop(SimulationConfig(observer=False, ftc=False))
+    loop.plant.set_state(position=[0, 0, 0.01], euler=[0, 0, 0])
+    loop.step(np.array([1.0, 0, 0, 0]))
+    assert loop.terminated.startswith("crash")
+    with pytest.raises(RuntimeError, match="call reset"):
+        loop.step(np.array([1.0, 0, 0, 0]))
