@@ -1,0 +1,278 @@
+"""Rerun recordings of closed-loop rollouts: a ``.rrd`` file with the 3D flight, the signals and the fault events.
+
+Library code here takes a :class:`rerun.RecordingStream` and never calls the global ``rr.log``/``rr.init``; every
+time series goes out in one :func:`rerun.RecordingStream.send_columns` call on the timeline ``sim_time`` (a
+duration, s, the start of each control period). Entity paths::
+
+    world                        static view coordinates (right-handed, z up)
+    world/quad                   body pose per period: Transform3D, translation (m) + quaternion (x, y, z, w)
+    world/quad/arms              static arm lines (m, body frame)
+    world/quad/rotors            static rotor boxes at the arm tips, rotor 1 (+x, front) red
+    world/quad/thrust            rotor thrust arrows per period (body z, 0.05 m per N)
+    world/trail                  static line strip of the flown path (m)
+    plots/outputs/<y>/reference  reference of y in z (m), phi, theta, psi (rad)
+    plots/outputs/<y>/true       fault-free output
+    plots/outputs/<y>/measured   measured output (sensor faults and noise)
+    plots/faults/<c>/true        true additive fault on channel c (N, N m, m or rad)
+    plots/faults/<c>/estimated   the observer's estimate used in that period
+    plots/thrusts/rotor<i>       rotor thrust (N)
+    plots/saturation/rotor<i>    1 where the mixer clipped rotor i, else 0
+    events/faults                TextLog at each fault onset (WARN) and at an early stop (ERROR)
+
+:func:`blueprint` lays these out (3D view, outputs, faults, thrusts and saturation, events); :func:`save_rrd`
+writes one file offline; :func:`view` opens the viewer on it.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from quadsim.faults import FaultSchedule
+from quadsim.mixer import ROTOR_DIRECTIONS
+from quadsim.params import QuadParams
+from quadsim.rotations import quat_wxyz_to_xyzw
+from quadsim.simulation import Rollout
+
+__all__ = ["TIMELINE", "blueprint", "fault_events", "log_rollout", "save_rrd", "view"]
+
+#: Name of the timeline every series is logged on (duration, s).
+TIMELINE = "sim_time"
+
+#: Output channels of ``Rollout.reference`` / ``y_true`` / ``y_meas`` with their units.
+_OUTPUTS = (("z", "m"), ("phi", "rad"), ("theta", "rad"), ("psi", "rad"))
+#: Units of the fault channels (actuator: thrust and torques; sensor: the output's unit).
+_FAULT_UNITS = {"T": "N", "tau_phi": "N m", "tau_theta": "N m", "tau_psi": "N m", **dict(_OUTPUTS)}
+_COLORS = {"reference": (160, 160, 160), "true": (40, 120, 230), "measured": (240, 150, 30), "estimated": (230, 60, 60)}
+_ROTOR_COLORS = ((230, 60, 60), (90, 90, 90), (90, 90, 90), (90, 90, 90))
+_THRUST_ARROW_M_PER_N = 0.05  # m of arrow per N of thrust
+
+
+def fault_events(schedule: FaultSchedule) -> tuple[tuple[float, ...], tuple[str, ...]]:
+    """Onsets of ``schedule`` (s) and one label per onset naming the faults that start then.
+
+    Returns
+    -------
+    onsets, labels
+        Sorted distinct onset times and, for each, e.g. ``"fault onset: T bias_gain (alpha=0.5, beta=2)"``.
+    """
+    by_onset: dict[float, list[str]] = {}
+    for spec in schedule.faults:
+        target = getattr(spec.target, "value", spec.target)
+        kind = getattr(spec.kind, "value", spec.kind)
+        text = f"{target} {kind} (alpha={spec.alpha:g}, beta={spec.beta:g})"
+        if spec.end is not None:
+            text += f" until {spec.end:g} s"
+        by_onset.setdefault(float(spec.onset), []).append(text)
+    onsets = tuple(sorted(by_onset))
+    return onsets, tuple("fault onset: " + "; ".join(by_onset[t]) for t in onsets)
+
+
+def blueprint() -> rrb.Blueprint:
+    """The layout a recording opens on: 3D flight left; outputs, faults, thrusts and events right."""
+    outputs = [rrb.TimeSeriesView(origin=f"plots/outputs/{name}", name=f"{name} ({unit})") for name, unit in _OUTPUTS]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(origin="world", name="flight (m)"),
+                rrb.TextLogView(origin="events", name="events"),
+                row_shares=[4, 1],
+            ),
+            rrb.Vertical(
+                rrb.Grid(*outputs, name="outputs: reference, true, measured"),
+                rrb.TimeSeriesView(origin="plots/faults", name="faults: true vs estimated"),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(origin="plots/thrusts", name="rotor thrusts (N)"),
+                    rrb.TimeSeriesView(origin="plots/saturation", name="saturation (1 = clipped)"),
+                ),
+                row_shares=[2, 1, 1],
+            ),
+            column_shares=[2, 3],
+        ),
+        rrb.TimePanel(state="expanded"),
+        collapse_panels=False,
+    )
+
+
+def _time_column(t: np.ndarray) -> rr.TimeColumn:
+    # Rounded to whole ns ourselves: rerun truncates float seconds * 1e9, so 0.01 s would become 9 999 999 ns.
+    return rr.TimeColumn(TIMELINE, duration=np.round(np.asarray(t, dtype=float) * 1e9).astype("timedelta64[ns]"))
+
+
+def _series(
+    rec: rr.RecordingStream,
+    path: str,
+    times: rr.TimeColumn,
+    values: np.ndarray,
+    label: str,
+    color: tuple[int, int, int] | None = None,
+) -> None:
+    rec.log(path, rr.SeriesLines(names=label, colors=color), static=True)
+    rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
+
+
+def log_rollout(
+    rec: rr.RecordingStream,
+    rollout: Rollout,
+    *,
+    params: QuadParams | None = None,
+    onsets: Sequence[float] = (),
+    fault_labels: Sequence[str] | None = None,
+) -> None:
+    """Log every signal of ``rollout`` to ``rec`` (entity paths in the module docstring).
+
+    Parameters
+    ----------
+    rec
+        The recording to log to (its sinks are the caller's business).
+    rollout
+        A :class:`~quadsim.simulation.Rollout`; K rows, one per control period.
+    params
+        Vehicle parameters for the drawn geometry (arm length L, m); default preset ``paper``.
+    onsets
+        Fault onset times (s), logged as WARN events on ``events/faults``; onsets outside the rollout's time span
+        are left out. :func:`fault_events` gives them for a schedule.
+    fault_labels
+        One text per onset (default ``"fault onset at <t> s"``).
+    """
+    params = params or QuadParams.preset("paper")
+    onsets = tuple(float(t) for t in onsets)
+    if fault_labels is None:
+        fault_labels = tuple(f"fault onset at {t:g} s" for t in onsets)
+    if len(fault_labels) != len(onsets):
+        raise ValueError(f"fault_labels needs one label per onset: {len(onsets)} onsets, {len(fault_labels)} labels")
+    t = np.asarray(rollout.t, dtype=float)
+    if t.size == 0:
+        raise ValueError("log_rollout: the rollout has no control period to log")
+    times = _time_column(t)
+
+    # 3D: static geometry, then the pose, thrust arrows and trail.
+    arm = params.L * ROTOR_DIRECTIONS
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        "world/quad/arms",
+        rr.LineStrips3D([[arm[0], arm[2]], [arm[1], arm[3]]], colors=(200, 200, 200), radii=0.008),
+        static=True,
+    )
+    rec.log(
+        "world/quad/rotors",
+        rr.Boxes3D(
+            centers=arm,
+            half_sizes=[(0.3 * params.L, 0.3 * params.L, 0.01)] * 4,
+            colors=_ROTOR_COLORS,
+            labels=[f"rotor {i + 1}" for i in range(4)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        "world/quad",
+        indexes=[times],
+        columns=rr.Transform3D.columns(
+            translation=np.asarray(rollout.position, dtype=float),
+            quaternion=quat_wxyz_to_xyzw(rollout.quat),
+        ),
+    )
+    k = t.size
+    thrusts = np.asarray(rollout.thrusts, dtype=float)
+    vectors = np.zeros((k * 4, 3))
+    vectors[:, 2] = _THRUST_ARROW_M_PER_N * thrusts.reshape(-1)
+    rec.log("world/quad/thrust", rr.Arrows3D.from_fields(origins=arm, colors=(255, 170, 0)), static=True)
+    rec.send_columns(
+        "world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
+    )
+    rec.log("world/trail", rr.LineStrips3D([rollout.position], colors=(80, 160, 255), radii=0.004), static=True)
+
+    # Time series.
+    for i, (name, unit) in enumerate(_OUTPUTS):
+        for key, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
+            label = f"{name} {what} ({unit})"
+            _series(rec, f"plots/outputs/{name}/{what}", times, getattr(rollout, key)[:, i], label, _COLORS[what])
+    for j, channel in enumerate(rollout.channels):
+        unit = _FAULT_UNITS.get(channel, "?")
+        for what, values in (("true", rollout.f_true[:, j]), ("estimated", rollout.f_hat[:, j])):
+            label = f"{channel} fault {what} ({unit})"
+            _series(rec, f"plots/faults/{channel}/{what}", times, values, label, _COLORS[what])
+    saturated = (np.abs(np.asarray(rollout.saturation, dtype=float)) > 0).astype(float)
+    for i in range(4):
+        _series(rec, f"plots/thrusts/rotor{i + 1}", times, thrusts[:, i], f"rotor {i + 1} thrust (N)")
+        _series(rec, f"plots/saturation/rotor{i + 1}", times, saturated[:, i], f"rotor {i + 1} clipped (1 = yes)")
+
+    # Events.
+    keep = [i for i, onset in enumerate(onsets) if t[0] <= onset <= t[-1]]
+    texts = [fault_labels[i] for i in keep]
+    event_times = [onsets[i] for i in keep]
+    levels = ["WARN"] * len(keep)
+    if rollout.terminated:
+        texts.append(f"stopped early: {rollout.terminated}")
+        event_times.append(float(t[-1]))
+        levels.append("ERROR")
+    if texts:
+        rec.send_columns(
+            "events/faults",
+            indexes=[_time_column(np.array(event_times))],
+            columns=rr.TextLog.columns(text=texts, level=levels),
+        )
+
+
+def _recording_id(rollout: Rollout, application_id: str) -> str:
+    """A deterministic id: the same rollout (same times, poses and metadata) gives the same id."""
+    digest = f"{application_id}|{rollout.meta!r}|{rollout.t.size}|{np.round(rollout.position[-1], 9).tolist()}"
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, "quadsim:" + digest))
+
+
+def save_rrd(
+    rollout: Rollout,
+    path: str | Path,
+    *,
+    params: QuadParams | None = None,
+    onsets: Sequence[float] = (),
+    fault_labels: Sequence[str] | None = None,
+    application_id: str = "quadsim",
+) -> Path:
+    """Write ``rollout`` to a ``.rrd`` file with :func:`blueprint` as its default layout; no viewer is started.
+
+    Parameters
+    ----------
+    rollout, params, onsets, fault_labels
+        As for :func:`log_rollout`.
+    path
+        The file to write (its folder is created).
+    application_id
+        Rerun application id; the recording id is derived from it and the rollout, so reruns give the same id.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(application_id, recording_id=_recording_id(rollout, application_id))
+    rec.save(path, default_blueprint=blueprint())
+    try:
+        log_rollout(rec, rollout, params=params, onsets=onsets, fault_labels=fault_labels)
+    finally:
+        rec.flush()
+        rec.disconnect()
+    return path
+
+
+def view(path: str | Path) -> subprocess.Popen:
+    """Open the Rerun viewer on ``path`` (returns the viewer process without waiting for it).
+
+    Uses the ``rerun`` executable next to ``sys.executable`` if there is one, else ``python -m rerun``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no Rerun recording at {path}: write one first (quadsim.recording.save_rrd)")
+    exe = Path(sys.executable).with_name("rerun")
+    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
+    return subprocess.Popen([*cmd, str(path)])
