@@ -25,6 +25,7 @@ writes one file offline; :func:`view` opens the viewer on it.
 
 from __future__ import annotations
 
+import hashlib
 import subprocess
 import sys
 import uuid
@@ -223,9 +224,11 @@ def log_rollout(
 
 
 def _recording_id(rollout: Rollout, application_id: str) -> str:
-    """A deterministic id: the same rollout (same times, poses and metadata) gives the same id."""
-    digest = f"{application_id}|{rollout.meta!r}|{rollout.t.size}|{np.round(rollout.position[-1], 9).tolist()}"
-    return str(uuid.uuid5(uuid.NAMESPACE_URL, "quadsim:" + digest))
+    """A deterministic id from the application id, the rollout's metadata and its time, pose and thrust arrays."""
+    digest = hashlib.sha256(f"{application_id}|{rollout.meta!r}|{rollout.channels}".encode())
+    for name in ("t", "position", "quat", "thrusts"):
+        digest.update(np.ascontiguousarray(getattr(rollout, name), dtype=float).tobytes())
+    return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
 def save_rrd(
