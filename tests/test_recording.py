@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -141,3 +142,12 @@ def test_benchmark_smoke():
     record = bench.run(duration=0.2, rounds=1, frame_periods=10)
     assert record["periods"] == 20
     assert record["save_rrd_s"] > 0 and record["ratio"] > 0 and record["frame_speedup"] > 0
+
+
+def test_an_early_stop_is_logged_as_an_error_event(rollout, tmp_path):
+    crashed = replace(rollout, terminated="crash: hit the floor")
+    (chunk,) = _temporal(_chunks(save_rrd(crashed, tmp_path / "crash.rrd"))["/events/faults"])
+    batch = chunk.to_record_batch().to_pydict()
+    assert batch["TextLog:level"] == [["ERROR"]]
+    assert batch["TextLog:text"] == [["stopped early: crash: hit the floor"]]
+    assert [d.total_seconds() for d in batch["sim_time"]] == [pytest.approx(rollout.t[-1])]
