@@ -93,6 +93,7 @@ class Rollout:
     reference: np.ndarray  # (K, 4) m, rad
     y_true: np.ndarray  # (K, 4) fault-free output [z, phi, theta, psi]
     y_meas: np.ndarray  # (K, 4) measured output (sensor faults and noise)
+    y_control: np.ndarray  # (K, 4) what the controllers saw: y_meas - f_s_hat with FTC on, else y_meas
     u_cmd: np.ndarray  # (K, 4) controller output [T, tau_phi, tau_theta, tau_psi] (N, N m)
     u: np.ndarray  # (K, 4) after FTC input compensation
     u_applied: np.ndarray  # (K, 4) after actuator faults
@@ -100,6 +101,8 @@ class Rollout:
     saturation: np.ndarray  # (K, 4) N, requested - applied rotor thrust (0 = not clipped)
     f_true: np.ndarray  # (K, r) true additive faults on the observer's channels
     f_hat: np.ndarray  # (K, r) their estimates used in period k
+    f_actuator: np.ndarray  # (K, 4) true additive actuator faults on [T, tau_phi, tau_theta, tau_psi]
+    f_sensor: np.ndarray  # (K, 4) true additive sensor faults on [z, phi, theta, psi]
     channels: tuple[str, ...]  # names of the r fault channels
     terminated: str | None  # reason of an early stop, None if the run finished
     meta: dict
@@ -117,8 +120,8 @@ class Rollout:
 
 
 _RECORDED = (
-    "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas",
-    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat",
+    "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas", "y_control",
+    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat", "f_actuator", "f_sensor",
 )  # fmt: skip
 
 
@@ -163,9 +166,15 @@ class ClosedLoop:
             self.compensator = FaultTolerantCompensator(system, enabled=config.ftc)
         self.reset()
 
-    def reset(self, seed: int | None = None) -> None:
-        """Back to the hover keyframe at t = 0; ``seed`` (default: the config's) seeds noise and fault generators."""
+    def reset(self, seed: int | None = None, *, faults: FaultSchedule | None = None) -> None:
+        """Back to the hover keyframe at t = 0; ``seed`` (default: the config's) seeds noise and fault generators.
+
+        ``faults`` replaces the fault schedule for the next run. The observer's channels (:attr:`channels`) are
+        fixed at construction: faults on other channels are injected but neither estimated nor compensated.
+        """
         seed = self.config.seed if seed is None else seed
+        if faults is not None:
+            self.faults = faults
         self.plant.reset()
         self.controller.reset()
         self.faults.reset(seed=seed)
@@ -174,6 +183,7 @@ class ClosedLoop:
             self.observer.reset(x0=np.r_[HOVER_HEIGHT, np.zeros(7)])
         self.f_hat = np.zeros(len(self.channels))
         self.k = 0
+        self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.terminated: str | None = None
 
     @property
@@ -182,12 +192,20 @@ class ClosedLoop:
         return self.k * self.config.control_dt
 
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(y, y_f, f_s): true output, measured output (noise, sensor faults) and the sensor faults now."""
-        plant = self.plant
-        y = np.concatenate([[plant.position[2]], plant.euler])
-        noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
-        y_f, f_s = self.faults.apply_sensor(self.t, noisy)
-        return y, y_f, f_s
+        """(y, y_f, f_s) of the current period: true output, measured output (noise and sensor faults) and the
+        sensor faults. Drawn once per period: calling it again before :meth:`step` returns the same values."""
+        if self._measured is None:
+            plant = self.plant
+            y = np.concatenate([[plant.position[2]], plant.euler])
+            noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
+            y_f, f_s = self.faults.apply_sensor(self.t, noisy)
+            self._measured = (y, y_f, f_s)
+        return self._measured
+
+    def controller_view(self) -> np.ndarray:
+        """y_c of the current period: the measurement after FTC output compensation (what controllers see)."""
+        _, y_f, _ = self.measure()
+        return self.compensator.output(y_f, self.f_hat) if self.compensator else y_f
 
     def step(self, reference: np.ndarray, *, override: dict[int, float] | None = None) -> dict[str, np.ndarray]:
         """One control period with set-point ``reference``; returns what was measured and applied.
@@ -199,7 +217,7 @@ class ClosedLoop:
             raise RuntimeError(f"the run has terminated ({self.terminated}); call reset()")
         plant, t = self.plant, self.t
         y, y_f, f_s = self.measure()
-        y_c = self.compensator.output(y_f, self.f_hat) if self.compensator else y_f
+        y_c = self.controller_view()
         r = np.asarray(reference, dtype=float)
         v = self.controller.virtual_acceleration(r, y_c)
         for i, value in (override or {}).items():
@@ -212,15 +230,18 @@ class ClosedLoop:
         thrusts = np.clip(thrusts, plant.mixer.thrust_min, plant.mixer.thrust_max)
         record = {
             "t": t, "position": plant.position, "quat": plant.quat, "euler": y[1:], "velocity": plant.velocity,
-            "body_rates": plant.body_rates, "reference": r, "y_true": y, "y_meas": y_f, "u_cmd": u_cmd, "u": u,
+            "body_rates": plant.body_rates, "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
+            "u_cmd": u_cmd, "u": u,
             "u_applied": u_f, "thrusts": thrusts, "saturation": mix.saturation.excess,
             "f_true": np.r_[f_a[self._act_idx], f_s[self._sen_idx]], "f_hat": self.f_hat.copy(),
+            "f_actuator": f_a, "f_sensor": f_s,
         }  # fmt: skip
         plant.apply_thrusts(thrusts)
         plant.step(self._substeps)
         if self.observer is not None:
             _, self.f_hat = self.observer.update(u, y_f)
         self.k += 1
+        self._measured = None
         self.terminated = _termination(plant)
         return record
 
