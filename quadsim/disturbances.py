@@ -224,8 +224,8 @@ class CompositeWind:
     """The sum of several wind models, e.g. ``CompositeWind(ConstantWind(...), GustWind(...), DrydenTurbulence(...))``.
 
     ``reset(seed)`` gives each component an independent stream: the seed is split with
-    :meth:`numpy.random.SeedSequence.spawn`, so adding a deterministic component does not change the others' draws
-    only if the order is kept (component i always receives child i).
+    :meth:`numpy.random.SeedSequence.spawn`; component i always receives child i, so a component's stream depends
+    on the seed and its position only.
     """
 
     def __init__(self, *models: WindModel) -> None:
@@ -380,7 +380,9 @@ class DrydenConfig:
     direction: float = 0.0
 
     def __post_init__(self) -> None:
-        set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
+        def set_(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
         if self.wind_speed_6m is not None:
             set_("wind_speed_6m", _nonneg("DrydenConfig.wind_speed_6m", self.wind_speed_6m, "m/s"))
         if self.altitude is not None:
@@ -457,9 +459,9 @@ class DrydenTurbulence:
     by piecewise-constant white noise of variance 1/dt (the sampled equivalent of unit-intensity white noise).
     The longitudinal pole is then exact, exp(-dt/T_u), so the sampled autocorrelation of u is exactly
     exp(-V k dt / L_u). The stationary output variance of the discrete model (from
-    :func:`scipy.linalg.solve_discrete_lyapunov`) differs from sigma^2 by O(dt/T) for the second-order forms;
-    the output matrix is rescaled so that it equals sigma_i^2 exactly (:attr:`variance_correction` holds the
-    factors applied to the variances, 1 within ~1e-3 for dt << T). The initial state is drawn from the
+    :func:`scipy.linalg.solve_discrete_lyapunov`) differs from sigma^2 by O((dt/T)^2) (2-5 % at the allowed limit
+    dt = T/2, below 1e-3 for dt <= T/20); the output matrix is rescaled so that it equals sigma_i^2 exactly
+    (:attr:`variance_correction` holds the factors applied to the variances). The initial state is drawn from the
     stationary distribution, so the series is stationary from the first sample (no start-up transient).
 
     Sampling: sample k belongs to t_k = k dt. ``velocity(t)`` needs t on that grid (within 1e-6 dt) and
@@ -471,7 +473,9 @@ class DrydenTurbulence:
     config
         Intensities, scale lengths, airspeed and direction (:class:`DrydenConfig`).
     dt
-        Sample time (s, > 0): the control period at which the loop calls :meth:`velocity`.
+        Sample time (s, > 0 and <= min(L_i / V) / 2, at least two samples per correlation time): the control
+        period at which the loop calls :meth:`velocity`. With the low-altitude model the shortest time is
+        L_w / V >= 3.05 m / V, so 10 ms suits any V up to 150 m/s.
     seed
         Seed of the white noise (``None``: fresh entropy); :meth:`reset` reseeds.
     """
@@ -489,9 +493,18 @@ class DrydenTurbulence:
         c, s = math.cos(config.direction), math.sin(config.direction)
         self._rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
+        taus = self.scale_length / self.airspeed
+        if self.dt > 0.5 * taus.min():
+            raise ValueError(
+                f"DrydenTurbulence.dt must be <= half the shortest correlation time min(L_i / V) / 2 = "
+                f"{0.5 * taus.min():.6g} s (L = {self.scale_length.tolist()} m, V = {self.airspeed:.6g} m/s), "
+                f"got {dt!r}"
+            )
+
+        # Realise the unit-intensity forms (sigma = 1); the output matrix carries sigma_i.
         blocks_a, blocks_b, blocks_c = [], [], []
         for i in range(3):
-            num, den = self.continuous_filter(i)
+            num, den = self._form(i, 1.0)
             ss_c = scipy.signal.tf2ss(num, den)
             ad, bd, cd, _dd, _ = scipy.signal.cont2discrete(ss_c, self.dt, method="zoh")
             blocks_a.append(ad)
@@ -504,11 +517,9 @@ class DrydenTurbulence:
         p = scipy.linalg.solve_discrete_lyapunov(self._ad, self._bd @ self._bd.T / self.dt)
         p = 0.5 * (p + p.T)
         var = np.einsum("ij,jk,ik->i", c_mat, p, c_mat)
-        target = self.sigma**2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            corr = np.where(var > 0, target / var, 1.0)
+        corr = 1.0 / var
         self.variance_correction = corr
-        self._c = c_mat * np.sqrt(corr)[:, None]
+        self._c = c_mat * (self.sigma * np.sqrt(corr))[:, None]
         evals, evecs = np.linalg.eigh(p)
         self._p_sqrt = evecs * np.sqrt(np.clip(evals, 0.0, None))
         self._noise_scale = 1.0 / math.sqrt(self.dt)
@@ -544,8 +555,10 @@ class DrydenTurbulence:
 
         ``axis`` 0 = u (longitudinal, first order), 1 = v (lateral), 2 = w (vertical), both second order.
         """
-        sigma, length, v = self.sigma[axis], self.scale_length[axis], self.airspeed
-        tau = length / v
+        return self._form(axis, self.sigma[axis])
+
+    def _form(self, axis: int, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        tau = self.scale_length[axis] / self.airspeed
         if axis == 0:
             return np.array([sigma * math.sqrt(2 * tau)]), np.array([tau, 1.0])
         gain = sigma * math.sqrt(tau)

@@ -367,6 +367,7 @@ def test_factory_validates_dt() -> None:
         (lambda: DrydenConfig(sigma=(1, 1, 1)), r"needs wind_speed_6m and altitude to derive scale_length"),
         (lambda: DrydenTurbulence(STAT_CONFIG, dt=0.0), r"DrydenTurbulence\.dt must be > 0"),
         (lambda: DrydenTurbulence(STAT_CONFIG, dt=math.nan), r"DrydenTurbulence\.dt must be finite"),
+        (lambda: DrydenTurbulence(STAT_CONFIG, dt=0.11), r"DrydenTurbulence\.dt must be <= half the shortest"),
         (lambda: DrydenTurbulence({"sigma": 1}, dt=DT), r"DrydenTurbulence\.config must be a DrydenConfig"),
     ],
 )
