@@ -10,7 +10,7 @@ Models (all share the :class:`WindModel` protocol, ``reset(seed)`` and ``velocit
 :class:`ConstantWind`
     w(t) = w0.
 :class:`GustWind`
-    the standard discrete "1 - cos" gust (MIL-F-8785C §3.7.4, MIL-HDBK-1797):
+    the standard discrete "1 - cos" gust (MIL-F-8785C, MIL-HDBK-1797):
     w(t) = A/2 (1 - cos(2 pi (t - t0)/d)) for t0 <= t <= t0 + d, 0 elsewhere.
 :class:`DrydenTurbulence`
     Dryden turbulence, low-altitude model of MIL-F-8785C / MIL-HDBK-1797, as seeded discrete state-space filters.
@@ -68,11 +68,12 @@ z = 0.03 m
 phi, theta = 0.003 rad (0.17 deg)
     An MPU-6000-class IMU (rate noise density about 0.005 deg/s/sqrt(Hz), accelerometer about 400 ug/sqrt(Hz))
     with a complementary/EKF attitude estimator: the accelerometer-derived tilt noise over a ~1 Hz crossover is
-    ~5e-4 rad, but rotor vibration dominates in flight and typical hover roll/pitch estimate jitter is
-    0.1-0.3 deg (0.002-0.005 rad). 0.003 rad is the middle of that range.
+    400e-6 g * sqrt(1.57 Hz) ~ 5e-4 rad, but rotor vibration dominates in flight; our engineering estimate of
+    the hover roll/pitch estimate jitter is 0.1-0.3 deg (0.002-0.005 rad), and 0.003 rad is the middle of it.
 psi = 0.008 rad (0.46 deg)
-    Yaw is observed through the magnetometer (or GNSS heading), which is noisier and disturbed by motor currents:
-    typical heading-estimate jitter 0.3-0.6 deg, i.e. 0.005-0.01 rad; 0.008 rad.
+    Yaw is observed through the magnetometer (or GNSS heading), which is noisier and disturbed by motor currents,
+    so its estimate is a few times noisier than roll/pitch; our engineering estimate is 0.3-0.6 deg
+    (0.005-0.01 rad), hence 0.008 rad.
 
 Noise is OFF by default in the loop (``SimulationConfig.sensor_noise_std`` is zero); pass this tuple to turn it on.
 """
@@ -161,7 +162,7 @@ class ConstantWind:
     Parameters
     ----------
     velocity
-        (vx, vy, vz) in m/s; finite.
+        (vx, vy, vz) in m/s; finite. Kept as the read-only array ``velocity_vector``.
     """
 
     def __init__(self, *, velocity: Sequence[float] | np.ndarray) -> None:
@@ -238,7 +239,10 @@ class CompositeWind:
 
     def reset(self, seed: int | np.random.SeedSequence | None = None) -> None:
         """Reset every component with its own child of ``seed``."""
-        ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        if isinstance(seed, np.random.SeedSequence):  # a fresh copy: spawn() on the caller's object would advance it
+            ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size)
+        else:
+            ss = np.random.SeedSequence(seed)
         for model, child in zip(self.models, ss.spawn(len(self.models)), strict=True):
             model.reset(child)
 
@@ -448,8 +452,10 @@ class DrydenTurbulence:
         H_u(s) = \sigma_u \sqrt{\frac{2 L_u}{V}} \frac{1}{1 + T_u s}, \qquad
         H_{v,w}(s) = \sigma_{v,w} \sqrt{\frac{L_{v,w}}{V}} \frac{1 + \sqrt{3}\, T_{v,w} s}{(1 + T_{v,w} s)^2}
 
-    These are the MIL-F-8785C forms (the handbooks' 1/pi factor belongs to their one-sided spectrum convention;
-    with unit two-sided white noise these gains give exactly the variances sigma_i^2). They realise the spectra
+    These are the MIL-F-8785C forms (MIL-HDBK-1797 writes the lateral one with 2 L_v and L_v = L_u / 2, the same
+    filter). The handbooks' gains carry an extra 1/sqrt(pi) because their spectra are one-sided in rad/s
+    (sigma^2 = integral_0^inf Phi(omega) d omega); with unit-intensity white noise the gains above give exactly
+    the variances sigma_i^2. They realise the spectra
     Phi_u(Omega) = sigma_u^2 (2 L_u / pi) / (1 + (L_u Omega)^2) and
     Phi_w(Omega) = sigma_w^2 (L_w / pi) (1 + 3 (L_w Omega)^2) / (1 + (L_w Omega)^2)^2 with omega = V Omega. The
     autocorrelation of u is exp(-V tau / L_u).

@@ -264,6 +264,11 @@ def test_composite_is_the_sum() -> None:
     first = series(comp, 400)
     comp.reset(42)
     np.testing.assert_array_equal(series(comp, 400), first)
+    seq = np.random.SeedSequence(9)
+    comp.reset(seq)
+    again = series(comp, 300)
+    comp.reset(seq)  # resetting twice with the same SeedSequence object gives the same draws
+    np.testing.assert_array_equal(series(comp, 300), again)
     with pytest.raises(ValueError, match="at least one"):
         CompositeWind()
     with pytest.raises(ValueError, match="model 1"):
