@@ -19,6 +19,7 @@ The step responses these give on the MuJoCo plant are measured by ``tests/test_p
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
@@ -105,7 +106,7 @@ class PID:
         self.reset()
 
     def _wrap(self, value: float) -> float:
-        return (value + np.pi) % (2 * np.pi) - np.pi if self.angle else value
+        return (value + math.pi) % (2 * math.pi) - math.pi if self.angle else value
 
     def reset(self) -> None:
         """Clear the integral and the derivative filter."""
@@ -126,7 +127,7 @@ class PID:
         out = min(max(unclipped, g.output_min), g.output_max)
         self.saturated = out != unclipped
         # Conditional integration: integrate unless the output is at a limit and the error pushes further.
-        if not (self.saturated and np.sign(error) == np.sign(unclipped - out)):
+        if not (self.saturated and (error > 0) == (unclipped > out) and error != 0):
             self.integral += error * dt
         return out
 
@@ -159,6 +160,7 @@ class AttitudeAltitudePID:
             lo, hi = limits[axis]
             gains = PIDGains(kp=kp, ki=ki, kd=kd, output_min=lo, output_max=hi)
             self.axes[axis] = PID(gains, dt, angle=axis == "psi")
+        self._pids = tuple(self.axes[a] for a in AXES)
 
     def reset(self) -> None:
         for pid in self.axes.values():
@@ -166,7 +168,13 @@ class AttitudeAltitudePID:
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2)."""
-        return np.array([self.axes[a].update(float(reference[i]), float(y[i])) for i, a in enumerate(AXES)])
+        pids = self._pids
+        return np.array(
+            [
+                pid.update(r, m)
+                for pid, r, m in zip(pids, np.asarray(reference).tolist(), np.asarray(y).tolist(), strict=True)
+            ]
+        )
 
     def update(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """u = [T, tau_phi, tau_theta, tau_psi] (N, N m) for set-point ``reference`` and measurement ``y``."""

@@ -287,6 +287,7 @@ class FaultSchedule:
                     )
         self.faults = faults
         self._by_group = {g: [(i, f) for i, f in enumerate(faults) if f.target.group is g] for g in ChannelGroup}
+        self._first_onset = {g: min((f.onset for _, f in v), default=math.inf) for g, v in self._by_group.items()}
         self.reset(seed=self.seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -334,6 +335,8 @@ class FaultSchedule:
         s = np.asarray(signal, dtype=float)
         if s.shape != (4,):
             raise ValueError(f"{group.value} signal must have shape (4,), got {s.shape}")
+        if t < self._first_onset[group] - _TIME_TOL:  # fast path: no fault on this signal yet (or ever)
+            return s.copy(), np.zeros(4)
         out = s.copy()
         for i, spec in self._by_group[group]:
             if spec.is_active(t):

@@ -117,7 +117,7 @@ class Mixer:
     def mix(self, u: np.ndarray) -> MixResult:
         """Rotor thrusts for u, clipped to the rotor limits; the clipping is reported, never silent."""
         requested = self.thrusts(u)
-        applied = np.clip(requested, self.thrust_min, self.thrust_max)
+        applied = np.minimum(np.maximum(requested, self.thrust_min), self.thrust_max)
         return MixResult(applied, requested, Saturation(requested - applied))
 
     def omega(self, thrusts: np.ndarray) -> np.ndarray:

@@ -43,6 +43,8 @@ class QuadPlant:
         if [m.actuator(n).id for n in ROTOR_ACTUATORS] != [0, 1, 2, 3]:
             raise ValueError(f"the MJCF must list the actuators {ROTOR_ACTUATORS} first, in that order")
         root = m.joint("root")
+        if root.id != 0 or root.qposadr[0] != 0:
+            raise ValueError("the MJCF must have the free joint 'root' first (the loop reads qpos[0:7] as its state)")
         self._qpos = int(root.qposadr[0])
         self._qvel = int(root.dofadr[0])
         try:

@@ -9,6 +9,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -35,9 +37,26 @@ def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
 
 
 def euler_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles (phi, theta, psi) (rad) of MuJoCo quaternions (..., 4)."""
-    zyx = Rotation.from_quat(quat_wxyz_to_xyzw(q_wxyz)).as_euler("ZYX")
-    return zyx[..., ::-1]
+    """ZYX Euler angles (phi, theta, psi) (rad) of MuJoCo quaternions (..., 4) (unit norm assumed).
+
+    Closed form of R = Rz(psi) Ry(theta) Rx(phi) (eq 5) in the quaternion's entries: it runs in the control loop,
+    where scipy's Rotation costs about 20 times more per call; tests check it against scipy.
+    """
+    q = np.asarray(q_wxyz, dtype=float)
+    if q.shape == (4,):  # one quaternion (the control loop): plain floats are several times faster
+        w, x, y, z = q.tolist()
+        return np.array(
+            [
+                math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+                math.asin(min(1.0, max(-1.0, 2.0 * (w * y - z * x)))),
+                math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+            ]
+        )
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return np.stack([phi, theta, psi], axis=-1)
 
 
 def quat_from_euler(eta: np.ndarray) -> np.ndarray:

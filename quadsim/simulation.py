@@ -16,6 +16,8 @@ returns a :class:`Rollout` holding every signal of every period.
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -31,6 +33,7 @@ from quadsim.linear_model import linear_model
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
+from quadsim.rotations import euler_from_quat
 
 __all__ = ["ClosedLoop", "Rollout", "SimulationConfig", "constant_reference", "simulate"]
 
@@ -98,7 +101,7 @@ class Rollout:
     u: np.ndarray  # (K, 4) after FTC input compensation
     u_applied: np.ndarray  # (K, 4) after actuator faults
     thrusts: np.ndarray  # (K, 4) N, rotor thrusts sent to MuJoCo (after saturation and rotor faults)
-    saturation: np.ndarray  # (K, 4) N, requested - applied rotor thrust (0 = not clipped)
+    saturation: np.ndarray  # (K, 4) N, requested - applied rotor thrust, mixer and rotor faults (0 = not clipped)
     f_true: np.ndarray  # (K, r) true additive faults on the observer's channels
     f_hat: np.ndarray  # (K, r) their estimates used in period k
     f_actuator: np.ndarray  # (K, 4) true additive actuator faults on [T, tau_phi, tau_theta, tau_psi]
@@ -161,9 +164,9 @@ class ClosedLoop:
         self._act_idx, self._sen_idx = [c.index for c in act], [c.index for c in sen]
         self.observer = self.compensator = None
         if config.observer:
-            system = augment(linear_model(params, dt=config.control_dt), actuator_channels=act, sensor_channels=sen)
-            self.observer = PIObserver(design_pi_observer(system))
-            self.compensator = FaultTolerantCompensator(system, enabled=config.ftc)
+            design = _observer_design(params, config.control_dt, act, sen)
+            self.observer = PIObserver(design)
+            self.compensator = FaultTolerantCompensator(design.system, enabled=config.ftc)
         self.reset()
 
     def reset(self, seed: int | None = None, *, faults: FaultSchedule | None = None) -> None:
@@ -195,8 +198,8 @@ class ClosedLoop:
         """(y, y_f, f_s) of the current period: true output, measured output (noise and sensor faults) and the
         sensor faults. Drawn once per period: calling it again before :meth:`step` returns the same values."""
         if self._measured is None:
-            plant = self.plant
-            y = np.concatenate([[plant.position[2]], plant.euler])
+            qpos = self.plant.data.qpos
+            y = np.concatenate([qpos[2:3], euler_from_quat(qpos[3:7])])
             noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
             y_f, f_s = self.faults.apply_sensor(self.t, noisy)
             self._measured = (y, y_f, f_s)
@@ -226,14 +229,16 @@ class ClosedLoop:
         u = self.compensator.input(u_cmd, self.f_hat) if self.compensator else u_cmd
         u_f, f_a = self.faults.apply_actuator(t, u)
         mix = plant.mixer.mix(u_f)
-        thrusts, _ = self.faults.apply_rotor(t, mix.thrusts)
-        thrusts = np.clip(thrusts, plant.mixer.thrust_min, plant.mixer.thrust_max)
+        faulty, _ = self.faults.apply_rotor(t, mix.thrusts)
+        # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
+        thrusts = np.minimum(np.maximum(faulty, plant.mixer.thrust_min), plant.mixer.thrust_max)
+        qpos, qvel = plant.data.qpos, plant.data.qvel
         record = {
-            "t": t, "position": plant.position, "quat": plant.quat, "euler": y[1:], "velocity": plant.velocity,
-            "body_rates": plant.body_rates, "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
-            "u_cmd": u_cmd, "u": u,
-            "u_applied": u_f, "thrusts": thrusts, "saturation": mix.saturation.excess,
-            "f_true": np.r_[f_a[self._act_idx], f_s[self._sen_idx]], "f_hat": self.f_hat.copy(),
+            "t": t, "position": qpos[0:3].copy(), "quat": qpos[3:7].copy(), "euler": y[1:],
+            "velocity": qvel[0:3].copy(), "body_rates": qvel[3:6].copy(), "reference": r, "y_true": y,
+            "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts,
+            "saturation": mix.saturation.excess + (faulty - thrusts),
+            "f_true": np.concatenate([f_a[self._act_idx], f_s[self._sen_idx]]), "f_hat": self.f_hat.copy(),
             "f_actuator": f_a, "f_sensor": f_s,
         }  # fmt: skip
         plant.apply_thrusts(thrusts)
@@ -244,6 +249,14 @@ class ClosedLoop:
         self._measured = None
         self.terminated = _termination(plant)
         return record
+
+
+@functools.lru_cache(maxsize=64)
+def _observer_design(params: QuadParams, dt: float, act: tuple[Channel, ...], sen: tuple[Channel, ...]):
+    """PI observer gains for the linear model and fault channels, computed once per process (pole placement on
+    the decoupled sub-model takes about a second; the design is immutable)."""
+    system = augment(linear_model(params, dt=dt), actuator_channels=act, sensor_channels=sen)
+    return design_pi_observer(system)
 
 
 def simulate(config: SimulationConfig, reference: Reference | None = None, *, controller=None) -> Rollout:
@@ -266,12 +279,12 @@ def simulate(config: SimulationConfig, reference: Reference | None = None, *, co
 
 
 def _termination(plant: QuadPlant) -> str | None:
-    state = np.concatenate([plant.position, plant.quat, plant.velocity, plant.body_rates])
-    if not np.all(np.isfinite(state)):
+    qpos, qvel = plant.data.qpos, plant.data.qvel
+    if not math.isfinite(qpos.sum() + qvel.sum()):  # any NaN or inf makes the sum non-finite
         return "non-finite state"
-    if plant.position[2] <= 0.05:
+    if qpos[2] <= 0.05:
         return "crash: hit the floor"
-    up = 1.0 - 2.0 * (plant.quat[1] ** 2 + plant.quat[2] ** 2)  # body z . world z
+    up = 1.0 - 2.0 * (qpos[4] ** 2 + qpos[5] ** 2)  # body z . world z, from the quaternion (w, x, y, z)
     if up <= 0.0:
         return "flip: body z points down"
     return None

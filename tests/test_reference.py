@@ -85,6 +85,15 @@ def test_rate_matrices_are_inverse_and_rotation_is_eq5():
         np.testing.assert_allclose(euler_from_quat(quat_from_euler(eta)), eta, atol=1e-12)
 
 
+def test_closed_form_euler_matches_scipy():
+    from scipy.spatial.transform import Rotation
+
+    quats = Rotation.random(500, random_state=0)
+    ours = euler_from_quat(quat_xyzw_to_wxyz(quats.as_quat()))
+    reference = quats.as_euler("ZYX")[:, ::-1]
+    np.testing.assert_allclose(ours, reference, atol=1e-9)
+
+
 def test_quaternion_order_conversion():
     q_wxyz = np.array([0.9, 0.1, -0.3, 0.3])
     np.testing.assert_array_equal(quat_wxyz_to_xyzw(q_wxyz), [0.1, -0.3, 0.3, 0.9])

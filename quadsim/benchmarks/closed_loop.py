@@ -1,0 +1,98 @@
+"""Closed-loop benchmark: a 100-s faulty flight with observer and FTC, and ``QuadFault-v0`` steps, against bare physics.
+
+Measured in the same run, interleaved over rounds (median reported):
+
+``flight``
+    :func:`quadsim.simulation.simulate` of ``paper-1`` (faults at 50 s), PI observer and FTC on, no recording.
+``physics``
+    the same simulated time of bare MuJoCo physics on the full model: ``mj_step(nstep=10)`` per 10 ms period with
+    a ``ctrl`` write, from a moving state (what the loop costs at least).
+``env``
+    ``QuadFault-v0`` steps (yaw agent, 10 control periods each) with a fixed action.
+
+``ratio`` = flight / physics (goal <= 1.5); ``env_ratio`` = env time per agent step / physics time of its 10
+periods. Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import mujoco
+import numpy as np
+
+from quadsim.faults import preset
+from quadsim.simulation import SimulationConfig, simulate
+
+__all__ = ["main", "run"]
+
+
+def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> dict:
+    """Measure and return the benchmark record."""
+    import gymnasium as gym
+
+    config = SimulationConfig(duration=duration, faults=preset("paper-1"))
+    simulate(SimulationConfig(duration=0.1, faults=preset("paper-1")))  # observer design cached, imports warm
+    periods = round(duration / config.control_dt)
+    substeps = round(config.control_dt / config.physics_dt)
+    from quadsim.plant import QuadPlant
+
+    plant = QuadPlant(config.params)
+    model, data = plant.model, plant.data
+    hover = config.params.hover_thrust / 4
+
+    def physics():
+        mujoco.mj_resetDataKeyframe(model, data, 0)
+        data.qvel[:6] = (0.5, -0.3, 0.2, 0.4, -0.6, 0.3)
+        for k in range(periods):
+            data.ctrl[:4] = hover * (1.0 + 0.01 * (k % 3 - 1))
+            mujoco.mj_step(model, data, nstep=substeps)
+
+    env = gym.make("quadsim:QuadFault-v0").unwrapped
+    action = np.array([0.1], dtype=np.float32)
+
+    def env_loop():
+        env.reset(seed=0)
+        for _ in range(env_steps):
+            env.step(action)
+
+    samples: dict[str, list[float]] = {"flight": [], "physics": [], "env": []}
+    for _ in range(rounds):
+        for name, fn in (("physics", physics), ("flight", lambda: simulate(config)), ("env", env_loop)):
+            start = time.perf_counter()
+            fn()
+            samples[name].append(time.perf_counter() - start)
+    med = {k: float(np.median(v)) for k, v in samples.items()}
+    physics_per_period = med["physics"] / periods
+    env_per_step = med["env"] / env_steps
+    return {
+        "benchmark": "closed_loop",
+        "duration_s": duration,
+        "periods": periods,
+        "rounds": rounds,
+        "physics_s": round(med["physics"], 4),
+        "flight_s": round(med["flight"], 4),
+        "ratio": round(med["flight"] / med["physics"], 3),
+        "goal_ratio": 1.5,
+        "flight_us_per_period": round(med["flight"] / periods * 1e6, 1),
+        "physics_us_per_period": round(physics_per_period * 1e6, 1),
+        "env_steps_per_s": round(1.0 / env_per_step, 1),
+        "env_ratio": round(env_per_step / (physics_per_period * env.control_periods), 3),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(prog="quadsim bench closed_loop", description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=100.0, help="simulated seconds (default 100)")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds, median reported (default 3)")
+    parser.add_argument("--env-steps", type=int, default=500, help="env steps per round (default 500)")
+    args = parser.parse_args(argv)
+    record = run(duration=args.duration, rounds=args.rounds, env_steps=args.env_steps)
+    print(json.dumps(record))
+    return record
+
+
+if __name__ == "__main__":
+    main()
