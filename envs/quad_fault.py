@@ -31,7 +31,7 @@ Episodes (NOTES item 8)
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -39,6 +39,7 @@ import numpy as np
 from gymnasium import spaces
 
 from quadsim.agents.pid import AXES, default_limits
+from quadsim.disturbances import WindModel, wind_from_config
 from quadsim.fault_sampling import FaultDistribution
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.model import HOVER_HEIGHT
@@ -81,7 +82,11 @@ class QuadFaultEnv(gym.Env):
     setpoint_range
         (low, high) of the random set-point (m or rad); default per axis in the module docstring.
     sensor_noise_std
-        Noise on y = [z, phi, theta, psi] (m, rad); default none.
+        Noise on y = [z, phi, theta, psi] (m, rad); default none
+        (:data:`quadsim.disturbances.DEFAULT_SENSOR_NOISE_STD` holds realistic levels).
+    wind
+        A :mod:`quadsim.disturbances` wind model, or its scenario-file form (``{"kind": "dryden", ...}`` or a
+        list of such tables, :func:`quadsim.disturbances.wind_from_config`); seeded from the env's generator.
     params
         Vehicle parameters (default ``paper`` preset).
     tolerance
@@ -109,6 +114,7 @@ class QuadFaultEnv(gym.Env):
         episode_steps: int = 1000,
         setpoint_range: tuple[float, float] | None = None,
         sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        wind: WindModel | Mapping | Sequence[Mapping] | None = None,
         params: QuadParams | None = None,
         tolerance: float = 0.01,
         integral_limit: float = 100.0,
@@ -161,6 +167,7 @@ class QuadFaultEnv(gym.Env):
             ftc=ftc,
             observer_channels=ACTUATOR_CHANNELS if observer else (),
             sensor_noise_std=tuple(sensor_noise_std),
+            wind=wind if wind is None or hasattr(wind, "velocity") else wind_from_config(wind, dt=control_dt),
         )
         self.loop = ClosedLoop(config)
 

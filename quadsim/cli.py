@@ -2,17 +2,21 @@
 
 Subcommands
 -----------
+``quadsim run SCENARIO --out DIR [--rrd]``  fly a scenario file (or a built-in name): rollout, summary, recording
+``quadsim scenarios``            the built-in scenarios and fault presets
+``quadsim view FILE.rrd``        open a recording in the Rerun viewer
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary (the current main job)
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
 ``quadsim steps``                PID step responses on the MuJoCo plant
-``quadsim bench NAME``           benchmarks (``physics``; ``observer`` once available), one JSON line each
+``quadsim bench NAME``           benchmarks: physics, observer, closed_loop, recording (one JSON line each)
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import logging
 import platform
 import sys
@@ -24,7 +28,66 @@ __all__ = ["main"]
 
 log = logging.getLogger("quadsim")
 
-BENCHMARKS = ("physics", "observer")
+BENCHMARKS = ("physics", "observer", "closed_loop", "recording")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from quadsim.metrics import summarize
+    from quadsim.scenario import load_scenario
+    from quadsim.simulation import simulate
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    rollout = simulate(scenario.config, scenario.reference(), progress=not args.quiet)
+    wall = time.perf_counter() - start
+    rollout.save(str(out / "rollout.npz"))
+    rollout.to_csv(str(out / "rollout.csv"))
+    summary = summarize(rollout, scenario.faults) | {"scenario": scenario.name, "wall_time_s": round(wall, 3)}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    written = ["rollout.npz", "rollout.csv", "summary.json"]
+    if args.rrd:
+        from quadsim.recording import fault_events, save_rrd
+
+        onsets, labels = fault_events(scenario.faults)
+        save_rrd(rollout, out / "recording.rrd", params=scenario.config.params, onsets=onsets, fault_labels=labels)
+        written.append("recording.rrd")
+    status = rollout.terminated or "flew the whole run"
+    print(
+        f"{scenario.name}: {status} ({summary['flown_s']:.2f} s simulated in {wall:.2f} s); wrote "
+        + ", ".join(f"{out}/{name}" for name in written)
+    )
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from quadsim.faults import available_presets
+    from quadsim.scenario import available_scenarios, load_scenario
+
+    print("built-in scenarios (quadsim run NAME --out DIR):")
+    for name in available_scenarios():
+        print(f"  {name:10s} {load_scenario(name).description.splitlines()[0]}")
+    print("fault presets ([faults] preset = NAME in a scenario file):")
+    print("  " + ", ".join(available_presets()))
+    return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from quadsim.recording import view
+
+    try:
+        view(args.file)
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -108,6 +171,20 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadsim", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="fly a scenario (TOML file or built-in name)")
+    p.add_argument("scenario", help="scenario .toml file or built-in name (quadsim scenarios)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--rrd", action="store_true", help="also write a Rerun recording (recording.rrd)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("scenarios", help="list the built-in scenarios and fault presets")
+    p.set_defaults(func=_cmd_scenarios)
+
+    p = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
+    p.add_argument("file", help=".rrd file")
+    p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("validate", help="compare the MuJoCo model with the reference equations")
     p.add_argument("--out", required=True, help="output folder")

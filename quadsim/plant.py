@@ -46,6 +46,7 @@ class QuadPlant:
         if root.id != 0 or root.qposadr[0] != 0:
             raise ValueError("the MJCF must have the free joint 'root' first (the loop reads qpos[0:7] as its state)")
         self._qpos = int(root.qposadr[0])
+        self._body = m.body("quad").id
         self._qvel = int(root.dofadr[0])
         try:
             self._flywheel_dof: int | None = int(m.joint("flywheel").dofadr[0])
@@ -114,6 +115,7 @@ class QuadPlant:
     def reset(self, keyframe: str = "hover") -> None:
         """Reset to a keyframe of the model (default: ``hover``)."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(keyframe).id)
+        self.data.xfrc_applied[:] = 0.0
         self._sync_gyroscopic()
         mujoco.mj_forward(self.model, self.data)
 
@@ -154,6 +156,10 @@ class QuadPlant:
             )
         self.data.ctrl[:4] = values
         self._sync_gyroscopic(values)
+
+    def set_external_force(self, force: np.ndarray) -> None:
+        """World-frame force (N) on the centre of mass, held until changed (e.g. the wind force A w)."""
+        self.data.xfrc_applied[self._body, :3] = force
 
     def _sync_gyroscopic(self, thrusts: list[float] | None = None) -> None:
         """Give the flywheel the rotors' net angular momentum h = I_r Omega_Gamma (about body z).

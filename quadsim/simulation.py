@@ -27,6 +27,7 @@ from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.augmented import augment
+from quadsim.disturbances import WindModel
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
 from quadsim.feedback_linearization import generalised_input
 from quadsim.linear_model import linear_model
@@ -50,6 +51,9 @@ def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float =
 class SimulationConfig:
     """What :func:`simulate` flies. Times in s; ``sensor_noise_std`` per output channel (m, rad).
 
+    ``wind`` (a :mod:`quadsim.disturbances` model, sampled once per control period) adds the drag of the air's
+    motion, A w(t) (N, world frame), to the body: the drag is -A (zeta_dot - w).
+
     ``observer_channels`` names the fault channels the PI observer estimates (default: every actuator and sensor
     channel of ``faults``); :func:`quadsim.augmented.augment` raises if they fail the rank conditions, e.g. a
     constant sensor bias on an angle, indistinguishable from a real attitude offset.
@@ -63,6 +67,7 @@ class SimulationConfig:
     observer: bool = True
     ftc: bool = True
     observer_channels: tuple[str, ...] | None = None
+    wind: WindModel | None = None
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     seed: int = 0
 
@@ -106,9 +111,32 @@ class Rollout:
     f_hat: np.ndarray  # (K, r) their estimates used in period k
     f_actuator: np.ndarray  # (K, 4) true additive actuator faults on [T, tau_phi, tau_theta, tau_psi]
     f_sensor: np.ndarray  # (K, 4) true additive sensor faults on [z, phi, theta, psi]
+    wind: np.ndarray  # (K, 3) m/s, world-frame wind velocity in the period
     channels: tuple[str, ...]  # names of the r fault channels
     terminated: str | None  # reason of an early stop, None if the run finished
     meta: dict
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Every signal as named 1-D columns (``position_x``, ``f_hat_T``, ...), the layout of :meth:`to_csv`."""
+        names = {
+            "position": ("x", "y", "z"), "quat": ("w", "x", "y", "z"), "euler": ("phi", "theta", "psi"),
+            "velocity": ("x", "y", "z"), "body_rates": ("p", "q", "r"), "wind": ("x", "y", "z"),
+            "u_cmd": _U, "u": _U, "u_applied": _U, "f_actuator": _U, "reference": _Y, "y_true": _Y,
+            "y_meas": _Y, "y_control": _Y, "f_sensor": _Y, "thrusts": _ROTORS, "saturation": _ROTORS,
+            "f_true": self.channels, "f_hat": self.channels,
+        }  # fmt: skip
+        out = {"t": self.t}
+        for key, suffixes in names.items():
+            values = getattr(self, key)
+            for i, suffix in enumerate(suffixes):
+                out[f"{key}_{suffix}"] = values[:, i]
+        return out
+
+    def to_csv(self, path: str) -> None:
+        """Write :meth:`columns` as a CSV table with a header row (units in the README)."""
+        columns = self.columns()
+        np.savetxt(path, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns),
+                   comments="", fmt="%.10g")  # fmt: skip
 
     def save(self, path: str) -> None:
         """Write every array to a compressed ``.npz`` (channel names and metadata as string arrays)."""
@@ -124,8 +152,12 @@ class Rollout:
 
 _RECORDED = (
     "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas", "y_control",
-    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat", "f_actuator", "f_sensor",
+    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat", "f_actuator", "f_sensor", "wind",
 )  # fmt: skip
+_NO_WIND = np.zeros(3)
+_U = ("T", "tau_phi", "tau_theta", "tau_psi")
+_Y = ("z", "phi", "theta", "psi")
+_ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 
 
 class ClosedLoop:
@@ -147,6 +179,8 @@ class ClosedLoop:
         self.controller = controller or AttitudeAltitudePID(params, config.control_dt)
         self.faults = config.faults or FaultSchedule(())
         self._noise_std = np.asarray(config.sensor_noise_std, dtype=float)
+        self.wind = config.wind
+        self._drag = np.array(params.translational_drag)
         self._substeps = round(config.control_dt / config.physics_dt)
 
         faults = self.faults
@@ -182,6 +216,8 @@ class ClosedLoop:
         self.controller.reset()
         self.faults.reset(seed=seed)
         self._rng = np.random.default_rng(seed)
+        if self.wind is not None:
+            self.wind.reset(seed)
         if self.observer is not None:
             self.observer.reset(x0=np.r_[HOVER_HEIGHT, np.zeros(7)])
         self.f_hat = np.zeros(len(self.channels))
@@ -241,6 +277,12 @@ class ClosedLoop:
             "f_true": np.concatenate([f_a[self._act_idx], f_s[self._sen_idx]]), "f_hat": self.f_hat.copy(),
             "f_actuator": f_a, "f_sensor": f_s,
         }  # fmt: skip
+        if self.wind is not None:
+            wind = self.wind.velocity(t)
+            plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.disturbances
+            record["wind"] = wind
+        else:
+            record["wind"] = _NO_WIND
         plant.apply_thrusts(thrusts)
         plant.step(self._substeps)
         if self.observer is not None:
@@ -259,12 +301,22 @@ def _observer_design(params: QuadParams, dt: float, act: tuple[Channel, ...], se
     return design_pi_observer(system)
 
 
-def simulate(config: SimulationConfig, reference: Reference | None = None, *, controller=None) -> Rollout:
-    """Fly ``config`` from the hover keyframe; stop early if the vehicle crashes, flips or goes non-finite."""
+def simulate(
+    config: SimulationConfig, reference: Reference | None = None, *, controller=None, progress: bool = False
+) -> Rollout:
+    """Fly ``config`` from the hover keyframe; stop early if the vehicle crashes, flips or goes non-finite.
+
+    ``progress`` shows a tqdm progress bar over the control periods.
+    """
     reference = reference or constant_reference()
     loop = ClosedLoop(config, controller=controller)
     rec: dict[str, list] = {k: [] for k in _RECORDED}
-    for _ in range(round(config.duration / config.control_dt)):
+    periods = range(round(config.duration / config.control_dt))
+    if progress:
+        from tqdm import tqdm
+
+        periods = tqdm(periods, desc="simulating", unit=" sim-s", unit_scale=config.control_dt, mininterval=0.5)
+    for _ in periods:
         for key, value in loop.step(reference(loop.t)).items():
             rec[key].append(value)
         if loop.terminated:

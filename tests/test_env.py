@@ -156,3 +156,14 @@ def test_crash_terminates_with_a_finite_observation():
     assert terminated and info["termination"].startswith("crash")
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(np.array([0.0], dtype=np.float32))
+
+
+def test_wind_from_its_scenario_form_is_seeded_per_episode():
+    kwargs = {"wind": {"kind": "dryden", "wind_speed_6m": 5.0, "altitude": 5.0}, "episode_steps": 20}
+    actions = np.zeros((20, 1), dtype=np.float32)
+    envs = [make(**kwargs), make(**kwargs), make(episode_steps=20)]
+    for env in envs:
+        _rollout(env, 3, actions)
+    a, b, calm = (env.loop.plant.position for env in envs)
+    np.testing.assert_array_equal(a, b)  # wind acts on the translation (the yaw observation does not see it)
+    assert np.linalg.norm(a[:2] - calm[:2]) > 1e-3

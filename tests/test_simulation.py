@@ -7,25 +7,10 @@ import pytest
 
 from quadsim.augmented import FaultObservabilityError
 from quadsim.faults import preset
+from quadsim.metrics import convergence_times, summarize, tracking_rmse
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
 
 SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
-
-
-def _convergence_times(rollout, schedule, tolerance=0.02):
-    """Per (channel, onset): time after the onset until |f_hat - f| stays within tolerance * |f| at the window end."""
-    times = {}
-    onsets = sorted(schedule.onsets)
-    for j, channel in enumerate(rollout.channels):
-        for onset in sorted({f.onset for f in schedule.faults if f.target.value == channel}):
-            later = [o for o in onsets if o > onset]
-            end = later[0] if later else rollout.t[-1]
-            window = (rollout.t >= onset) & (rollout.t < end)
-            err = np.abs(rollout.f_hat[window, j] - rollout.f_true[window, j])
-            scale = abs(rollout.f_true[window, j][-1])
-            outside = np.flatnonzero(err > tolerance * scale)
-            times[(channel, onset)] = 0.0 if outside.size == 0 else (outside[-1] + 1) * 0.01
-    return times
 
 
 @pytest.mark.parametrize(("name", "duration", "limit"), [("paper-1", 6.0, 1.5), ("paper-2", 36.0, 1.0)])
@@ -34,7 +19,7 @@ def test_observer_captures_the_faults_on_mujoco(name, duration, limit):
     rollout = simulate(SimulationConfig(duration=duration, faults=schedule))
     assert rollout.terminated is None
     assert rollout.channels == ("T", "tau_phi", "tau_theta", "tau_psi")
-    times = _convergence_times(rollout, schedule)
+    times = convergence_times(rollout, schedule)
     assert len(times) == 4
     for key, t in times.items():
         assert t <= limit, (key, t)
@@ -71,6 +56,17 @@ def test_paper_3_sensor_biases_are_not_estimable_and_remain():
     np.testing.assert_allclose(offset[:, :2], 0.0, atol=1e-3)  # T and tau_phi faults compensated
 
 
+def test_summary_numbers_follow_the_rollout():
+    schedule = preset("paper-1", time_shift=-46.0)  # onset at 4 s
+    rollout = simulate(SimulationConfig(duration=10.0, faults=schedule))
+    summary = summarize(rollout, schedule)
+    assert summary["onsets_s"] == [4.0] and summary["terminated"] is None
+    np.testing.assert_allclose(list(summary["rmse_all"].values()), tracking_rmse(rollout))
+    assert summary["rmse_before_faults"]["z"] < 1e-6  # hover before the faults
+    for channel in ("T", "tau_phi", "tau_theta", "tau_psi"):
+        assert summary["estimation"][channel]["convergence_time_s"]["4"] <= 1.5
+
+
 def test_rollout_records_and_saves(tmp_path):
     rollout = simulate(SimulationConfig(duration=0.5, faults=preset("paper-1", time_shift=-49.8)))
     n = rollout.t.size
@@ -82,6 +78,12 @@ def test_rollout_records_and_saves(tmp_path):
     data = np.load(path)
     np.testing.assert_array_equal(data["f_hat"], rollout.f_hat)
     assert list(data["channels"]) == list(rollout.channels)
+    csv = tmp_path / "rollout.csv"
+    rollout.to_csv(str(csv))
+    table = np.genfromtxt(csv, delimiter=",", names=True)
+    assert table.shape == (n,)
+    np.testing.assert_allclose(table["position_z"], rollout.position[:, 2])
+    np.testing.assert_allclose(table["f_hat_T"], rollout.f_hat[:, 0])
 
 
 def test_same_seed_same_rollout_with_noise():
@@ -127,3 +129,29 @@ def test_closed_loop_refuses_to_step_after_termination():
     assert loop.terminated.startswith("crash")
     with pytest.raises(RuntimeError, match="call reset"):
         loop.step(np.array([1.0, 0, 0, 0]))
+
+
+def test_constant_wind_pushes_the_vehicle_downwind_and_the_drag_balances(params):
+    """With a steady wind w and attitude held level, the vehicle drifts until zeta_dot = w (drag -A(v - w) = 0)."""
+    from quadsim.disturbances import ConstantWind, wind_force
+
+    wind = ConstantWind(velocity=(2.0, -1.0, 0.0))
+    rollout = simulate(SimulationConfig(duration=30.0, wind=wind, observer=False, ftc=False))
+    assert rollout.terminated is None
+    np.testing.assert_allclose(rollout.wind[-1], [2.0, -1.0, 0.0])
+    np.testing.assert_allclose(rollout.velocity[-1, :2], [2.0, -1.0], atol=1e-3)
+    np.testing.assert_allclose(wind_force([2.0, -1.0, 0.0], params), [0.6, -0.3, 0.0])
+
+
+def test_dryden_turbulence_is_seeded_in_the_loop():
+    from quadsim.disturbances import DrydenConfig, DrydenTurbulence
+
+    def run(seed):
+        wind = DrydenTurbulence(DrydenConfig(wind_speed_6m=5.0, altitude=10.0), dt=0.01)
+        return simulate(SimulationConfig(duration=2.0, wind=wind, seed=seed, observer=False, ftc=False))
+
+    a, b, c = run(1), run(1), run(2)
+    np.testing.assert_array_equal(a.wind, b.wind)
+    np.testing.assert_array_equal(a.position, b.position)
+    assert not np.array_equal(a.wind, c.wind)
+    assert np.std(a.wind[:, 0]) > 0.1

@@ -1,0 +1,87 @@
+"""Numbers of a rollout: tracking RMSE around the faults, fault-estimation error and convergence time.
+
+All functions take a :class:`~quadsim.simulation.Rollout` and the fault schedule that produced it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadsim.agents.pid import AXES
+from quadsim.faults import FaultSchedule
+
+__all__ = ["convergence_times", "summarize", "tracking_rmse"]
+
+#: Time after the last onset before "after the faults" is measured (s).
+SETTLE = 5.0
+
+
+def tracking_rmse(rollout, t0: float = 0.0, t1: float = np.inf) -> np.ndarray:
+    """RMS of y_true - reference over t0 <= t < t1 per output [z (m), phi, theta, psi (rad)]; NaN if empty."""
+    window = (rollout.t >= t0) & (rollout.t < t1)
+    if not window.any():
+        return np.full(4, np.nan)
+    error = rollout.y_true[window] - rollout.reference[window]
+    return np.sqrt(np.mean(error**2, axis=0))
+
+
+def convergence_times(rollout, schedule: FaultSchedule, *, tolerance: float = 0.02) -> dict[tuple[str, float], float]:
+    """Per (channel, onset): time (s) from the onset until |f_hat - f| stays within ``tolerance`` |f|.
+
+    |f| is the fault's value at the end of its window (the next onset, or the end of the rollout); inf if the
+    estimate is still outside at the end of the window.
+    """
+    times = {}
+    onsets = sorted(schedule.onsets)
+    dt = float(rollout.t[1] - rollout.t[0]) if rollout.t.size > 1 else 0.0
+    for j, channel in enumerate(rollout.channels):
+        for onset in sorted({f.onset for f in schedule.faults if f.target.value == channel}):
+            later = [o for o in onsets if o > onset]
+            end = later[0] if later else rollout.t[-1] + dt
+            window = (rollout.t >= onset) & (rollout.t < end)
+            if not window.any():
+                continue
+            err = np.abs(rollout.f_hat[window, j] - rollout.f_true[window, j])
+            scale = abs(rollout.f_true[window, j][-1])
+            outside = np.flatnonzero(err > tolerance * scale)
+            if outside.size == 0:
+                times[(channel, onset)] = 0.0
+            elif outside[-1] == err.size - 1:
+                times[(channel, onset)] = float("inf")
+            else:
+                times[(channel, onset)] = float((outside[-1] + 1) * dt)
+    return times
+
+
+def summarize(rollout, schedule: FaultSchedule) -> dict:
+    """JSON-ready summary: tracking RMSE before the first and after the last onset (+ :data:`SETTLE`), estimation
+    errors at the end and convergence times per channel, saturation and termination."""
+    onsets = schedule.onsets
+    first = onsets[0] if onsets else np.inf
+    last = onsets[-1] if onsets else 0.0
+    flown = float(rollout.t[-1]) if rollout.t.size else 0.0
+
+    def per_axis(values: np.ndarray) -> dict[str, float | None]:
+        return {a: (None if np.isnan(v) else float(v)) for a, v in zip(AXES, values, strict=True)}
+
+    estimation = {}
+    for j, channel in enumerate(rollout.channels):
+        estimation[channel] = {
+            "final_true": float(rollout.f_true[-1, j]),
+            "final_estimate": float(rollout.f_hat[-1, j]),
+            "final_abs_error": float(abs(rollout.f_hat[-1, j] - rollout.f_true[-1, j])),
+        }
+    for (channel, onset), t in convergence_times(rollout, schedule).items():
+        # JSON has no infinity: null means "not within tolerance by the end of the window".
+        estimation[channel].setdefault("convergence_time_s", {})[f"{onset:g}"] = t if np.isfinite(t) else None
+    return {
+        "faults": schedule.name,
+        "onsets_s": list(onsets),
+        "flown_s": flown,
+        "terminated": rollout.terminated,
+        "rmse_before_faults": per_axis(tracking_rmse(rollout, 0.0, first)),
+        "rmse_after_faults": per_axis(tracking_rmse(rollout, last + SETTLE)) if onsets else None,
+        "rmse_all": per_axis(tracking_rmse(rollout)),
+        "estimation": estimation,
+        "saturated_periods": int(np.count_nonzero(np.any(rollout.saturation != 0, axis=1))),
+    }

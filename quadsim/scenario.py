@@ -1,0 +1,235 @@
+"""Scenario files (TOML): everything one closed-loop run needs, validated with the path of every bad key.
+
+Layout (every table and key optional; unknown keys are errors)::
+
+    name = "paper-1"
+    description = "..."
+    seed = 0
+
+    [vehicle]
+    preset = "paper"                 # or "luukkonen"
+    overrides = { Ax = 0.25 }        # any QuadParams field
+
+    [timing]
+    duration = 100.0                 # s
+    physics_dt = 0.001               # s
+    control_dt = 0.01                # s
+
+    [reference]                      # constant set-point [z (m), phi, theta, psi (rad)] ...
+    z = 1.0
+    psi = 0.0
+    steps = [{ t = 30.0, psi = 0.5 }]   # ... and piecewise-constant changes from time t (s)
+
+    [faults]
+    preset = "paper-1"               # or a list of fault specs (quadsim.faults.FaultSpec fields):
+    list = [{ target = "T", kind = "bias_gain", onset = 50.0, alpha = 0.5, beta = 2.0 }]
+    time_shift = 0.0                 # s added to the preset's onsets
+
+    [disturbances]
+    wind = { kind = "constant", velocity = [1.0, 0.0, 0.0] }   # quadsim.disturbances.wind_from_config
+    sensor_noise_std = "default"     # or [z, phi, theta, psi] (m, rad); default none
+
+    [controller]                     # per axis; "pid" (DDPG plug-ins come with the learning issue)
+    psi = "pid"
+
+    [observer]
+    enabled = true
+    channels = ["T", "tau_phi"]      # default: every faulty actuator and sensor channel
+
+    [ftc]
+    enabled = true
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadsim.agents.pid import AXES
+from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
+from quadsim.faults import FaultSchedule, FaultSpec, available_presets, preset
+from quadsim.model import HOVER_HEIGHT
+from quadsim.params import QuadParams
+from quadsim.simulation import SimulationConfig
+
+__all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
+
+_SCHEMA: dict[str, Any] = {
+    "name": str,
+    "description": str,
+    "seed": int,
+    "vehicle": {"preset": str, "overrides": dict},
+    "timing": {"duration": float, "physics_dt": float, "control_dt": float},
+    "reference": {"z": float, "phi": float, "theta": float, "psi": float, "steps": list},
+    "faults": {"preset": str, "list": list, "time_shift": float},
+    "disturbances": {"wind": object, "sensor_noise_std": object},
+    "controller": dict.fromkeys(AXES, str),
+    "observer": {"enabled": bool, "channels": list},
+    "ftc": {"enabled": bool},
+}
+_CONTROLLERS = ("pid",)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A parsed scenario: the loop configuration, the set-point schedule and the fault schedule."""
+
+    name: str
+    description: str
+    config: SimulationConfig
+    reference_steps: tuple[tuple[float, np.ndarray], ...]  # (from time t (s), set-point [z, phi, theta, psi])
+
+    @property
+    def faults(self) -> FaultSchedule:
+        return self.config.faults or FaultSchedule(())
+
+    def reference(self) -> Callable[[float], np.ndarray]:
+        """The piecewise-constant set-point r(t)."""
+        times = np.array([t for t, _ in self.reference_steps])
+        values = [r for _, r in self.reference_steps]
+        return lambda t: values[int(np.searchsorted(times, t + 1e-12, side="right")) - 1]
+
+
+def _check_keys(table: Mapping[str, Any], schema: Mapping[str, Any], path: str) -> None:
+    if not isinstance(table, Mapping):
+        raise ValueError(f"{path or 'scenario'}: expected a table, got {type(table).__name__}")
+    for key, value in table.items():
+        where = f"{path}.{key}" if path else key
+        if key not in schema:
+            raise ValueError(f"{where}: unknown key; allowed: {sorted(schema)}")
+        kind = schema[key]
+        if isinstance(kind, dict):
+            _check_keys(value, kind, where)
+        elif kind is float:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"{where}: expected a number, got {value!r}")
+        elif (kind is not object and not isinstance(value, kind)) or (kind is int and isinstance(value, bool)):
+            raise ValueError(f"{where}: expected {kind.__name__}, got {value!r}")
+
+
+def _prefixed(path: str, fn: Callable[[], Any]) -> Any:
+    try:
+        return fn()
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario") -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed."""
+    _check_keys(data, _SCHEMA, "")
+    vehicle = data.get("vehicle", {})
+    params = _prefixed(
+        "vehicle", lambda: QuadParams.preset(vehicle.get("preset", "paper"), **vehicle.get("overrides", {}))
+    )
+    timing = data.get("timing", {})
+    control_dt = float(timing.get("control_dt", 0.01))
+
+    faults_table = data.get("faults", {})
+    if "preset" in faults_table and "list" in faults_table:
+        raise ValueError("faults: give either preset or list, not both")
+    shift = float(faults_table.get("time_shift", 0.0))
+    schedule = None
+    if "preset" in faults_table:
+        name_ = faults_table["preset"]
+        if name_ not in available_presets():
+            raise ValueError(f"faults.preset: unknown preset {name_!r}; allowed: {list(available_presets())}")
+        schedule = preset(name_, time_shift=shift)
+    elif "list" in faults_table:
+        specs = []
+        for i, item in enumerate(faults_table["list"]):
+            where = f"faults.list[{i}]"
+            if not isinstance(item, Mapping):
+                raise ValueError(f"{where}: expected a table of FaultSpec fields")
+            fields = dict(item)
+            if "onset" in fields:
+                fields["onset"] = float(fields["onset"]) + shift
+            if fields.get("end") is not None:
+                fields["end"] = float(fields["end"]) + shift
+            try:
+                specs.append(FaultSpec(**fields))
+            except TypeError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+            except ValueError as exc:
+                raise ValueError(f"{where}: {exc}") from None
+        schedule = _prefixed("faults.list", lambda: FaultSchedule(specs, name=name))
+
+    disturbances = data.get("disturbances", {})
+    wind = wind_from_config(disturbances.get("wind"), dt=control_dt)
+    noise = disturbances.get("sensor_noise_std", (0.0, 0.0, 0.0, 0.0))
+    if noise == "default":
+        noise = DEFAULT_SENSOR_NOISE_STD
+    elif isinstance(noise, str):
+        raise ValueError(f"disturbances.sensor_noise_std: expected 'default' or 4 numbers, got {noise!r}")
+
+    for axis, controller in data.get("controller", {}).items():
+        if controller not in _CONTROLLERS:
+            raise ValueError(f"controller.{axis}: unknown controller {controller!r}; allowed: {list(_CONTROLLERS)}")
+
+    observer = data.get("observer", {})
+    channels = observer.get("channels")
+    config = _prefixed(
+        "scenario",
+        lambda: SimulationConfig(
+            params=params,
+            duration=float(timing.get("duration", 10.0)),
+            physics_dt=float(timing.get("physics_dt", 0.001)),
+            control_dt=control_dt,
+            faults=schedule,
+            observer=observer.get("enabled", True),
+            ftc=data.get("ftc", {}).get("enabled", True),
+            observer_channels=tuple(channels) if channels is not None else None,
+            wind=wind,
+            sensor_noise_std=tuple(float(x) for x in noise),
+            seed=int(data.get("seed", 0)),
+        ),
+    )
+
+    ref_table = data.get("reference", {})
+    base = np.array([ref_table.get(a, HOVER_HEIGHT if a == "z" else 0.0) for a in AXES], dtype=float)
+    steps = [(0.0, base)]
+    for i, step in enumerate(ref_table.get("steps", [])):
+        where = f"reference.steps[{i}]"
+        if not isinstance(step, Mapping) or "t" not in step:
+            raise ValueError(f"{where}: expected a table with t (s) and some of {list(AXES)}")
+        _check_keys(step, {"t": float, **dict.fromkeys(AXES, float)}, where)
+        if step["t"] <= steps[-1][0]:
+            raise ValueError(f"{where}.t: times must increase (after {steps[-1][0]:g} s), got {step['t']!r}")
+        value = steps[-1][1].copy()
+        for j, axis in enumerate(AXES):
+            if axis in step:
+                value[j] = float(step[axis])
+        steps.append((float(step["t"]), value))
+    return Scenario(
+        name=data.get("name", name), description=data.get("description", ""), config=config,
+        reference_steps=tuple(steps),
+    )  # fmt: skip
+
+
+def load_scenario(source: str | Path) -> Scenario:
+    """A scenario from a TOML file, or a built-in one by name (:func:`available_scenarios`)."""
+    path = Path(source)
+    if not path.suffix and str(source) in available_scenarios():
+        text = resources.files("quadsim.assets").joinpath("scenarios", f"{source}.toml").read_text()
+        return parse_scenario(tomllib.loads(text), name=str(source))
+    if not path.is_file():
+        raise FileNotFoundError(f"no scenario file {path} (built-in scenarios: {', '.join(available_scenarios())})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return parse_scenario(data, name=path.stem)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def available_scenarios() -> tuple[str, ...]:
+    """Names of the scenarios shipped in ``quadsim/assets/scenarios``."""
+    folder = resources.files("quadsim.assets").joinpath("scenarios")
+    return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
