@@ -23,6 +23,8 @@ test: $(BIN)/.installed
 bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics
 	$(BIN)/quadsim bench observer
+	$(BIN)/quadsim bench closed_loop
+	$(BIN)/quadsim bench recording
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check quadsim assets envs agents tests examples
