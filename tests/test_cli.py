@@ -46,3 +46,10 @@ def test_bad_arguments_exit_with_usage(capsys):
         main(["validate", "--out", "x", "--cases", "0"])
     assert exc.value.code == 2
     assert "must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_closed_loop_bench_prints_one_json_line(capsys):
+    main(["bench", "closed_loop", "--duration", "0.5", "--rounds", "1", "--env-steps", "3"])
+    record = json.loads(capsys.readouterr().out.strip())
+    assert record["benchmark"] == "closed_loop" and record["periods"] == 50
+    assert record["ratio"] > 0 and record["env_steps_per_s"] > 0
