@@ -1,0 +1,263 @@
+"""DDPG (and TD3, SAC) with separate actor and critic learning rates, and the plug-in controller of a saved policy.
+
+Paper §V-VI: a DDPG agent [23] trained on the yaw channel y_4 = psi with observation x_r = [y_4, e, e_i], reward
+10 if |e| < 0.01 else 1, actor rate alpha_a = 1e-4, critic rate alpha_c = 1e-3, gamma = 0.9, batch 64; then used
+"beyond its environment" on roll and pitch (NOTES item 12).
+
+Learning rates
+--------------
+stable-baselines3 has one ``learning_rate`` and writes it into every optimiser at each train step
+(``_update_learning_rate``). :class:`DDPG`, :class:`TD3` and :class:`SAC` here take ``actor_learning_rate`` and
+``critic_learning_rate`` (floats or SB3 schedules of the remaining progress) and override that method so the actor's
+optimiser gets the actor rate and the critic's the critic rate. SAC's entropy-coefficient optimiser gets the actor
+rate (the temperature is a policy-side quantity; SB3 gives it the common rate).
+
+Controller
+----------
+:class:`PolicyController` has the controller protocol of :class:`quadsim.simulation.ClosedLoop` (``reset()``,
+``virtual_acceleration(reference, y)``): PID (:class:`~quadsim.agents.pid.AttitudeAltitudePID`) on every channel,
+the policy's normalised action times the axis limit (:func:`~quadsim.agents.pid.default_limits`) on one channel,
+with the observation built exactly as ``QuadFault-v0`` builds it.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import stable_baselines3 as sb3
+from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
+
+from quadsim.agents.pid import AXES, AttitudeAltitudePID, default_limits
+from quadsim.params import QuadParams
+
+__all__ = ["ALGORITHMS", "DDPG", "SAC", "TD3", "PolicyController", "PolicyLoadError", "load_policy"]
+
+log = logging.getLogger(__name__)
+
+Schedule = Callable[[float], float]
+ANGLE_AXES = ("phi", "theta", "psi")
+OBS_BOUND = {"z": 50.0, "phi": math.pi, "theta": math.pi, "psi": math.pi}  # as QuadFaultEnv's observation space
+
+
+class PolicyLoadError(ValueError):
+    """A policy file is missing, corrupt or does not fit the axis task."""
+
+
+class _SeparateLearningRates:
+    """Mixin for SB3 off-policy algorithms: one learning rate for the actor, another for the critic.
+
+    Parameters
+    ----------
+    policy, env
+        As in stable-baselines3.
+    actor_learning_rate, critic_learning_rate
+        Adam step sizes (float or schedule of the remaining progress 1 -> 0). Paper §VI: 1e-4 and 1e-3.
+    **kwargs
+        Every other argument of the SB3 algorithm except ``learning_rate``.
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        *,
+        actor_learning_rate: float | Schedule = 1e-4,
+        critic_learning_rate: float | Schedule = 1e-3,
+        **kwargs: Any,
+    ) -> None:
+        if "learning_rate" in kwargs:
+            raise ValueError(
+                f"{type(self).__name__}: pass actor_learning_rate and critic_learning_rate instead of learning_rate"
+            )
+        # Set before the SB3 constructor: it calls _setup_model, which reads them.
+        self.actor_learning_rate = actor_learning_rate
+        self.critic_learning_rate = critic_learning_rate
+        super().__init__(policy, env, learning_rate=critic_learning_rate, **kwargs)
+
+    def _setup_model(self) -> None:
+        self.actor_lr_schedule = FloatSchedule(self.actor_learning_rate)
+        self.critic_lr_schedule = FloatSchedule(self.critic_learning_rate)
+        super()._setup_model()
+        # SB3 builds both optimisers with lr_schedule(1) (the critic rate here): give the actor its own from the start.
+        update_learning_rate(self.actor.optimizer, self.actor_lr_schedule(1.0))
+
+    def _update_learning_rate(self, optimizers: list | Any) -> None:
+        progress = self._current_progress_remaining
+        actor_lr = self.actor_lr_schedule(progress)
+        critic_lr = self.critic_lr_schedule(progress)
+        self.logger.record("train/actor_learning_rate", actor_lr)
+        self.logger.record("train/critic_learning_rate", critic_lr)
+        for optimizer in optimizers if isinstance(optimizers, list) else [optimizers]:
+            update_learning_rate(optimizer, critic_lr if optimizer is self.critic.optimizer else actor_lr)
+
+
+class DDPG(_SeparateLearningRates, sb3.DDPG):
+    """SB3 DDPG (TD3 with one critic, policy delay 1, no target smoothing) with separate actor and critic rates."""
+
+
+class TD3(_SeparateLearningRates, sb3.TD3):
+    """SB3 TD3 with separate actor and critic rates."""
+
+
+class SAC(_SeparateLearningRates, sb3.SAC):
+    """SB3 SAC with separate actor and critic rates (the entropy coefficient uses the actor rate)."""
+
+
+#: Algorithm name -> class, the ``--algo`` choices of ``quadsim train``.
+ALGORITHMS: dict[str, type] = {"ddpg": DDPG, "td3": TD3, "sac": SAC}
+
+
+def _algorithm_of(path: Path) -> str:
+    """Algorithm of a saved SB3 zip: the ``algo`` of the JSON beside it, else the policy class's module."""
+    sidecar = path.with_suffix(".json")
+    if sidecar.is_file():
+        try:
+            algo = json.loads(sidecar.read_text()).get("algo")
+        except (OSError, ValueError):
+            algo = None
+        if algo in ALGORITHMS:
+            return algo
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    if ".sac." in module:
+        return "sac"
+    if ".td3." in module:
+        return "ddpg"  # DDPG and TD3 share TD3Policy; for prediction the two are the same
+    raise PolicyLoadError(f"unknown policy class module {module!r}")
+
+
+def load_policy(path: str | os.PathLike, *, algo: str | None = None) -> Any:
+    """Load a saved SB3 model (``.zip``) for prediction on the CPU.
+
+    Raises
+    ------
+    PolicyLoadError
+        If the file is missing, is not a readable SB3 archive, or its spaces are not those of ``QuadFault-v0``
+        (observation of shape (3,), action of shape (1,)). The message names the path.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyLoadError(f"policy file {path} does not exist (train one with `quadsim train --out DIR`)")
+    try:
+        name = algo or _algorithm_of(path)
+        cls = ALGORITHMS[name]
+        model = cls.load(path, device="cpu")
+    except PolicyLoadError as exc:
+        raise PolicyLoadError(f"cannot load policy {path}: {exc}") from exc
+    except Exception as exc:  # zipfile, pickle, torch and JSON errors all mean the same to the user
+        raise PolicyLoadError(
+            f"cannot load policy {path}: not a readable stable-baselines3 archive ({type(exc).__name__}: {exc})"
+        ) from exc
+    if model.observation_space.shape != (3,) or model.action_space.shape != (1,):
+        raise PolicyLoadError(
+            f"policy {path} has observation shape {model.observation_space.shape} and action shape "
+            f"{model.action_space.shape}; a QuadFault-v0 policy has (3,) and (1,)"
+        )
+    return model
+
+
+class PolicyController:
+    """A trained policy on one axis, PID (:class:`AttitudeAltitudePID`) on the others: the ClosedLoop protocol.
+
+    Every ``agent_dt`` (0.1 s, ten control periods) the policy sees ``[y_axis, e, integral e]`` built as in
+    ``QuadFault-v0`` (y and e wrapped to [-pi, pi) on angles; e clipped to the env's bound; the integral over the
+    agent period, ``sum e_k agent_dt`` over the agent steps after the first, clipped at +-``integral_limit``) and
+    its action a in [-1, 1] sets the axis' virtual acceleration v = a * limit (rad/s^2 or m/s^2), held until the
+    next agent step. The integral is not reset when the set-point changes (the env has one set-point an episode).
+
+    Parameters
+    ----------
+    model
+        A loaded SB3 model (anything with ``predict(obs, deterministic=True)``).
+    axis
+        Channel the policy drives: ``"psi"`` (as trained) or ``"z"``, ``"phi"``, ``"theta"`` (NOTES item 12).
+    params
+        Vehicle parameters (PID design and the axis limit); default the ``paper`` preset.
+    control_dt, agent_dt
+        Control period of the loop and the policy's period (s); agent_dt a multiple of control_dt.
+    integral_limit
+        Clip of the observed error integral (units x s), as the env's.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        axis: str = "psi",
+        params: QuadParams | None = None,
+        control_dt: float = 0.01,
+        agent_dt: float = 0.1,
+        integral_limit: float = 100.0,
+    ) -> None:
+        if axis not in AXES:
+            raise ValueError(f"PolicyController: axis must be one of {AXES}, got {axis!r}")
+        ratio = agent_dt / control_dt
+        if not (agent_dt > 0 and control_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+            raise ValueError(
+                f"PolicyController: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
+            )
+        self.model = model
+        self.axis = axis
+        self.axis_index = AXES.index(axis)
+        self.params = params or QuadParams.preset("paper")
+        self.pid = AttitudeAltitudePID(self.params, control_dt)
+        self.action_scale = float(default_limits(self.params)[axis][1])
+        self.agent_dt = float(agent_dt)
+        self.hold = round(ratio)
+        self.integral_limit = float(integral_limit)
+        self._angle = axis in ANGLE_AXES
+        self._bound = OBS_BOUND[axis]
+        self.reset()
+
+    @classmethod
+    def from_path(
+        cls,
+        path: str | os.PathLike,
+        *,
+        axis: str = "psi",
+        params: QuadParams | None = None,
+        control_dt: float = 0.01,
+        agent_dt: float = 0.1,
+        algo: str | None = None,
+    ) -> PolicyController:
+        """Load ``path`` (:func:`load_policy`, clear error if missing or corrupt) and wrap it for ``axis``."""
+        model = load_policy(path, algo=algo)
+        log.info("loaded policy %s for axis %s", path, axis)
+        return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt)
+
+    def reset(self) -> None:
+        """New flight: PID state, the error integral and the held action cleared."""
+        self.pid.reset()
+        self._k = 0
+        self.integral = 0.0
+        self.action = 0.0
+        self.observation = np.zeros(3, dtype=np.float32)
+
+    def _wrap(self, value: float) -> float:
+        return (value + math.pi) % (2 * math.pi) - math.pi if self._angle else value
+
+    def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """v = [v_z, v_phi, v_theta, v_psi] (m/s^2, rad/s^2): PID's, the policy's on :attr:`axis`."""
+        v = self.pid.virtual_acceleration(reference, y)
+        i = self.axis_index
+        if self._k % self.hold == 0:
+            y_axis = float(y[i])
+            e = self._wrap(float(reference[i]) - y_axis)
+            if self._k > 0:  # the env adds e * agent_dt after each agent step, not at reset
+                self.integral = min(max(self.integral + e * self.agent_dt, -self.integral_limit), self.integral_limit)
+            e_obs = min(max(e, -self._bound), self._bound)
+            self.observation = np.array([self._wrap(y_axis), e_obs, self.integral], dtype=np.float32)
+            action, _ = self.model.predict(self.observation, deterministic=True)
+            self.action = min(max(float(np.asarray(action).reshape(-1)[0]), -1.0), 1.0)
+        self._k += 1
+        v[i] = self.action * self.action_scale
+        return v
