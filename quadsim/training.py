@@ -1,0 +1,444 @@
+"""Train a policy on ``QuadFault-v0`` with DDPG, TD3 or SAC through one entry point (paper §V-VI).
+
+``quadsim train --axis psi --algo ddpg --config paper --out DIR [--resume] [--total-steps N] [--seed S]``
+
+Configs (:data:`CONFIGS`)
+-------------------------
+``paper``
+    The paper's settings (§VI, NOTES items 6-8): actor rate 1e-4, critic rate 1e-3, gamma 0.9, batch 64, the paper
+    reward (10 if |e| < 0.01 else 1), observation [y, e, integral e], 100-s episodes of 1000 agent steps (0.1 s)
+    with a random set-point each, training stopped after 51 episodes (51 000 env steps). Not printed in the paper
+    and chosen here: [64, 64] actor and critic (ReLU, SB3 default), Gaussian exploration noise of sigma 0.1 on the
+    normalised action (uncorrelated; the agent period of 0.1 s is long against the yaw time constant Izz/Ar =
+    0.044 s, so OU correlation buys nothing), tau 0.005, a 1e6-transition buffer, 1000 uniform-random warm-up steps,
+    one gradient step per env step.
+``fast``
+    What reaches the yaw spec quickly on this machine: the same networks, rates, gamma and batch, but 15-s
+    episodes (150 agent steps: a 100-s episode spends 95 % of its steps at a settled set-point, so short episodes
+    see ten times more set-point changes per env step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise
+    (sigma 0.3). Stops as soon as the in-training evaluation meets the spec.
+
+Evaluation during training
+--------------------------
+Every ``eval_every`` env steps the deterministic policy flies the fixed set-points ``eval_setpoints`` from hover
+for ``eval_duration`` s through :func:`quadsim.evaluation.score_controller` (the code ``quadsim evaluate`` uses,
+no noise, no fault). The spec is met when every run settles to |e| < 0.01 within 5 s and stays there. The best
+evaluated model is kept (``best_model.zip``: most runs settled, then lowest RMSE); ``stop_on_spec`` ends the run
+at the first evaluation meeting the spec.
+
+Output folder
+-------------
+``config.json`` (the exact config, algorithm, axis, seed, versions and the command), ``checkpoint.zip`` +
+``replay_buffer.pkl`` + ``state.json`` (every ``checkpoint_every`` steps, each written to a temporary file and
+moved into place with ``os.replace``), ``best_model.zip``, ``final_model.zip``, ``summary.json`` (training curve:
+episode returns, evaluations, steps and wall time to the spec) and TensorBoard logs under ``tb/``.
+``--resume`` reloads the checkpoint (weights, optimisers, step counter, replay buffer, episode count and
+evaluation history) and trains to the same total; the episode that was running when the run stopped restarts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["CONFIGS", "TrainConfig", "main", "train"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """Every training setting (module docstring). Steps are env (agent) steps of ``agent_dt`` s."""
+
+    name: str
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.9
+    batch_size: int = 64
+    net_arch: tuple[int, ...] = (64, 64)
+    reward: str = "paper"
+    episode_steps: int = 1000
+    agent_dt: float = 0.1
+    noise: str = "gaussian"  # "gaussian", "ou" or "none" (DDPG, TD3; SAC explores through its entropy)
+    noise_sigma: float = 0.1  # std of the noise on the normalised action
+    tau: float = 0.005
+    buffer_size: int = 1_000_000
+    learning_starts: int = 1000
+    train_freq: int = 1
+    gradient_steps: int = 1
+    max_episodes: int | None = 51
+    total_steps: int = 51_000
+    eval_every: int = 5000
+    eval_setpoints: tuple[float, ...] = (-1.5, -0.7, 0.15, 0.9, 1.55)
+    eval_duration: float = 12.0
+    stop_on_spec: bool = False
+    checkpoint_every: int = 5000
+
+    def __post_init__(self) -> None:
+        if self.noise not in ("gaussian", "ou", "none"):
+            raise ValueError(f"TrainConfig.noise must be 'gaussian', 'ou' or 'none', got {self.noise!r}")
+        for name in ("batch_size", "episode_steps", "total_steps", "eval_every", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
+
+
+CONFIGS: dict[str, TrainConfig] = {
+    "paper": TrainConfig(name="paper"),
+    "fast": TrainConfig(
+        name="fast",
+        reward="dense",
+        episode_steps=150,
+        noise_sigma=0.3,
+        learning_starts=500,
+        max_episodes=None,
+        total_steps=30_000,
+        eval_every=1500,
+        checkpoint_every=3000,
+        stop_on_spec=True,
+    ),
+}
+
+
+def _atomic_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, default=_json_default))
+    os.replace(tmp, path)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def _finite(value: float) -> float | str:
+    return value if math.isfinite(value) else "inf"
+
+
+def _atomic_model(model: Any, path: Path) -> None:
+    tmp = path.with_name(path.stem + ".tmp.zip")
+    model.save(tmp)
+    os.replace(tmp, path)
+
+
+def _atomic_buffer(model: Any, path: Path) -> None:
+    tmp = path.with_name(path.stem + ".tmp.pkl")
+    model.save_replay_buffer(tmp)
+    os.replace(tmp, path)
+
+
+def make_env(*, axis: str, config: TrainConfig):
+    """The training env: ``QuadFault-v0`` on ``axis`` with the config's reward and episode length, no fault."""
+    from stable_baselines3.common.monitor import Monitor
+
+    from quadsim.envs.quad_fault import QuadFaultEnv
+
+    return Monitor(
+        QuadFaultEnv(axis=axis, reward=config.reward, episode_steps=config.episode_steps, agent_dt=config.agent_dt)
+    )
+
+
+def evaluate_in_training(model: Any, *, axis: str, config: TrainConfig) -> dict[str, Any]:
+    """Fly ``config.eval_setpoints`` with the deterministic policy (no noise, no fault): spec met, RMSE."""
+    from quadsim.agents.ddpg import PolicyController
+    from quadsim.evaluation import EvalSettings, score_controller
+
+    settings = EvalSettings(duration=config.eval_duration)
+    runs = score_controller(
+        lambda: PolicyController(model, axis=axis, agent_dt=config.agent_dt),
+        axis=axis,
+        setpoints=config.eval_setpoints,
+        noise=False,
+        seed=0,
+        settings=settings,
+    )
+    settled = int(sum(r["settled_5s"] for r in runs))
+    return {
+        "settled": settled,
+        "runs": len(runs),
+        "spec_met": settled == len(runs),
+        "rmse": float(np.mean([r["rmse"] for r in runs])),
+        "worst_settling_time": _finite(max(r["settling_time"] for r in runs)),
+        "max_steady_error": float(max(r["steady_error"] for r in runs)),
+    }
+
+
+def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, total: int, progress: bool):
+    """The training callback: progress bar, episode count and stop, evaluation, best model, checkpoints."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class TrainingCallback(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(
+                total=total, initial=self.num_timesteps, desc="training", unit=" steps", disable=not progress
+            )
+            self.t0 = time.perf_counter() - state["wall_time_s"]
+            self.last_eval = self.num_timesteps
+            self.last_checkpoint = self.num_timesteps
+
+        def _wall(self) -> float:
+            return time.perf_counter() - self.t0
+
+        def _on_step(self) -> bool:
+            self.bar.update(1)
+            keep_going = True
+            for info in self.locals.get("infos", []):
+                if "episode" in info:
+                    state["episodes"] += 1
+                    ret = float(info["episode"]["r"])
+                    state["episode_returns"].append([self.num_timesteps, ret])
+                    self.logger.record("rollout/episodes", state["episodes"])
+                    self.bar.set_postfix(episodes=state["episodes"], ret=f"{ret:.0f}")
+                    if config.max_episodes is not None and state["episodes"] >= config.max_episodes:
+                        keep_going = False
+            if self.num_timesteps - self.last_eval >= config.eval_every:
+                self.last_eval = self.num_timesteps
+                keep_going &= self._evaluate()
+            if self.num_timesteps - self.last_checkpoint >= config.checkpoint_every:
+                self.last_checkpoint = self.num_timesteps
+                self.checkpoint()
+            return keep_going
+
+        def _evaluate(self) -> bool:
+            t = time.perf_counter()
+            result = evaluate_in_training(self.model, axis=axis, config=config)
+            self.t0 += time.perf_counter() - t  # evaluation time is not training time
+            result |= {"steps": self.num_timesteps, "episodes": state["episodes"], "wall_time_s": self._wall()}
+            state["evaluations"].append(result)
+            for key in ("settled", "rmse"):
+                self.logger.record(f"eval/{key}", result[key])
+            log.info("evaluation at %d steps: %d/%d settled, rmse %.4f", result["steps"], result["settled"],
+                     result["runs"], result["rmse"])  # fmt: skip
+            score = [result["settled"], -result["rmse"]]
+            if state["best_score"] is None or score > state["best_score"]:
+                state["best_score"] = score
+                state["best_steps"] = self.num_timesteps
+                _atomic_model(self.model, model_dir / "best_model.zip")
+            if result["spec_met"] and state["spec"] is None:
+                state["spec"] = {k: result[k] for k in ("steps", "episodes", "wall_time_s")}
+                log.info("spec met after %d env steps, %.1f s of training", result["steps"], result["wall_time_s"])
+                if config.stop_on_spec:
+                    return False
+            return True
+
+        def checkpoint(self) -> None:
+            state["wall_time_s"] = self._wall()
+            state["num_timesteps"] = self.num_timesteps
+            _atomic_model(self.model, model_dir / "checkpoint.zip")
+            _atomic_buffer(self.model, model_dir / "replay_buffer.pkl")
+            _atomic_json(model_dir / "state.json", state)
+
+        def _on_training_end(self) -> None:
+            state["wall_time_s"] = self._wall()
+            self.bar.close()
+
+    return TrainingCallback()
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+    }
+
+
+def train(
+    *,
+    out: str | os.PathLike,
+    axis: str = "psi",
+    algo: str = "ddpg",
+    config: str | TrainConfig = "paper",
+    seed: int = 0,
+    total_steps: int | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    tensorboard: bool = True,
+    command: str | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Train ``algo`` on ``QuadFault-v0``'s ``axis`` task with ``config``; write the output folder (module docstring).
+
+    Parameters
+    ----------
+    out
+        Output folder (created).
+    axis, algo
+        Env axis (``"psi"`` in the paper) and ``"ddpg"``, ``"td3"`` or ``"sac"``.
+    config
+        A name in :data:`CONFIGS` or a :class:`TrainConfig`; ``overrides`` replaces some of its fields.
+    seed
+        Seeds the model, the env and the action noise (one torch thread: runs repeat exactly).
+    total_steps
+        Env-step budget (default: the config's); the episode limit and ``stop_on_spec`` may stop earlier.
+    resume
+        Continue from ``out/checkpoint.zip`` (step counter, replay buffer, episode count); an error if missing.
+
+    Returns
+    -------
+    dict
+        The ``summary.json`` content.
+    """
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+
+    from quadsim.agents.ddpg import ALGORITHMS
+
+    torch.set_num_threads(1)  # fastest for [64, 64] networks on this machine (DESIGN.md)
+    if algo not in ALGORITHMS:
+        raise ValueError(f"train: algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+    cfg = CONFIGS[config] if isinstance(config, str) else config
+    if isinstance(config, str) and config not in CONFIGS:
+        raise ValueError(f"train: config must be one of {sorted(CONFIGS)}, got {config!r}")
+    if overrides:
+        cfg = dataclasses.replace(cfg, **overrides)
+    if total_steps is not None:
+        cfg = dataclasses.replace(cfg, total_steps=int(total_steps))
+    model_dir = Path(out)
+    model_dir.mkdir(parents=True, exist_ok=True)
+    cls = ALGORITHMS[algo]
+    env = make_env(axis=axis, config=cfg)
+    tb_dir = str(model_dir / "tb") if tensorboard and _has_tensorboard() else None
+
+    checkpoint = model_dir / "checkpoint.zip"
+    if resume:
+        if not checkpoint.is_file():
+            raise FileNotFoundError(f"train --resume: no checkpoint at {checkpoint}; start without --resume")
+        saved = json.loads((model_dir / "config.json").read_text())
+        if saved["algo"] != algo or saved["axis"] != axis:
+            raise ValueError(f"train --resume: {model_dir} holds a {saved['algo']} run on {saved['axis']}")
+        model = cls.load(checkpoint, env=env, device="cpu", tensorboard_log=tb_dir)
+        buffer = model_dir / "replay_buffer.pkl"
+        if buffer.is_file():
+            model.load_replay_buffer(buffer)
+        state = json.loads((model_dir / "state.json").read_text())
+        model.set_random_seed(seed + model.num_timesteps)
+        log.info("resumed at %d env steps, %d episodes", model.num_timesteps, state["episodes"])
+    else:
+        n = env.action_space.shape[0]
+        noise = None
+        if cfg.noise == "gaussian" and algo != "sac":
+            noise = NormalActionNoise(np.zeros(n), cfg.noise_sigma * np.ones(n))
+        elif cfg.noise == "ou" and algo != "sac":
+            noise = OrnsteinUhlenbeckActionNoise(np.zeros(n), cfg.noise_sigma * np.ones(n), dt=cfg.agent_dt)
+        kwargs: dict[str, Any] = {"action_noise": noise} if algo != "sac" else {}
+        model = cls(
+            "MlpPolicy",
+            env,
+            actor_learning_rate=cfg.actor_lr,
+            critic_learning_rate=cfg.critic_lr,
+            gamma=cfg.gamma,
+            batch_size=cfg.batch_size,
+            tau=cfg.tau,
+            buffer_size=min(cfg.buffer_size, cfg.total_steps),
+            learning_starts=cfg.learning_starts,
+            train_freq=cfg.train_freq,
+            gradient_steps=cfg.gradient_steps,
+            policy_kwargs={"net_arch": list(cfg.net_arch)},
+            tensorboard_log=tb_dir,
+            seed=seed,
+            device="cpu",
+            **kwargs,
+        )
+        state = {"episodes": 0, "episode_returns": [], "evaluations": [], "best_score": None, "best_steps": None,
+                 "spec": None, "wall_time_s": 0.0, "num_timesteps": 0}  # fmt: skip
+        _atomic_json(
+            model_dir / "config.json",
+            {"algo": algo, "axis": axis, "seed": seed, "config": dataclasses.asdict(cfg), "versions": _versions(),
+             "command": command or f"quadsim train --axis {axis} --algo {algo} --config {cfg.name} --out "
+             f"{shlex.quote(str(model_dir))} --seed {seed} --total-steps {cfg.total_steps}"},
+        )  # fmt: skip
+
+    remaining = cfg.total_steps - model.num_timesteps
+    done_episodes = cfg.max_episodes is not None and state["episodes"] >= cfg.max_episodes
+    done_spec = cfg.stop_on_spec and state["spec"] is not None
+    callback = _callback(model_dir=model_dir, axis=axis, config=cfg, state=state, total=cfg.total_steps,
+                         progress=progress)  # fmt: skip
+    steps_before = model.num_timesteps
+    start = time.perf_counter()
+    if remaining > 0 and not done_episodes and not done_spec:
+        model.learn(total_timesteps=remaining, callback=callback, reset_num_timesteps=not resume, tb_log_name=algo)
+        callback.checkpoint()
+    elapsed = time.perf_counter() - start
+    _atomic_model(model, model_dir / "final_model.zip")
+    summary = {
+        "algo": algo,
+        "axis": axis,
+        "seed": seed,
+        "config": cfg.name,
+        "env_steps": model.num_timesteps,
+        "episodes": state["episodes"],
+        "wall_time_s": state["wall_time_s"],
+        "steps_per_s_this_session": (model.num_timesteps - steps_before) / elapsed if elapsed > 0 else None,
+        "spec": state["spec"],
+        "best_model_steps": state["best_steps"],
+        "final_evaluation": state["evaluations"][-1] if state["evaluations"] else None,
+        "evaluations": state["evaluations"],
+        "episode_returns": state["episode_returns"],
+    }
+    _atomic_json(model_dir / "summary.json", summary)
+    env.close()
+    return summary
+
+
+def _has_tensorboard() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        log.warning("tensorboard is not installed: no TensorBoard logs")
+        return False
+    return True
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``quadsim train``: train a policy on QuadFault-v0 (DDPG, TD3 or SAC) and write it with its config."""
+    parser = argparse.ArgumentParser(prog="quadsim train", description=main.__doc__)
+    parser.add_argument("--axis", default="psi", choices=("z", "phi", "theta", "psi"))
+    parser.add_argument("--algo", default="ddpg", choices=("ddpg", "td3", "sac"))
+    parser.add_argument("--config", default="paper", choices=sorted(CONFIGS))
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
+    parser.add_argument("--total-steps", type=int, default=None, help="env-step budget (default: the config's)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    command = "quadsim train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    summary = train(
+        out=args.out,
+        axis=args.axis,
+        algo=args.algo,
+        config=args.config,
+        seed=args.seed,
+        total_steps=args.total_steps,
+        resume=args.resume,
+        progress=not args.no_progress,
+        command=command,
+    )
+    brief = {k: summary[k] for k in ("algo", "config", "env_steps", "episodes", "wall_time_s", "spec")}
+    print(json.dumps(brief | {"final_evaluation": summary["final_evaluation"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
