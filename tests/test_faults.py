@@ -201,3 +201,26 @@ def test_scenario_1_thrust_fault_on_physical_thrust() -> None:
     np.testing.assert_allclose(f, [-0.5 * 4.59 + 2.0, 0.3, 0.15, 0.1])
     _, f_before = sched.apply_actuator(49.99, u)
     np.testing.assert_array_equal(f_before, np.zeros(4))
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    st.lists(st.floats(0.1, 1.9), min_size=4, max_size=4),
+    st.lists(st.floats(-3, 3), min_size=4, max_size=4),
+    st.lists(st.floats(0, 5), min_size=4, max_size=4),
+    st.floats(0, 10),
+)
+def test_vectorised_bias_gain_path_matches_the_fault_model(alphas, betas, onsets, t):
+    """s_f = alpha s + beta on every channel whose fault is active at t, s elsewhere (several faults at once)."""
+    channels = ("T", "tau_phi", "tau_theta", "tau_psi")
+    specs = [
+        FaultSpec(target=c, onset=o, end=o + 2.0, alpha=a, beta=b)
+        for c, a, b, o in zip(channels, alphas, betas, onsets, strict=True)
+    ]
+    schedule = FaultSchedule(specs)
+    u = np.array([4.6, 0.01, -0.02, 0.003])
+    u_f, f = schedule.apply_actuator(t, u)
+    for i, spec in enumerate(specs):
+        expected = spec.alpha * u[i] + spec.beta if spec.is_active(t) else u[i]
+        assert u_f[i] == pytest.approx(expected)
+        assert f[i] == pytest.approx(expected - u[i])
