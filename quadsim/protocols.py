@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Estimator"]
+__all__ = ["Controller", "Estimator"]
 
 
 @runtime_checkable
@@ -27,4 +27,22 @@ class Estimator(Protocol):
 
     def update(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One estimator step with (u_k, y_k); returns (x_hat_{k+1}, f_hat_{k+1})."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A controller of the four channels [z, phi, theta, psi], called once per control period.
+
+    It returns virtual accelerations v (m/s^2 for z, rad/s^2 for the angles); the loop turns them into
+    u = [T, tau] with eq (27) (:func:`quadsim.feedback_linearization.generalised_input`), so a PID, a learned
+    policy on one axis, or a mix of them all plug in the same way (:class:`quadsim.simulation.ClosedLoop`).
+    """
+
+    def reset(self) -> None:
+        """Clear internal state (integrators, filters, held actions) at the start of a run."""
+        ...
+
+    def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """v (4,) for the set-point ``reference`` and the measurement ``y`` the controllers see (m, rad)."""
         ...

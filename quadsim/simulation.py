@@ -168,8 +168,8 @@ class ClosedLoop:
     config
         What to fly.
     controller
-        Controller with ``reset()`` and ``virtual_acceleration(reference, y) -> v`` (default: the PID of
-        :class:`~quadsim.agents.pid.AttitudeAltitudePID`); eq (27) turns v into u.
+        A :class:`~quadsim.protocols.Controller` (``reset()``, ``virtual_acceleration(reference, y) -> v``;
+        default: the PID of :class:`~quadsim.agents.pid.AttitudeAltitudePID`); eq (27) turns v into u.
     """
 
     def __init__(self, config: SimulationConfig, *, controller=None) -> None:

@@ -50,6 +50,12 @@ def test_anti_windup_stops_integrating_at_the_limit():
     assert pid.update(-1.0, 0.0) == -0.5  # recovers at once, no wound-up integral to unwind
 
 
+def test_pid_fits_the_controller_protocol(params):
+    from quadsim.protocols import Controller
+
+    assert isinstance(AttitudeAltitudePID(params), Controller)
+
+
 def test_yaw_error_wraps_across_pi(params):
     controller = AttitudeAltitudePID(params)
     v = controller.virtual_acceleration(np.array([1.0, 0, 0, np.pi - 0.05]), np.array([1.0, 0, 0, -np.pi + 0.05]))
