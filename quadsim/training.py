@@ -12,6 +12,11 @@ Configs (:data:`CONFIGS`)
     normalised action (uncorrelated; the agent period of 0.1 s is long against the yaw time constant Izz/Ar =
     0.044 s, so OU correlation buys nothing), tau 0.005, a 1e6-transition buffer, 1000 uniform-random warm-up steps,
     one gradient step per env step.
+    Training flies without faults and with the PI observer and FTC off (``observer=False``): without faults they
+    should change nothing, but when the yaw passes +-pi (an exploring agent spinning) the observer's estimates
+    diverge (its yaw innovation is not wrapped; f_hat_T reaches ~50 N within a second of the wrap) and the FTC
+    crashes the vehicle about 6 s later, ending the 100-s episode after ~14 s. Evaluation flies the default loop
+    (observer and FTC on).
 ``fast``
     What reaches the yaw spec quickly on this machine: the same networks, rates, gamma and batch, but 15-s
     episodes (150 agent steps: a 100-s episode spends 95 % of its steps at a settled set-point, so short episodes
@@ -73,6 +78,7 @@ class TrainConfig:
     reward: str = "paper"
     episode_steps: int = 1000
     agent_dt: float = 0.1
+    observer: bool = False  # PI observer and FTC in the training env (no fault is injected in training)
     noise: str = "gaussian"  # "gaussian", "ou" or "none" (DDPG, TD3; SAC explores through its entropy)
     noise_sigma: float = 0.1  # std of the noise on the normalised action
     tau: float = 0.005
@@ -148,7 +154,14 @@ def make_env(*, axis: str, config: TrainConfig):
     from quadsim.envs.quad_fault import QuadFaultEnv
 
     return Monitor(
-        QuadFaultEnv(axis=axis, reward=config.reward, episode_steps=config.episode_steps, agent_dt=config.agent_dt)
+        QuadFaultEnv(
+            axis=axis,
+            reward=config.reward,
+            episode_steps=config.episode_steps,
+            agent_dt=config.agent_dt,
+            observer=config.observer,
+            ftc=config.observer,
+        )
     )
 
 
