@@ -25,11 +25,14 @@ def tracking_rmse(rollout, t0: float = 0.0, t1: float = np.inf) -> np.ndarray:
     return np.sqrt(np.mean(error**2, axis=0))
 
 
-def convergence_times(rollout, schedule: FaultSchedule, *, tolerance: float = 0.02) -> dict[tuple[str, float], float]:
+def convergence_times(
+    rollout, schedule: FaultSchedule, *, tolerance: float = 0.02, smooth: float = 0.0
+) -> dict[tuple[str, float], float]:
     """Per (channel, onset): time (s) from the onset until |f_hat - f| stays within ``tolerance`` |f|.
 
     |f| is the fault's value at the end of its window (the next onset, or the end of the rollout); inf if the
-    estimate is still outside at the end of the window.
+    estimate is still outside at the end of the window. ``smooth`` (s) averages the error over a trailing window
+    first, so that sensor noise on the estimate does not hide its convergence.
     """
     times = {}
     onsets = sorted(schedule.onsets)
@@ -42,6 +45,9 @@ def convergence_times(rollout, schedule: FaultSchedule, *, tolerance: float = 0.
             if not window.any():
                 continue
             err = np.abs(rollout.f_hat[window, j] - rollout.f_true[window, j])
+            width = round(smooth / dt) if dt else 0
+            if width > 1:
+                err = np.convolve(err, np.ones(width) / width)[: err.size]
             scale = abs(rollout.f_true[window, j][-1])
             outside = np.flatnonzero(err > tolerance * scale)
             if outside.size == 0:
