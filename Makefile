@@ -1,12 +1,12 @@
 # Two commands set everything up on a fresh machine with only Python 3.11:
-#   make demo   -> creates/refreshes .venv, runs the main job (physics validation) into out/
+#   make demo   -> creates/refreshes .venv, runs the main job (the paper's experiments) into out/reproduction
 #   make test   -> creates/refreshes .venv, runs the test suite
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: demo test bench lint clean
+.PHONY: demo validate test bench lint clean
 
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -15,6 +15,9 @@ $(BIN)/.installed: pyproject.toml
 	touch $@
 
 demo: $(BIN)/.installed
+	$(BIN)/quadsim reproduce --out $(OUT)/reproduction
+
+validate: $(BIN)/.installed
 	$(BIN)/quadsim validate --out $(OUT)/validation
 
 test: $(BIN)/.installed

@@ -5,11 +5,14 @@ Subcommands
 ``quadsim run SCENARIO --out DIR [--rrd]``  fly a scenario file (or a built-in name): rollout, summary, recording
 ``quadsim scenarios``            the built-in scenarios and fault presets
 ``quadsim view FILE.rrd``        open a recording in the Rerun viewer
-``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary (the current main job)
+``quadsim reproduce --out DIR``  the paper's experiments (Figs 4-5) as figures, numbers and recordings (main job)
+``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0 (``quadsim train --help``)
+``quadsim evaluate ...``         score PID and a policy on each axis (``quadsim evaluate --help``)
+``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
 ``quadsim steps``                PID step responses on the MuJoCo plant
-``quadsim bench NAME``           benchmarks: physics, observer, closed_loop, recording (one JSON line each)
+``quadsim bench NAME``           benchmarks: physics, observer, closed_loop, recording, training (one JSON line each)
 """
 
 from __future__ import annotations
@@ -28,7 +31,9 @@ __all__ = ["main"]
 
 log = logging.getLogger("quadsim")
 
-BENCHMARKS = ("physics", "observer", "closed_loop", "recording")
+BENCHMARKS = ("physics", "observer", "closed_loop", "recording", "training")
+#: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
+DELEGATED = {"train": "quadsim.training", "evaluate": "quadsim.evaluation"}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -87,6 +92,28 @@ def _cmd_view(args: argparse.Namespace) -> int:
     except FileNotFoundError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from quadsim.reproduction import ReproductionConfig, default_policy, reproduce
+
+    if args.policy == "none":
+        policy = None
+    elif args.policy is None:
+        shipped = default_policy()
+        policy = str(shipped) if shipped else None
+    else:
+        policy = args.policy
+    config = ReproductionConfig(
+        seeds=args.seeds, duration=args.duration, time_shift=args.time_shift, step_duration=args.step_duration,
+        policy=policy, workers=args.workers, sweep=not args.no_sweep,
+    )  # fmt: skip
+    result = reproduce(args.out, config, progress=not args.quiet)
+    print(
+        f"{result['runs']} runs in {result['wall_time_s']:.1f} s (policy: {policy or 'none, PID on psi'}); wrote "
+        f"{args.out}/numbers.md, numbers.csv, fig4a/4b/4cd/5 PNGs and recordings/*.rrd"
+    )
     return 0
 
 
@@ -172,6 +199,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
 
+    p = sub.add_parser("reproduce", help="the paper's experiments (Figs 4-5): figures, numbers, recordings")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--seeds", type=_positive_int, default=5, help="seeds per experiment (default 5)")
+    p.add_argument("--duration", type=float, default=100.0, help="flight length (s, default 100)")
+    p.add_argument("--time-shift", type=float, default=0.0, help="shift of the fault onsets (s, default 0)")
+    p.add_argument("--step-duration", type=float, default=20.0, help="PID-vs-DRL step runs (s, default 20)")
+    p.add_argument("--policy", help="policy .zip for psi (default: the shipped one; 'none': PID everywhere)")
+    p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
+    p.add_argument("--no-sweep", action="store_true", help="skip the loss-of-effectiveness sweep")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_reproduce)
+
+    for name in DELEGATED:  # listed here for the help text; main() hands their arguments over untouched
+        sub.add_parser(name, help=f"see 'quadsim {name} --help'", add_help=False)
+
     p = sub.add_parser("run", help="fly a scenario (TOML file or built-in name)")
     p.add_argument("scenario", help="scenario .toml file or built-in name (quadsim scenarios)")
     p.add_argument("--out", required=True, help="output folder")
@@ -215,6 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+        return importlib.import_module(DELEGATED[argv[0]]).main(argv[1:]) or 0
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
     return args.func(args)

@@ -1,0 +1,51 @@
+"""A shortened reproduction end to end: every output exists and parses, and reruns give identical numbers."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from quadsim.cli import main
+from quadsim.reproduction import ReproductionConfig, default_policy
+
+SHORT = ["--seeds", "1", "--duration", "12", "--time-shift", "-44", "--step-duration", "4", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    policy = default_policy()
+    args = [*SHORT, "--policy", str(policy) if policy else "none"]
+    first, second = tmp_path_factory.mktemp("repro1"), tmp_path_factory.mktemp("repro2")
+    assert main(["reproduce", "--out", str(first), *args]) == 0
+    assert main(["reproduce", "--out", str(second), *args, "--workers", "1"]) == 0
+    return first, second, policy
+
+
+def test_every_output_exists_and_parses(runs):
+    out, _, policy = runs
+    for name in ("fig4a_loss_of_effectiveness", "fig4b_pid_vs_drl", "fig4cd_fault_estimates", "fig5_ftc_vs_no_ftc"):
+        assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    rows = list(csv.DictReader((out / "numbers.csv").open()))
+    tables = {r["table"] for r in rows}
+    assert tables == {"tracking", "estimation", "loss", "pid_vs_drl"}
+    assert {r["scenario"] for r in rows if r["table"] == "tracking"} == {"paper-1", "paper-2", "paper-3"}
+    drl_rows = [r for r in rows if r["table"] == "pid_vs_drl" and r["quantity"].startswith("DRL")]
+    assert len(drl_rows) == (3 if policy else 0)
+    markdown = (out / "numbers.md").read_text()
+    assert markdown.startswith("# Reproduction") and "| scenario |" in markdown
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["seeds"] == 1 and meta["wall_time_s"] > 0
+    for scenario in ("paper-1", "paper-2", "paper-3"):
+        assert (out / "recordings" / f"{scenario}.rrd").stat().st_size > 0
+
+
+def test_reruns_give_identical_numbers(runs):
+    first, second, _ = runs
+    assert (first / "numbers.csv").read_text() == (second / "numbers.csv").read_text()
+
+
+def test_bad_config():
+    with pytest.raises(ValueError, match="seeds must be >= 1"):
+        ReproductionConfig(seeds=0)
