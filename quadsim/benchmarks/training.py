@@ -40,6 +40,9 @@ def _env_rate(steps: int) -> float:
 
 
 def _gradient_rate(model, steps: int) -> float:
+    from stable_baselines3.common.logger import Logger
+
+    model.set_logger(Logger(folder=None, output_formats=[]))  # a loaded model has none; train() logs
     start = time.perf_counter()
     model.train(gradient_steps=steps, batch_size=model.batch_size)
     return steps / (time.perf_counter() - start)

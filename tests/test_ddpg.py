@@ -1,0 +1,187 @@
+"""DDPG / TD3 / SAC training, the policy controller, the shipped yaw policy, evaluation and the training benchmark."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from quadsim.agents.ddpg import ALGORITHMS, DDPG, PolicyController, PolicyLoadError, load_policy
+from quadsim.agents.pid import AXES
+from quadsim.envs.quad_fault import QuadFaultEnv
+from quadsim.evaluation import EvalSettings, default_policy_path, run_metrics, score_controller, settling_time
+from quadsim.model import HOVER_HEIGHT
+from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
+from quadsim.training import train
+
+torch.set_num_threads(1)
+
+# Tiny runs: short episodes, one short evaluation, frequent checkpoints.
+SMOKE = {"episode_steps": 100, "learning_starts": 50, "eval_every": 150, "checkpoint_every": 100,
+         "eval_setpoints": (0.5,), "eval_duration": 2.0}  # fmt: skip
+
+
+def _lrs(optimizer) -> set[float]:
+    return {group["lr"] for group in optimizer.param_groups}
+
+
+@pytest.mark.parametrize("algo", sorted(ALGORITHMS))
+def test_separate_learning_rates_in_effect_after_train_steps(algo):
+    env = QuadFaultEnv(episode_steps=50)
+    model = ALGORITHMS[algo]("MlpPolicy", env, actor_learning_rate=1e-4, critic_learning_rate=1e-3,
+                             learning_starts=20, batch_size=16, seed=0, device="cpu")  # fmt: skip
+    assert _lrs(model.actor.optimizer) == {1e-4}  # from construction, before any train step
+    model.learn(60)
+    assert _lrs(model.actor.optimizer) == {1e-4}
+    assert _lrs(model.critic.optimizer) == {1e-3}
+    # A train step rewrites the rates: each optimiser gets its own back, not a common one.
+    for opt in (model.actor.optimizer, model.critic.optimizer):
+        for group in opt.param_groups:
+            group["lr"] = 0.5
+    model.train(gradient_steps=2, batch_size=16)
+    assert _lrs(model.actor.optimizer) == {1e-4}
+    assert _lrs(model.critic.optimizer) == {1e-3}
+
+
+def test_single_learning_rate_is_refused():
+    with pytest.raises(ValueError, match="actor_learning_rate"):
+        DDPG("MlpPolicy", QuadFaultEnv(episode_steps=10), learning_rate=1e-3)
+
+
+def test_train_smoke_saves_loads_predicts_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    summary = train(out=out, config="fast", total_steps=200, overrides=SMOKE, progress=False, seed=3)
+    assert summary["env_steps"] == 200
+    for name in ("config.json", "checkpoint.zip", "replay_buffer.pkl", "state.json", "final_model.zip",
+                 "best_model.zip", "summary.json"):  # fmt: skip
+        assert (out / name).is_file(), name
+    assert not list(out.glob("*.tmp*")), "temporary checkpoint files left behind"
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == "ddpg" and config["seed"] == 3
+    assert config["config"]["actor_lr"] == 1e-4 and config["config"]["critic_lr"] == 1e-3
+    assert config["config"]["episode_steps"] == SMOKE["episode_steps"]
+    assert summary["evaluations"], "no evaluation during training"
+
+    model = load_policy(out / "final_model.zip")
+    obs, _ = QuadFaultEnv().reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert action.shape == (1,) and -1.0 <= float(action[0]) <= 1.0
+
+    resumed = train(out=out, config="fast", total_steps=350, overrides=SMOKE, progress=False, seed=3, resume=True)
+    assert resumed["env_steps"] == 350  # the step counter went on from 200, not from 0
+    assert resumed["episodes"] >= summary["episodes"]
+    assert load_policy(out / "checkpoint.zip").num_timesteps == 350
+    state = json.loads((out / "state.json").read_text())
+    assert state["num_timesteps"] == 350
+
+
+def test_resume_without_checkpoint_is_an_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="checkpoint"):
+        train(out=tmp_path, config="fast", total_steps=10, resume=True, progress=False)
+
+
+def _short_run(seed: int) -> DDPG:
+    env = QuadFaultEnv(episode_steps=60)
+    model = DDPG("MlpPolicy", env, actor_learning_rate=1e-4, critic_learning_rate=1e-3, learning_starts=30,
+                 batch_size=16, seed=seed, device="cpu", policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    model.learn(90)
+    return model
+
+
+def test_fixed_seed_is_deterministic():
+    a, b, c = _short_run(7), _short_run(7), _short_run(8)
+    obs = np.array([[0.1, -0.2, 0.05], [1.0, 0.5, -0.3]], dtype=np.float32)
+    for pa, pb in zip(a.policy.parameters(), b.policy.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+    np.testing.assert_array_equal(a.predict(obs, deterministic=True)[0], b.predict(obs, deterministic=True)[0])
+    assert not all(torch.equal(pa, pc) for pa, pc in zip(a.policy.parameters(), c.policy.parameters(), strict=True))
+
+
+def test_missing_or_corrupt_policy_file_gives_a_clear_error(tmp_path):
+    missing = tmp_path / "nope.zip"
+    with pytest.raises(PolicyLoadError, match=re.escape(str(missing))):
+        PolicyController.from_path(missing)
+    corrupt = tmp_path / "corrupt.zip"
+    corrupt.write_bytes(b"this is not a zip archive")
+    with pytest.raises(PolicyLoadError, match=re.escape(str(corrupt))):
+        PolicyController.from_path(corrupt)
+    truncated = tmp_path / "truncated.zip"
+    truncated.write_bytes(default_policy_path().read_bytes()[:2000])
+    with pytest.raises(PolicyLoadError, match=re.escape(str(truncated))):
+        load_policy(truncated)
+
+
+def test_controller_observation_matches_the_env():
+    """The controller in ClosedLoop sees what the env's agent sees, agent step by agent step (no noise)."""
+    model = load_policy(default_policy_path())
+    setpoint = 0.8
+    env = QuadFaultEnv()
+    obs, _ = env.reset(seed=0, options={"setpoint": setpoint})
+    env_obs = [obs]
+    for _ in range(30):
+        obs, *_ = env.step(model.predict(obs, deterministic=True)[0])
+        env_obs.append(obs)
+    controller = PolicyController(model, axis="psi")
+    loop = ClosedLoop(SimulationConfig(duration=10.0), controller=controller)
+    ref = np.array([HOVER_HEIGHT, 0.0, 0.0, setpoint])
+    ctrl_obs = []
+    for k in range(31 * 10):
+        loop.step(ref)
+        if k % 10 == 0:
+            ctrl_obs.append(controller.observation.copy())
+    np.testing.assert_allclose(np.array(ctrl_obs), np.array(env_obs), atol=1e-6)
+
+
+def test_shipped_policy_meets_the_yaw_spec():
+    """No noise, no fault: from hover to set-points across [-pi/2, pi/2], |e| < 0.01 within 5 s and after."""
+    path = default_policy_path()
+    assert path.stat().st_size < 1_000_000
+    model = load_policy(path)
+    runs = score_controller(lambda: PolicyController(model, axis="psi"), axis="psi",
+                            setpoints=(-1.5, -0.45, 0.2, 1.1, 1.57), noise=False, seed=0,
+                            settings=EvalSettings(duration=9.0))  # fmt: skip
+    for run in runs:
+        assert run["terminated"] is None
+        assert run["settling_time"] <= 5.0, run
+        assert run["steady_error"] < 0.01, run
+
+
+@pytest.mark.parametrize("axis", ["phi", "theta"])
+def test_policy_drives_roll_and_pitch_beyond_its_environment(axis):
+    """The yaw policy on roll or pitch in `simulate` (NOTES item 12): the flight completes, PID holds the altitude,
+    and the shipped policy settles a 0.1-rad step to |e| < 0.01 rad within 5 s (what it achieves; the full
+    comparison with PID is `quadsim evaluate`)."""
+    controller = PolicyController.from_path(default_policy_path(), axis=axis)
+    i = AXES.index(axis)
+    ref = np.array([HOVER_HEIGHT, 0.0, 0.0, 0.0])
+    ref[i] = 0.1
+    roll = simulate(SimulationConfig(duration=6.0), lambda _t: ref, controller=controller)
+    assert roll.terminated is None
+    assert np.all(np.isfinite(roll.y_true))
+    assert abs(roll.position[-1, 2] - HOVER_HEIGHT) < 0.5
+    m = run_metrics(roll.t, roll.y_true[:, i], roll.y_meas[:, i], 0.1, angle=True, settings=EvalSettings())
+    assert m["settling_time"] <= 5.0, m
+
+
+def test_settling_time_and_metrics_are_consistent():
+    t = np.arange(0, 10, 0.01)
+    e = 0.5 * np.exp(-t)  # |e| < 0.01 from t = ln 50 = 3.91 s on
+    assert settling_time(t, e, 0.01) == pytest.approx(math.log(50), abs=0.011)
+    assert settling_time(t, np.r_[e[:-1], 0.5], 0.01) == math.inf  # leaves the band at the end: not settled
+    m = run_metrics(t, 1.0 - e, 1.0 - e, 1.0, angle=True, settings=EvalSettings())
+    assert m["settled_5s"] == 1.0 and m["steady_error"] < 0.01 and m["rmse"] > 0
+
+
+def test_training_benchmark_smoke():
+    from quadsim.benchmarks.training import run
+
+    record = run(algos=("ddpg",), budget=120, eval_every=100, probe_steps=20)
+    json.dumps(record)
+    assert record["env_steps_per_s"] > 0
+    assert record["ddpg"]["env_steps"] == 120
+    assert record["ddpg"]["gradient_steps_per_s"] > 0
+    assert isinstance(record["ddpg"]["spec_met"], bool)
