@@ -99,7 +99,7 @@ class Rollout:
     velocity: np.ndarray  # (K, 3) m/s, world
     body_rates: np.ndarray  # (K, 3) rad/s, body
     reference: np.ndarray  # (K, 4) m, rad
-    y_true: np.ndarray  # (K, 4) fault-free output [z, phi, theta, psi]
+    y_true: np.ndarray  # (K, 4) fault-free output [z, phi, theta, psi], psi continuous (not wrapped to +-pi)
     y_meas: np.ndarray  # (K, 4) measured output (sensor faults and noise)
     y_control: np.ndarray  # (K, 4) what the controllers saw: y_meas - f_s_hat with FTC on, else y_meas
     u_cmd: np.ndarray  # (K, 4) controller output [T, tau_phi, tau_theta, tau_psi] (N, N m)
@@ -223,6 +223,7 @@ class ClosedLoop:
         self.f_hat = np.zeros(len(self.channels))
         self.k = 0
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._psi: float | None = None
         self.terminated: str | None = None
 
     @property
@@ -236,6 +237,11 @@ class ClosedLoop:
         if self._measured is None:
             qpos = self.plant.data.qpos
             y = np.concatenate([qpos[2:3], euler_from_quat(qpos[3:7])])
+            # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by
+            # the controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
+            if self._psi is not None:
+                y[3] = self._psi + (y[3] - self._psi + math.pi) % (2 * math.pi) - math.pi
+            self._psi = y[3]
             noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
             y_f, f_s = self.faults.apply_sensor(self.t, noisy)
             self._measured = (y, y_f, f_s)

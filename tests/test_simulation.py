@@ -155,3 +155,18 @@ def test_dryden_turbulence_is_seeded_in_the_loop():
     np.testing.assert_array_equal(a.position, b.position)
     assert not np.array_equal(a.wind, c.wind)
     assert np.std(a.wind[:, 0]) > 0.1
+
+
+def test_yaw_past_pi_keeps_the_observer_and_ftc_sound():
+    """Turning through psi = pi: the loop unwraps yaw, so the observer sees no 2 pi jump and estimates no fault."""
+
+    def reference(t):  # 3.0 rad first (reached at the yaw-rate limit, ~0.44 rad/s), then 3.6 rad: past pi
+        return np.array([1.0, 0.0, 0.0, 3.6 if t >= 8.0 else 3.0])
+
+    faults = preset("paper-1", time_shift=-30.0)  # onset at 20 s, after the run: the observer must see none
+    rollout = simulate(SimulationConfig(duration=13.0, faults=faults), reference)
+    assert rollout.terminated is None
+    assert np.max(rollout.y_true[:, 3]) > np.pi  # it really went past pi, continuously
+    assert np.max(np.abs(np.diff(rollout.y_true[:, 3]))) < 0.1
+    assert np.max(np.abs(rollout.f_hat)) < 0.05  # no spurious fault estimate across the wrap
+    np.testing.assert_allclose(rollout.y_true[-1, 3], 3.6, atol=1e-2)
