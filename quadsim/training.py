@@ -21,15 +21,16 @@ Configs (:data:`CONFIGS`)
     What reaches the yaw spec quickly on this machine: the same networks, rates, gamma and batch, but 15-s
     episodes (150 agent steps: a 100-s episode spends 95 % of its steps at a settled set-point, so short episodes
     see ten times more set-point changes per env step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise
-    (sigma 0.3). Stops as soon as the in-training evaluation meets the spec.
+    (sigma 0.3). Stops as soon as the in-training evaluation meets the spec on its nine set-points spread over
+    [-pi/2, pi/2] (five were too few: a policy passing them kept a 0.011-rad offset near -1 rad).
 
 Evaluation during training
 --------------------------
 Every ``eval_every`` env steps the deterministic policy flies the fixed set-points ``eval_setpoints`` from hover
 for ``eval_duration`` s through :func:`quadsim.evaluation.score_controller` (the code ``quadsim evaluate`` uses,
 no noise, no fault). The spec is met when every run settles to |e| < 0.01 within 5 s and stays there. The best
-evaluated model is kept (``best_model.zip``: most runs settled, then lowest RMSE); ``stop_on_spec`` ends the run
-at the first evaluation meeting the spec.
+evaluated model is kept (``best_model.zip``: most runs settled, then the lowest worst steady-state error);
+``stop_on_spec`` ends the run at the first evaluation meeting the spec.
 
 Output folder
 -------------
@@ -89,8 +90,8 @@ class TrainConfig:
     max_episodes: int | None = 51
     total_steps: int = 51_000
     eval_every: int = 5000
-    eval_setpoints: tuple[float, ...] = (-1.5, -0.7, 0.15, 0.9, 1.55)
-    eval_duration: float = 12.0
+    eval_setpoints: tuple[float, ...] = (-1.57, -1.15, -0.95, -0.55, -0.15, 0.2, 0.6, 1.05, 1.57)
+    eval_duration: float = 15.0
     stop_on_spec: bool = False
     checkpoint_every: int = 5000
 
@@ -112,8 +113,8 @@ CONFIGS: dict[str, TrainConfig] = {
         learning_starts=500,
         max_episodes=None,
         total_steps=30_000,
-        eval_every=1500,
-        checkpoint_every=3000,
+        eval_every=2000,
+        checkpoint_every=4000,
         stop_on_spec=True,
     ),
 }
@@ -237,7 +238,7 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
                 self.logger.record(f"eval/{key}", result[key])
             log.info("evaluation at %d steps: %d/%d settled, rmse %.4f", result["steps"], result["settled"],
                      result["runs"], result["rmse"])  # fmt: skip
-            score = [result["settled"], -result["rmse"]]
+            score = [result["settled"], -result["max_steady_error"]]
             if state["best_score"] is None or score > state["best_score"]:
                 state["best_score"] = score
                 state["best_steps"] = self.num_timesteps
