@@ -61,7 +61,7 @@ def run(
     import torch
 
     from quadsim.agents.ddpg import load_policy
-    from quadsim.training import train
+    from quadsim.training import CONFIGS, train
 
     torch.set_num_threads(1)
     record: dict = {
@@ -78,7 +78,7 @@ def run(
                 "max_episodes": None,
                 "eval_every": min(eval_every, budget),
                 "checkpoint_every": budget + 1,
-                "learning_starts": min(1000, max(budget // 4, 1)),
+                "learning_starts": min(CONFIGS[config].learning_starts, max(budget // 4, 1)),
             }
             summary = train(out=tmp, algo=algo, config=config, seed=seed, total_steps=budget, progress=False,
                             tensorboard=False, overrides=overrides)  # fmt: skip
