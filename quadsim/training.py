@@ -14,15 +14,17 @@ Configs (:data:`CONFIGS`)
     one gradient step per env step.
     Training flies without faults and with the PI observer and FTC off (``observer=False``): without faults they
     should change nothing, but when the yaw passes +-pi (an exploring agent spinning) the observer's estimates
-    diverge (its yaw innovation is not wrapped; f_hat_T reaches ~50 N within a second of the wrap) and the FTC
+    diverge (the measured yaw jumps by 2 pi at the wrap; f_hat_T reaches ~50 N within a second) and the FTC
     crashes the vehicle about 6 s later, ending the 100-s episode after ~14 s. Evaluation flies the default loop
     (observer and FTC on).
 ``fast``
-    What reaches the yaw spec quickly on this machine: the same networks, rates, gamma and batch, but 15-s
-    episodes (150 agent steps: a 100-s episode spends 95 % of its steps at a settled set-point, so short episodes
-    see ten times more set-point changes per env step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise
-    (sigma 0.3). Stops as soon as the in-training evaluation meets the spec on its nine set-points spread over
-    [-pi/2, pi/2] (five were too few: a policy passing them kept a 0.011-rad offset near -1 rad).
+    What reaches the yaw spec on this machine (seed 0: 16 000 env steps): the same networks, critic rate, gamma and
+    batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
+    the 0.01-rad band too slowly on 1 of 9 evaluation set-points), 15-s episodes (150 agent steps: a 100-s episode
+    spends 95 % of its steps at a settled set-point, so short episodes see ten times more set-point changes per env
+    step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise (sigma 0.3). At most 24 000 env steps; stops as
+    soon as the in-training evaluation meets the spec on its nine set-points spread over [-pi/2, pi/2] (five were
+    too few: a policy passing them kept a 0.011-rad offset near -1 rad).
 
 Evaluation during training
 --------------------------
@@ -107,12 +109,13 @@ CONFIGS: dict[str, TrainConfig] = {
     "paper": TrainConfig(name="paper"),
     "fast": TrainConfig(
         name="fast",
+        actor_lr=1e-3,
         reward="dense",
         episode_steps=150,
         noise_sigma=0.3,
         learning_starts=500,
         max_episodes=None,
-        total_steps=30_000,
+        total_steps=24_000,
         eval_every=2000,
         checkpoint_every=4000,
         stop_on_spec=True,
