@@ -13,10 +13,10 @@ Configs (:data:`CONFIGS`)
     0.044 s, so OU correlation buys nothing), tau 0.005, a 1e6-transition buffer, 1000 uniform-random warm-up steps,
     one gradient step per env step.
     Training flies without faults and with the PI observer and FTC off (``observer=False``): without faults they
-    should change nothing, but when the yaw passes +-pi (an exploring agent spinning) the observer's estimates
-    diverge (the measured yaw jumps by 2 pi at the wrap; f_hat_T reaches ~50 N within a second) and the FTC
-    crashes the vehicle about 6 s later, ending the 100-s episode after ~14 s. Evaluation flies the default loop
-    (observer and FTC on).
+    should change nothing. They were switched off because, before ``ClosedLoop`` made the yaw continuous (commit
+    f9446dd), an exploring agent spinning past +-pi made the observer's estimates diverge and the FTC crash the
+    vehicle ~14 s into each 100-s episode; the shipped policy and every number in the report were trained this
+    way. Evaluation flies the default loop (observer and FTC on).
 ``fast``
     What reaches the yaw spec on this machine (seed 0: 16 000 env steps): the same networks, critic rate, gamma and
     batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
