@@ -231,7 +231,7 @@ class PolicyController:
     ) -> PolicyController:
         """Load ``path`` (:func:`load_policy`, clear error if missing or corrupt) and wrap it for ``axis``."""
         model = load_policy(path, algo=algo)
-        log.info("loaded policy %s for axis %s", path, axis)
+        log.debug("loaded policy %s for axis %s", path, axis)
         return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt)
 
     def reset(self) -> None:

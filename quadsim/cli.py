@@ -51,7 +51,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    rollout = simulate(scenario.config, scenario.reference(), progress=not args.quiet)
+    rollout = simulate(
+        scenario.config, scenario.reference(), controller=scenario.make_controller(), progress=not args.quiet
+    )
     wall = time.perf_counter() - start
     rollout.save(str(out / "rollout.npz"))
     rollout.to_csv(str(out / "rollout.csv"))

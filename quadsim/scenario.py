@@ -29,8 +29,8 @@ Layout (every table and key optional; unknown keys are errors)::
     wind = { kind = "constant", velocity = [1.0, 0.0, 0.0] }   # quadsim.disturbances.wind_from_config
     sensor_noise_std = "default"     # or [z, phi, theta, psi] (m, rad); default none
 
-    [controller]                     # per axis; "pid" (DDPG plug-ins come with the learning issue)
-    psi = "pid"
+    [controller]                     # per axis: "pid" (default), or on one axis a trained policy:
+    psi = "ddpg:shipped"             # "ddpg:PATH.zip" (relative to the file) or the shipped yaw policy
 
     [observer]
     enabled = true
@@ -73,7 +73,7 @@ _SCHEMA: dict[str, Any] = {
     "observer": {"enabled": bool, "channels": list},
     "ftc": {"enabled": bool},
 }
-_CONTROLLERS = ("pid",)
+_CONTROLLERS = ("pid", "ddpg:PATH", "ddpg:shipped")
 
 
 @dataclass(frozen=True)
@@ -84,6 +84,18 @@ class Scenario:
     description: str
     config: SimulationConfig
     reference_steps: tuple[tuple[float, np.ndarray], ...]  # (from time t (s), set-point [z, phi, theta, psi])
+    policy_axis: str | None = None  # the axis a trained policy drives ([controller] axis = "ddpg:...")
+    policy_path: str | None = None
+
+    def make_controller(self):
+        """The loop's controller: None (PID on every axis) or a policy on :attr:`policy_axis`, PID elsewhere."""
+        if self.policy_axis is None:
+            return None
+        from quadsim.agents.ddpg import PolicyController
+
+        return PolicyController.from_path(
+            self.policy_path, axis=self.policy_axis, params=self.config.params, control_dt=self.config.control_dt
+        )
 
     @property
     def faults(self) -> FaultSchedule:
@@ -120,8 +132,11 @@ def _prefixed(path: str, fn: Callable[[], Any]) -> Any:
         raise ValueError(f"{path}: {exc}") from None
 
 
-def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario") -> Scenario:
-    """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed."""
+def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed.
+
+    ``base_dir`` resolves relative policy paths of ``[controller]`` (the scenario file's folder).
+    """
     _check_keys(data, _SCHEMA, "")
     vehicle = data.get("vehicle", {})
     params = _prefixed(
@@ -167,9 +182,27 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario") -> Scenar
     elif isinstance(noise, str):
         raise ValueError(f"disturbances.sensor_noise_std: expected 'default' or 4 numbers, got {noise!r}")
 
+    policy_axis = policy_path = None
     for axis, controller in data.get("controller", {}).items():
-        if controller not in _CONTROLLERS:
+        if controller == "pid":
+            continue
+        if not controller.startswith("ddpg:") or controller == "ddpg:":
             raise ValueError(f"controller.{axis}: unknown controller {controller!r}; allowed: {list(_CONTROLLERS)}")
+        if policy_axis is not None:
+            raise ValueError(f"controller.{axis}: a policy already drives {policy_axis}; one policy axis at most")
+        target = controller[len("ddpg:") :]
+        if target == "shipped":
+            from quadsim.reproduction import default_policy
+
+            shipped = default_policy()
+            if shipped is None:
+                raise ValueError(f"controller.{axis}: this installation ships no policy")
+            target = str(shipped)
+        else:
+            target = str((Path(base_dir) / target) if base_dir and not Path(target).is_absolute() else target)
+            if not Path(target).is_file():
+                raise ValueError(f"controller.{axis}: no policy file {target}")
+        policy_axis, policy_path = axis, target
 
     observer = data.get("observer", {})
     channels = observer.get("channels")
@@ -207,7 +240,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario") -> Scenar
         steps.append((float(step["t"]), value))
     return Scenario(
         name=data.get("name", name), description=data.get("description", ""), config=config,
-        reference_steps=tuple(steps),
+        reference_steps=tuple(steps), policy_axis=policy_axis, policy_path=policy_path,
     )  # fmt: skip
 
 
@@ -224,7 +257,7 @@ def load_scenario(source: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     try:
-        return parse_scenario(data, name=path.stem)
+        return parse_scenario(data, name=path.stem, base_dir=path.parent)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
 

@@ -31,6 +31,20 @@ def test_builtin_and_example_scenarios_parse():
     np.testing.assert_allclose(r(30.0), [1.5, 0, 0, -0.4])
 
 
+def test_a_policy_axis_in_a_scenario_flies(tmp_path):
+    from quadsim.agents.ddpg import PolicyController
+    from quadsim.simulation import simulate
+
+    scenario = parse_scenario(
+        {"timing": {"duration": 3.0}, "reference": {"psi": 0.4}, "controller": {"psi": "ddpg:shipped"}}
+    )
+    controller = scenario.make_controller()
+    assert isinstance(controller, PolicyController) and controller.axis == "psi"
+    rollout = simulate(scenario.config, scenario.reference(), controller=controller)
+    assert rollout.terminated is None and abs(rollout.y_true[-1, 3] - 0.4) < 0.05
+    assert parse_scenario({}).make_controller() is None
+
+
 def test_paper_3_scenario_estimates_only_the_actuator_channels():
     assert load_scenario("paper-3").config.observer_channels == ("T", "tau_phi")
 
@@ -45,7 +59,9 @@ def test_paper_3_scenario_estimates_only_the_actuator_channels():
         ({"faults": {"list": [{"target": "tau_x"}]}}, r"faults\.list\[0\]: FaultSpec\.target: unknown channel"),
         ({"faults": {"list": [{"target": "T", "alpah": 0.5}]}}, r"faults\.list\[0\]: .*alpah"),
         ({"faults": {"list": [{"target": "T", "alpha": -1.0}]}}, r"faults\.list\[0\]: FaultSpec\.alpha must lie"),
-        ({"controller": {"psi": "ddpg:x.zip"}}, r"controller\.psi: unknown controller 'ddpg:x\.zip'"),
+        ({"controller": {"psi": "ddpg:x.zip"}}, r"controller\.psi: no policy file x\.zip"),
+        ({"controller": {"psi": "lqr"}}, r"controller\.psi: unknown controller 'lqr'; allowed"),
+        ({"controller": {"psi": "ddpg:shipped", "phi": "ddpg:shipped"}}, r"controller\.phi: a policy already"),
         ({"controller": {"yaw": "pid"}}, r"controller\.yaw: unknown key"),
         ({"reference": {"steps": [{"t": 1.0, "psi": 1.0}, {"t": 0.5}]}}, r"reference\.steps\[1\]\.t: times must"),
         ({"reference": {"steps": [{"t": 1.0, "yaw": 1.0}]}}, r"reference\.steps\[0\]\.yaw: unknown key"),
