@@ -33,13 +33,13 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from quadsim.agents.pid import AXES, AttitudeAltitudePID
+from quadsim.assets import shipped_policy
 from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
@@ -66,7 +66,7 @@ class EvalSettings:
 
 def default_policy_path() -> Path:
     """The shipped yaw policy, ``quadsim/assets/policies/psi_ddpg.zip``."""
-    return Path(str(resources.files("quadsim.assets") / "policies" / "psi_ddpg.zip"))
+    return shipped_policy()
 
 
 def settling_time(t: np.ndarray, error: np.ndarray, tolerance: float) -> float:

@@ -35,12 +35,12 @@ import json
 import multiprocessing
 import time
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from quadsim.agents.pid import AXES
+from quadsim.assets import shipped_policy
 from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.metrics import SETTLE, convergence_times, tracking_rmse
@@ -64,8 +64,8 @@ STEP_SIZE = {"phi": 0.2, "theta": 0.2, "psi": 0.5}  # rad
 
 
 def default_policy() -> Path | None:
-    """The shipped yaw policy (``quadsim/assets/policies/psi_ddpg.zip``), or None if this install has none."""
-    path = Path(str(resources.files("quadsim.assets").joinpath("policies", "psi_ddpg.zip")))
+    """The shipped yaw policy (:func:`quadsim.assets.shipped_policy`), or None if this install has none."""
+    path = shipped_policy()
     return path if path.is_file() else None
 
 
