@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import os
 import zipfile
 from collections.abc import Callable
@@ -35,16 +34,16 @@ import numpy as np
 import stable_baselines3 as sb3
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
-from quadsim.agents.pid import AXES, AttitudeAltitudePID, default_limits
+from quadsim.agents.pid import ANGLE_AXES, AXES, AttitudeAltitudePID, default_limits
+from quadsim.envs.quad_fault import OBSERVATION_BOUND
 from quadsim.params import QuadParams
+from quadsim.rotations import wrap_angle
 
 __all__ = ["ALGORITHMS", "DDPG", "SAC", "TD3", "PolicyController", "PolicyLoadError", "load_policy"]
 
 log = logging.getLogger(__name__)
 
 Schedule = Callable[[float], float]
-ANGLE_AXES = ("phi", "theta", "psi")
-OBS_BOUND = {"z": 50.0, "phi": math.pi, "theta": math.pi, "psi": math.pi}  # as QuadFaultEnv's observation space
 
 
 class PolicyLoadError(ValueError):
@@ -215,7 +214,7 @@ class PolicyController:
         self.hold = round(ratio)
         self.integral_limit = float(integral_limit)
         self._angle = axis in ANGLE_AXES
-        self._bound = OBS_BOUND[axis]
+        self._bound = OBSERVATION_BOUND[axis]
         self.reset()
 
     @classmethod
@@ -243,7 +242,7 @@ class PolicyController:
         self.observation = np.zeros(3, dtype=np.float32)
 
     def _wrap(self, value: float) -> float:
-        return (value + math.pi) % (2 * math.pi) - math.pi if self._angle else value
+        return wrap_angle(value) if self._angle else value
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """v = [v_z, v_phi, v_theta, v_psi] (m/s^2, rad/s^2): PID's, the policy's on :attr:`axis`."""

@@ -19,7 +19,6 @@ The step responses these give on the MuJoCo plant are measured by ``tests/test_p
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import control
@@ -28,10 +27,13 @@ from scipy.signal import cont2discrete
 
 from quadsim.feedback_linearization import channel_damping, generalised_input
 from quadsim.params import QuadParams
+from quadsim.rotations import wrap_angle
 
 __all__ = ["AXES", "DEFAULT_BANDWIDTH", "PID", "AttitudeAltitudePID", "PIDGains", "default_limits", "design_pid"]
 
 AXES = ("z", "phi", "theta", "psi")
+#: The angle channels (errors and increments wrap at +-pi).
+ANGLE_AXES = ("phi", "theta", "psi")
 #: Closed-loop bandwidth of each channel (rad/s) for :func:`design_pid`.
 DEFAULT_BANDWIDTH = {"z": 3.0, "phi": 12.0, "theta": 12.0, "psi": 8.0}
 
@@ -106,7 +108,7 @@ class PID:
         self.reset()
 
     def _wrap(self, value: float) -> float:
-        return (value + math.pi) % (2 * math.pi) - math.pi if self.angle else value
+        return wrap_angle(value) if self.angle else value
 
     def reset(self) -> None:
         """Clear the integral and the derivative filter."""

@@ -38,27 +38,25 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from quadsim.agents.pid import AXES, default_limits
+from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
 from quadsim.disturbances import WindModel, wind_from_config
 from quadsim.fault_sampling import FaultDistribution
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
+from quadsim.rotations import wrap_angle
 from quadsim.simulation import ClosedLoop, SimulationConfig
 
 __all__ = ["QuadFaultEnv"]
 
-ANGLE_AXES = ("phi", "theta", "psi")
 DEFAULT_SETPOINT_RANGE = {"z": (0.5, 2.0), "phi": (-0.3, 0.3), "theta": (-0.3, 0.3), "psi": (-np.pi / 2, np.pi / 2)}
 REWARDS = ("paper", "dense")
 FLY_AWAY = 50.0  # m
+#: Bound of y and e in the observation: pi on the angles, the fly-away distance on z (m).
+OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in AXES}
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
 
 FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution
-
-
-def _wrap(angle: float) -> float:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
 class QuadFaultEnv(gym.Env):
@@ -171,7 +169,7 @@ class QuadFaultEnv(gym.Env):
         )
         self.loop = ClosedLoop(config)
 
-        bound_y = np.pi if axis in ANGLE_AXES else FLY_AWAY
+        bound_y = OBSERVATION_BOUND[axis]
         self.observation_space = spaces.Box(
             low=np.array([-bound_y, -bound_y, -integral_limit], dtype=np.float32),
             high=np.array([bound_y, bound_y, integral_limit], dtype=np.float32),
@@ -209,10 +207,10 @@ class QuadFaultEnv(gym.Env):
 
     def _error(self, y_axis: float) -> float:
         e = self._setpoint - y_axis
-        return _wrap(e) if self.axis in ANGLE_AXES else e
+        return wrap_angle(e) if self.axis in ANGLE_AXES else e
 
     def _observe(self, y_axis: float, e: float) -> np.ndarray:
-        y_obs = _wrap(y_axis) if self.axis in ANGLE_AXES else y_axis
+        y_obs = wrap_angle(y_axis) if self.axis in ANGLE_AXES else y_axis
         return np.array([y_obs, e, self._integral], dtype=np.float32)
 
     # ------------------------------------------------------------------ gymnasium API

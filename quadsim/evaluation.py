@@ -41,15 +41,17 @@ import numpy as np
 from quadsim.agents.pid import AXES, AttitudeAltitudePID
 from quadsim.assets import shipped_policy
 from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD
+from quadsim.envs.quad_fault import DEFAULT_SETPOINT_RANGE
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
+from quadsim.rotations import wrap_angle
 from quadsim.simulation import SimulationConfig, simulate
 
 __all__ = ["EvalSettings", "default_policy_path", "evaluate", "main", "run_metrics", "score_controller"]
 
 log = logging.getLogger(__name__)
 
-SETPOINT_RANGE = {"z": (0.5, 2.0), "phi": (-0.3, 0.3), "theta": (-0.3, 0.3), "psi": (-math.pi / 2, math.pi / 2)}
+SETPOINT_RANGE = DEFAULT_SETPOINT_RANGE  # the env's random set-points
 METRICS = ("rmse", "settling_time", "settled_5s", "steady_error", "noise_meas", "noise_true")
 
 
@@ -84,7 +86,7 @@ def run_metrics(
     """The metrics of the module docstring for one run of one axis (arrays over the control periods)."""
     e = setpoint - y_true
     if angle:
-        e = (e + np.pi) % (2 * np.pi) - np.pi
+        e = wrap_angle(e)
     steady = t >= t[-1] - settings.steady_window + 1e-9
     ts = settling_time(t, e, settings.tolerance)
     return {

@@ -23,7 +23,13 @@ __all__ = [
     "quat_wxyz_to_xyzw",
     "quat_xyzw_to_wxyz",
     "rotation_matrix",
+    "wrap_angle",
 ]
+
+
+def wrap_angle(angle):
+    """Angle(s) (rad) wrapped to [-pi, pi): floats or arrays."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:

@@ -34,7 +34,7 @@ from quadsim.linear_model import linear_model
 from quadsim.model import HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
-from quadsim.rotations import euler_from_quat
+from quadsim.rotations import euler_from_quat, wrap_angle
 
 __all__ = ["ClosedLoop", "Rollout", "SimulationConfig", "constant_reference", "simulate"]
 
@@ -240,7 +240,7 @@ class ClosedLoop:
             # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by
             # the controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
             if self._psi is not None:
-                y[3] = self._psi + (y[3] - self._psi + math.pi) % (2 * math.pi) - math.pi
+                y[3] = self._psi + wrap_angle(y[3] - self._psi)
             self._psi = y[3]
             noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
             y_f, f_s = self.faults.apply_sensor(self.t, noisy)

@@ -111,3 +111,14 @@ def test_rhs_hover_is_equilibrium_and_drag_opposes_velocity(params):
     dx = newton_euler_rhs(0.0, x, u, 0.0, params)
     np.testing.assert_allclose(dx[3:6], -np.array(params.translational_drag) * x[3:6] / params.m, atol=1e-15)
     assert dx[9] == pytest.approx(-params.Ar * 0.3 / params.Ixx)
+
+
+def test_wrap_angle_is_congruent_and_in_range():
+    from quadsim.rotations import wrap_angle
+
+    angles = np.linspace(-20, 20, 401)
+    wrapped = wrap_angle(angles)
+    assert np.all((wrapped >= -np.pi) & (wrapped < np.pi))
+    np.testing.assert_allclose(np.cos(wrapped), np.cos(angles), atol=1e-12)
+    np.testing.assert_allclose(np.sin(wrapped), np.sin(angles), atol=1e-12)
+    assert wrap_angle(0.3) == pytest.approx(0.3)
