@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: demo validate test bench lint clean
+.PHONY: demo validate test test-explore bench lint clean
 
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,11 @@ validate: $(BIN)/.installed
 
 test: $(BIN)/.installed
 	$(BIN)/python -m pytest
+
+# The property-based tests with fresh randomness and 10x the examples (tests/hypothesis_profiles.py), to look for
+# new counterexamples on purpose; --hypothesis-show-statistics prints the worst case each `target` found.
+test-explore: $(BIN)/.installed
+	QUADSIM_HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -m hypothesis --hypothesis-show-statistics
 
 bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics

@@ -14,6 +14,8 @@ from quadsim.augmented import FaultObservabilityError, augment
 from quadsim.faults import Channel, preset
 from quadsim.linear_model import DiscreteLinearModel, linear_model
 
+from hypothesis_profiles import examples
+
 ACT = ["T", "tau_phi", "tau_theta", "tau_psi"]
 SEN = ["z", "phi", "theta", "psi"]
 PLANT = linear_model()
@@ -122,7 +124,7 @@ def test_invalid_arguments() -> None:
         augment(stable_plant(), sensor_channels=["z"], use_filter=False)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40))
 @given(
     act=st.lists(st.sampled_from(ACT), unique=True, max_size=4),
     sen=st.lists(st.sampled_from(SEN), unique=True, max_size=4),

@@ -28,6 +28,8 @@ from quadsim.disturbances import (
 )
 from quadsim.params import QuadParams
 
+from hypothesis_profiles import examples
+
 DT = 0.01
 P = r"disturbances\.wind"  # key path of the factory's error messages
 N_LONG = 200_000  # 2000 s at 10 ms
@@ -71,7 +73,7 @@ def test_constant_wind_is_constant(v: tuple[float, float, float], ts: list[float
     np.testing.assert_array_equal(wind.velocity(0.0), v)
 
 
-@settings(max_examples=30)
+@settings(max_examples=examples(30))
 @given(
     a=st.tuples(finite, finite, finite),
     t0=st.floats(0, 100),

@@ -19,6 +19,8 @@ from quadsim.faults import (
     preset,
 )
 
+from hypothesis_profiles import examples
+
 SIGNAL = np.array([4.6, 0.01, -0.02, 0.003])
 
 
@@ -69,7 +71,7 @@ def test_overlapping_same_kind_same_channel_is_rejected() -> None:
 
 
 # ---------------------------------------------------------------------- semantics
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60))
 @given(
     alpha=st.floats(0.0, 3.0),
     beta=st.floats(-5.0, 5.0),
@@ -203,7 +205,7 @@ def test_scenario_1_thrust_fault_on_physical_thrust() -> None:
     np.testing.assert_array_equal(f_before, np.zeros(4))
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=examples(50))
 @given(
     st.lists(st.floats(0.1, 1.9), min_size=4, max_size=4),
     st.lists(st.floats(-3, 3), min_size=4, max_size=4),

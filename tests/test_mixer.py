@@ -10,10 +10,12 @@ from hypothesis.extra.numpy import arrays
 
 from quadsim.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN, Mixer
 
+from hypothesis_profiles import examples
+
 finite = st.floats(-50, 50, allow_nan=False)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200))
 @given(arrays(float, (5, 4), elements=finite))
 def test_round_trip_both_ways(params, u):
     mixer = Mixer(params)

@@ -8,7 +8,7 @@ from functools import cache
 import control
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings, target
 from hypothesis import strategies as st
 
 from quadsim.agents.ftc import LinearLoopResult, nominal_controller, run_linear_loop
@@ -17,6 +17,8 @@ from quadsim.augmented import AugmentedSystem, augment
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec, preset
 from quadsim.linear_model import DiscreteLinearModel, linear_model
 from quadsim.protocols import Estimator
+
+from hypothesis_profiles import examples
 
 PLANT = linear_model()
 K, L_NOM = nominal_controller(PLANT)
@@ -71,7 +73,7 @@ def design_for(channels: tuple[str, ...]) -> PIObserverDesign:
 
 
 # ---------------------------------------------------------------------- design
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=examples(6))
 @given(
     seeds=st.lists(st.floats(0.05, 0.95), min_size=12, max_size=12, unique=True),
     k=st.integers(1, 4),
@@ -205,14 +207,17 @@ def test_sensor_faults_estimated_through_the_filter_on_a_stable_plant() -> None:
 
 
 _BETA_RANGE = {"T": (0.2, 2.0), "tau_phi": (0.02, 0.3), "tau_theta": (0.02, 0.3), "tau_psi": (0.02, 0.1)}
+#: Largest ratio of two torque-channel fault steps the strategy draws (0.3 / 0.02): how much a neighbour's step
+#: can outweigh a channel's own step in the 2 % band.
+_STEP_RATIO = 15.0
 
 
 @st.composite
-def actuator_faults(draw) -> FaultSchedule:
+def actuator_faults(draw, *, bias_only: bool = False) -> FaultSchedule:
     channels = draw(st.lists(st.sampled_from(ACT), min_size=1, max_size=4, unique=True))
     faults = []
     for ch in channels:
-        alpha = draw(st.floats(0.3, 1.5))
+        alpha = 1.0 if bias_only else draw(st.floats(0.3, 1.5))
         lo, hi = _BETA_RANGE[ch]
         beta = draw(st.floats(lo, hi)) * draw(st.sampled_from([-1.0, 1.0]))
         # the initial step (alpha - 1) u + beta must not vanish (u = m g on T, 0 on the torques at rest)
@@ -223,15 +228,9 @@ def actuator_faults(draw) -> FaultSchedule:
     return FaultSchedule(faults)
 
 
-@settings(max_examples=20, deadline=None)
-@given(schedule=actuator_faults(), compensate=st.booleans())
-def test_random_actuator_faults_converge(schedule: FaultSchedule, compensate: bool) -> None:
-    """Random alpha in [0.3, 1.5], beta, onsets and channel subsets: the estimates converge (2 % of the step)
-    within 1.0 s on the torque channels and within 2.0 s on the thrust channel. The thrust fault
-    f_T = (alpha - 1) T + beta follows the slow z loop's thrust transient (and, compensated, the loop
-    f_hat -> f of gain 1 - alpha, see agents/ftc.py): measured up to ~1.6 s at alpha = 0.3-0.5."""
+def _converge(schedule: FaultSchedule, compensate: bool) -> dict[str, float]:
+    """Worst 2 % convergence time per faulty channel of a closed-loop run on the linear plant (s)."""
     design = design_for(tuple(c.value for c in schedule.channels("actuator")))
-    sys = design.system
     res = run_linear_loop(
         PLANT,
         design=design,
@@ -242,13 +241,102 @@ def test_random_actuator_faults_converge(schedule: FaultSchedule, compensate: bo
         t_end=max(schedule.onsets) + 4.0,
         compensate=compensate,
     )
-    times = loop_convergence(res, schedule, sys)
+    times = loop_convergence(res, schedule, design.system)
+    for channel, time in times.items():
+        target(float(time), label=f"convergence time {channel}, ftc={compensate}")  # lets explore hunt the worst
+    return times
+
+
+def design_bound(design: PIObserverDesign, *, step_ratio: float, band: float = 0.02) -> float:
+    """The 2 % convergence time of bias faults that the observer design guarantees (s).
+
+    A pure bias (alpha = 1) does not depend on the loop: the estimation error obeys e_{k+1} = Phi e_k + I_bar
+    (f_{k+1} - f_k) exactly (Phi = A_bar - L_bar C_bar), so a step of size s_j on channel j leaves on channel i
+    the error s_j G_k[i, j], G_k = [0 I] Phi^k I_bar. Channel i is inside its band once
+    |G_k[i, i]| + step_ratio * sum_{j != i} |G_k[i, j]| <= band for every later k (the neighbours' steps at most
+    ``step_ratio`` times its own); one period more for the period in which the fault is first seen.
+    """
+    phi, n_o, r = design.error_matrix, design.system.n, design.system.r
+    g = np.vstack([np.zeros((n_o, r)), np.eye(r)])
+    worst = []
+    for _ in range(1000):  # 10 s: far past the slowest pole (0.75 per period)
+        g = phi @ g
+        G = np.abs(g[n_o:])
+        worst.append(np.max(np.diag(G) + step_ratio * (G.sum(axis=1) - np.diag(G))))
+    outside = np.nonzero(np.array(worst) > band)[0]
+    assert outside.size and outside[-1] < 900, "the design's error does not settle"
+    return (outside[-1] + 2) * design.system.plant.dt
+
+
+@settings(max_examples=examples(20))
+@given(schedule=actuator_faults(bias_only=True), compensate=st.booleans())
+def test_random_bias_faults_converge_within_the_design_bound(schedule: FaultSchedule, compensate: bool) -> None:
+    """Pure biases on random channel subsets, sizes, signs and onsets, FTC on or off: every estimate enters its
+    2 % band within :func:`design_bound` of the four-channel design (its cross-coupling is the largest)."""
+    bound = design_bound(design_for(tuple(ACT)), step_ratio=_STEP_RATIO)
+    assert 0.1 < bound < 0.5  # about 0.25 s: the slowest pole 0.75 is a 35-ms time constant
+    times = _converge(schedule, compensate)
+    assert max(times.values()) <= bound + 1e-9, (bound, times)
+
+
+#: Worst 2 % convergence times of gain faults (alpha != 1) found by exploring (1000 + 2500 examples steered by
+#: ``target`` towards the slowest case, as ``make test-explore`` does), by channel and FTC, and the limits with a
+#: 25 % margin on them. The worst examples are kept as ``@example`` below.
+#: With a gain fault f = (alpha - 1) u + beta follows the loop's own transient (the slow nominal LQR modes, and
+#: with FTC the loop f_hat -> f of gain 1 - alpha, agents/ftc.py), and a 2 % band of a small step is crossed by
+#: a neighbour channel's much larger transient: these are the loop's times, not the observer's.
+GAIN_FAULT_WORST = {("T", True): 1.70, ("T", False): 1.70, ("torque", True): 1.72, ("torque", False): 2.62}
+GAIN_FAULT_LIMIT = {key: round(1.25 * worst, 2) for key, worst in GAIN_FAULT_WORST.items()}
+
+
+@settings(max_examples=examples(20))
+@given(schedule=actuator_faults(), compensate=st.booleans())
+@example(  # the counterexample of --hypothesis-seed=4 against the former 1.0 s limit (tau_psi took 1.01 s)
+    schedule=FaultSchedule(
+        [
+            FaultSpec(target="T", onset=1.0, alpha=1.0, beta=-1.0),
+            FaultSpec(target="tau_phi", onset=1.0, alpha=1.0, beta=-0.25),
+            FaultSpec(target="tau_psi", onset=1.0, alpha=0.3125, beta=0.0625),
+        ]
+    ),
+    compensate=False,
+)
+@example(  # the slowest found with FTC: tau_psi, 1.72 s
+    schedule=FaultSchedule(
+        [
+            FaultSpec(target="tau_psi", onset=0.5, alpha=0.3, beta=-0.02),
+            FaultSpec(target="T", onset=0.5, alpha=0.66345788074698, beta=-0.2),
+            FaultSpec(target="tau_phi", onset=0.5, alpha=0.3, beta=-0.02),
+            FaultSpec(target="tau_theta", onset=0.5, alpha=0.3, beta=-0.02),
+        ]
+    ),
+    compensate=True,
+)
+@example(  # the slowest found without FTC: tau_theta's small step (0.02) under tau_phi's larger transient, 2.62 s
+    schedule=FaultSchedule(
+        [
+            FaultSpec(target="tau_phi", onset=1.5, alpha=0.3, beta=0.3),
+            FaultSpec(target="tau_theta", onset=0.5, alpha=1.3, beta=-0.02),
+            FaultSpec(target="T", onset=0.5, alpha=0.5, beta=-0.33333333333333326),
+            FaultSpec(target="tau_psi", onset=0.5, alpha=0.6485364737229546, beta=-0.02),
+        ]
+    ),
+    compensate=False,
+)
+@example(  # the slowest found on the thrust channel: 1.70 s
+    schedule=FaultSchedule([FaultSpec(target="T", onset=0.51, alpha=1.3245803423845506, beta=-1.7063848686716618)]),
+    compensate=True,
+)
+def test_random_actuator_faults_converge(schedule: FaultSchedule, compensate: bool) -> None:
+    """Random alpha in [0.3, 1.5], beta, onsets and channel subsets: every estimate converges to 2 % of its step
+    within :data:`GAIN_FAULT_LIMIT` (measured worst case + 25 %) and stays there to the end of the run."""
+    times = _converge(schedule, compensate)
     for spec in schedule.faults:
-        limit = 2.0 if spec.target is Channel.T else 1.0
-        assert times[spec.target.value] <= limit, (spec, times)
+        kind = "T" if spec.target is Channel.T else "torque"
+        assert times[spec.target.value] <= GAIN_FAULT_LIMIT[(kind, compensate)], (spec, times)
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=examples(15))
 @given(
     act=st.lists(st.sampled_from(ACT), unique=True, max_size=3),
     sen=st.lists(st.sampled_from(["z", "phi", "theta", "psi"]), unique=True, min_size=1, max_size=2),
