@@ -233,30 +233,52 @@ class PolicyController:
         log.debug("loaded policy %s for axis %s", path, axis)
         return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt)
 
-    def reset(self) -> None:
-        """New flight: PID state, the error integral and the held action cleared."""
-        self.pid.reset()
-        self._k = 0
-        self.integral = 0.0
-        self.action = 0.0
-        self.observation = np.zeros(3, dtype=np.float32)
+    def reset(self, ids: np.ndarray | None = None) -> None:
+        """New flight (of vehicles ``ids``; default all): PID state, the error integral and the held action cleared.
 
-    def _wrap(self, value: float) -> float:
+        The per-vehicle state takes the number of rows of the first measurement after a full reset.
+        """
+        self.pid.reset(ids)
+        if ids is None or self.integral is None:
+            self._k = self.integral = self.action = self.observation = None
+            return
+        self._k[ids] = 0
+        self.integral[ids] = 0.0
+        self.action[ids] = 0.0
+        self.observation[ids] = 0.0
+
+    def _wrap(self, value: np.ndarray) -> np.ndarray:
         return wrap_angle(value) if self._angle else value
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """v = [v_z, v_phi, v_theta, v_psi] (m/s^2, rad/s^2): PID's, the policy's on :attr:`axis`."""
-        v = self.pid.virtual_acceleration(reference, y)
+        """v = [v_z, v_phi, v_theta, v_psi] (m/s^2, rad/s^2): PID's, the policy's on :attr:`axis`; (4,) or (N, 4).
+
+        Every ``hold`` periods of a vehicle the policy sees its observation (all such vehicles in one ``predict``
+        call) and its action is held until the next agent step.
+        """
+        v = np.array(self.pid.virtual_acceleration(reference, y), dtype=float)
+        y2, r2 = np.atleast_2d(y), np.broadcast_to(np.atleast_2d(reference), np.atleast_2d(y).shape)
+        n = y2.shape[0]
+        if self.integral is None:
+            self._k = np.zeros(n, dtype=np.int64)
+            self.integral, self.action = np.zeros(n), np.zeros(n)
+            self.observation = np.zeros((n, 3), dtype=np.float32)
         i = self.axis_index
-        if self._k % self.hold == 0:
-            y_axis = float(y[i])
-            e = self._wrap(float(reference[i]) - y_axis)
-            if self._k > 0:  # the env adds e * agent_dt after each agent step, not at reset
-                self.integral = min(max(self.integral + e * self.agent_dt, -self.integral_limit), self.integral_limit)
-            e_obs = min(max(e, -self._bound), self._bound)
-            self.observation = np.array([self._wrap(y_axis), e_obs, self.integral], dtype=np.float32)
-            action, _ = self.model.predict(self.observation, deterministic=True)
-            self.action = min(max(float(np.asarray(action).reshape(-1)[0]), -1.0), 1.0)
+        due = self._k % self.hold == 0
+        if due.any():
+            y_axis = y2[due, i]
+            e = self._wrap(r2[due, i] - y_axis)
+            # the env adds e * agent_dt after each agent step, not at reset
+            grown = np.clip(self.integral[due] + e * self.agent_dt, -self.integral_limit, self.integral_limit)
+            self.integral[due] = np.where(self._k[due] > 0, grown, self.integral[due])
+            e_obs = np.clip(e, -self._bound, self._bound)
+            obs = np.stack([self._wrap(y_axis), e_obs, self.integral[due]], axis=1).astype(np.float32)
+            self.observation[due] = obs
+            action, _ = self.model.predict(obs, deterministic=True)
+            self.action[due] = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
         self._k += 1
-        v[i] = self.action * self.action_scale
+        if v.ndim == 1:
+            v[i] = self.action[0] * self.action_scale
+        else:
+            v[:, i] = self.action * self.action_scale
         return v

@@ -63,27 +63,33 @@ class FaultTolerantCompensator:
         self.enabled = bool(enabled)
         self._a_idx = np.array([c.index for c in system.actuator_channels], dtype=int)
         self._s_idx = np.array([c.index for c in system.sensor_channels], dtype=int)
+        #: Indices in u and in y of the channels it compensates.
+        self.actuator_indices, self.sensor_indices = self._a_idx, self._s_idx
         self._ra = len(self._a_idx)
         self._r = self._ra + len(self._s_idx)
 
     def _check(self, f_hat: np.ndarray) -> np.ndarray:
         f_hat = np.asarray(f_hat, dtype=float)
-        if f_hat.shape != (self._r,):
-            raise ValueError(f"f_hat must have shape ({self._r},) (actuator then sensor channels), got {f_hat.shape}")
+        if f_hat.shape[-1:] != (self._r,):
+            raise ValueError(
+                f"f_hat must have shape ({self._r},) or (N, {self._r}) (actuator then sensor channels), "
+                f"got {f_hat.shape}"
+            )
         return f_hat
 
     def input(self, u_cmd: np.ndarray, f_hat: np.ndarray) -> np.ndarray:
-        """u = u_cmd - f_a_hat on the faulty actuator channels (N, N m); u_cmd unchanged when disabled."""
+        """u = u_cmd - f_a_hat on the faulty actuator channels (N, N m); u_cmd unchanged when disabled.
+        One vehicle (4,) or N vehicles (N, 4) with f_hat (N, r)."""
         u = np.array(u_cmd, dtype=float)
         if self.enabled and self._ra:
-            u[self._a_idx] -= self._check(f_hat)[: self._ra]
+            u[..., self._a_idx] -= self._check(f_hat)[..., : self._ra]
         return u
 
     def output(self, y_f: np.ndarray, f_hat: np.ndarray) -> np.ndarray:
         """y_c = y_f - f_s_hat on the faulty sensor channels (m, rad); y_f unchanged when disabled."""
         y = np.array(y_f, dtype=float)
         if self.enabled and len(self._s_idx):
-            y[self._s_idx] -= self._check(f_hat)[self._ra :]
+            y[..., self._s_idx] -= self._check(f_hat)[..., self._ra :]
         return y
 
 

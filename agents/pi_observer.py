@@ -160,19 +160,23 @@ class PIObserver:
     x0
         Initial plant-state estimate (default: zeros, i.e. the operating point; z is absolute height in the
         linear model, which is invariant to z).
+    n
+        Number of vehicles estimated side by side with this design: ``update`` then takes and returns arrays with
+        a leading (N,) axis. Default: one vehicle, 1-D arrays.
 
     Notes
     -----
     ``update(u, y)`` takes the *physical* input (u_trim + deviation: total thrust T in N, torques in N m) actually
     sent in period k, i.e. after compensation, and the measured output y_k (m, rad); it returns the a-priori
     estimates for period k + 1, which the compensator uses in that period. ``x_hat``/``f_hat`` hold them between
-    calls.
+    calls. The products are :func:`numpy.einsum` sums, the same for every vehicle whatever N.
     """
 
-    def __init__(self, design: PIObserverDesign, *, x0: np.ndarray | None = None) -> None:
+    def __init__(self, design: PIObserverDesign, *, x0: np.ndarray | None = None, n: int | None = None) -> None:
         self.design = design
         sys = design.system
         self.system = sys
+        self.n = n
         self._n = sys.plant.n
         self._no = sys.n
         self._r = sys.r
@@ -187,28 +191,34 @@ class PIObserver:
             self._M = M
         self.reset(x0=x0)
 
-    def reset(self, *, x0: np.ndarray | None = None) -> None:
-        """Restart at plant state ``x0`` (default zeros), zero fault estimate, filter at rest (z = C x0)."""
+    def reset(self, *, x0: np.ndarray | None = None, ids: np.ndarray | None = None) -> None:
+        """Restart at plant state ``x0`` (default zeros), zero fault estimate, filter at rest (z = C x0); with
+        ``ids``, only those vehicles."""
         x0 = np.zeros(self._n) if x0 is None else np.asarray(x0, dtype=float)
         if x0.shape != (self._n,):
             raise ValueError(f"x0 must have shape ({self._n},), got {x0.shape}")
         plant = self.system.plant
         xi = np.zeros(self._no + self._r)
         xi[: self._n] = x0
+        z = plant.C @ x0
         if self.system.has_filter:
-            self._z = plant.C @ x0
-            xi[self._n : self._no] = self._z
-        self._xi = xi
+            xi[self._n : self._no] = z
+        if self.n is None:
+            self._xi, self._z = xi, z
+        elif ids is None:
+            self._xi, self._z = np.tile(xi, (self.n, 1)), np.tile(z, (self.n, 1))
+        else:
+            self._xi[ids], self._z[ids] = xi, z
 
     @property
     def x_hat(self) -> np.ndarray:
         """Estimate of the plant state x (deviation coordinates of the linear model), for the current period."""
-        return self._xi[: self._n].copy()
+        return self._xi[..., : self._n].copy()
 
     @property
     def f_hat(self) -> np.ndarray:
         """Estimate of f = [f_a, f_s] in the order of ``system.channels`` (N, N m, m, rad)."""
-        return self._xi[self._no :].copy()
+        return self._xi[..., self._no :].copy()
 
     def update(self, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One period of (33) with the physical input u_k (N, N m) and measurement y_k (m, rad).
@@ -222,8 +232,12 @@ class PIObserver:
         y = np.asarray(y, dtype=float)
         if self.system.has_filter:
             y_o = self._z
-            self._z = self._IM @ self._z + self._M @ y  # filter (29), erratum 4
+            self._z = np.einsum("ij,...j->...i", self._IM, self._z) + np.einsum("ij,...j->...i", self._M, y)
         else:
             y_o = y
-        self._xi = self._phi @ self._xi + self._gamma @ du + self._L @ y_o
-        return self._xi[: self._n].copy(), self._xi[self._no :].copy()
+        self._xi = (
+            np.einsum("ij,...j->...i", self._phi, self._xi)
+            + np.einsum("ij,...j->...i", self._gamma, du)
+            + np.einsum("ij,...j->...i", self._L, y_o)
+        )
+        return self._xi[..., : self._n].copy(), self._xi[..., self._no :].copy()

@@ -19,6 +19,8 @@ The step responses these give on the MuJoCo plant are measured by ``tests/test_p
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import control
@@ -26,7 +28,7 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from quadsim.feedback_linearization import channel_damping, generalised_input
-from quadsim.params import QuadParams
+from quadsim.params import QuadParams, stack_params
 from quadsim.rotations import wrap_angle
 
 __all__ = ["AXES", "DEFAULT_BANDWIDTH", "PID", "AttitudeAltitudePID", "PIDGains", "default_limits", "design_pid"]
@@ -40,23 +42,24 @@ DEFAULT_BANDWIDTH = {"z": 3.0, "phi": 12.0, "theta": 12.0, "psi": 8.0}
 
 @dataclass(frozen=True, kw_only=True)
 class PIDGains:
-    """Gains and limits of one channel. Units: v in m/s^2 (z) or rad/s^2 (angles); e in m or rad."""
+    """Gains and limits of one channel, or arrays of them (one per channel or vehicle). Units: v in m/s^2 (z) or
+    rad/s^2 (angles); e in m or rad."""
 
-    kp: float
-    ki: float
-    kd: float
-    output_min: float
-    output_max: float
-    derivative_tau: float = 0.02  # s
+    kp: float | np.ndarray
+    ki: float | np.ndarray
+    kd: float | np.ndarray
+    output_min: float | np.ndarray
+    output_max: float | np.ndarray
+    derivative_tau: float | np.ndarray = 0.02  # s
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "output_min", "output_max", "derivative_tau"):
             value = getattr(self, name)
-            if not np.isfinite(value):
+            if not np.all(np.isfinite(value)):
                 raise ValueError(f"PIDGains.{name} must be finite, got {value!r}")
-        if self.derivative_tau < 0:
+        if np.any(np.asarray(self.derivative_tau) < 0):
             raise ValueError(f"PIDGains.derivative_tau must be >= 0 s, got {self.derivative_tau!r}")
-        if not self.output_min < self.output_max:
+        if not np.all(np.asarray(self.output_min) < self.output_max):
             raise ValueError(f"PIDGains.output_min must be < output_max, got {self.output_min} >= {self.output_max}")
 
 
@@ -93,91 +96,127 @@ def default_limits(params: QuadParams) -> dict[str, tuple[float, float]]:
 
 
 class PID:
-    """Discrete PID of one channel with derivative on measurement, conditional-integration anti-windup and limits.
+    """Discrete PID with derivative on measurement, conditional-integration anti-windup and limits.
 
-    ``update(reference, measurement)`` once per control period ``dt`` returns the virtual acceleration.
-    ``angle=True`` wraps the error and the measured increment to [-pi, pi) (for yaw across +-pi).
+    ``update(reference, measurement)`` once per control period ``dt`` returns the virtual acceleration. Gains,
+    limits, references and measurements may be numbers (one channel) or arrays of one shape (many channels or
+    vehicles, e.g. (N, 4)): every operation is elementwise, so each element follows the scalar law exactly.
+    ``angle`` (a bool, or a bool array broadcasting to that shape) wraps the error and the measured increment
+    to [-pi, pi) (for yaw across +-pi).
     """
 
-    def __init__(self, gains: PIDGains, dt: float, *, angle: bool = False) -> None:
+    def __init__(self, gains: PIDGains, dt: float, *, angle: bool | np.ndarray = False) -> None:
         if not dt > 0:
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
         self.gains = gains
         self.dt = float(dt)
-        self.angle = angle
+        self.angle = np.asarray(angle, dtype=bool)
+        self._alpha = dt / (np.asarray(gains.derivative_tau, dtype=float) + dt)
         self.reset()
 
-    def _wrap(self, value: float) -> float:
-        return wrap_angle(value) if self.angle else value
+    def _wrap(self, value: np.ndarray) -> np.ndarray:
+        return np.where(self.angle, wrap_angle(value), value) if self.angle.any() else value
 
-    def reset(self) -> None:
-        """Clear the integral and the derivative filter."""
-        self.integral = 0.0
-        self.rate = 0.0
-        self._last: float | None = None
-        self.saturated = False
+    def reset(self, ids: np.ndarray | None = None) -> None:
+        """Clear the integral and the derivative filter: of every element, or of rows ``ids`` of the leading axis.
 
-    def update(self, reference: float, measurement: float) -> float:
+        The state takes the shape of the first measurement after a full reset (gains broadcast against it).
+        """
+        if ids is None or self.integral is None:
+            self.integral = self.rate = self._last = self._started = None
+            self.saturated = np.zeros((), dtype=bool)
+            return
+        for state in (self.integral, self.rate, self._last, self._started, self.saturated):
+            state[ids] = 0
+
+    def update(self, reference, measurement):
         g, dt = self.gains, self.dt
-        if self._last is not None:
-            raw = self._wrap(measurement - self._last) / dt
-            alpha = dt / (g.derivative_tau + dt)
-            self.rate += alpha * (raw - self.rate)
-        self._last = measurement
-        error = self._wrap(reference - measurement)
+        measurement = np.asarray(measurement, dtype=float)
+        if self.integral is None:
+            shape = np.broadcast_shapes(measurement.shape, np.shape(g.kp), self.angle.shape)
+            self.integral, self.rate, self._last = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+            self._started = np.zeros(shape, dtype=bool)
+        raw = self._wrap(measurement - self._last) / dt
+        self.rate = np.where(self._started, self.rate + self._alpha * (raw - self.rate), self.rate)
+        self._last = np.broadcast_to(measurement, self.integral.shape).copy()
+        self._started = np.ones_like(self._started)
+        error = self._wrap(np.asarray(reference, dtype=float) - measurement)
         unclipped = g.kp * error + g.ki * self.integral - g.kd * self.rate
-        out = min(max(unclipped, g.output_min), g.output_max)
+        out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)
         self.saturated = out != unclipped
         # Conditional integration: integrate unless the output is at a limit and the error pushes further.
-        if not (self.saturated and (error > 0) == (unclipped > out) and error != 0):
-            self.integral += error * dt
-        return out
+        hold = self.saturated & ((error > 0) == (unclipped > out)) & (error != 0)
+        self.integral = np.where(hold, self.integral, self.integral + error * dt)
+        return out if out.ndim else float(out)
 
 
 class AttitudeAltitudePID:
     """PID on z, phi, theta, psi with eq (27): reference and measurement y = [z, phi, theta, psi] in, u out.
 
+    One vehicle takes and returns (4,) arrays, N vehicles (N, 4), each with its own state (shaped by the first
+    measurement after a reset); with a sequence of ``params``, each vehicle has its own gains, limits and eq-(27)
+    constants.
+
     Parameters
     ----------
     params
-        Vehicle parameters (mass and inertia for eq 27, damping rates and rotor limits for the design).
+        Vehicle parameters (mass and inertia for eq 27, damping rates and rotor limits for the design): one
+        :class:`QuadParams`, or one per vehicle.
     dt
         Control period (s).
     bandwidth
         Per-channel closed-loop bandwidth (rad/s) overriding :data:`DEFAULT_BANDWIDTH`.
+    n
+        Number of vehicles when ``params`` is one QuadParams shared by all (default: gains of one vehicle,
+        broadcast over however many rows the measurements have; ``len(params)`` for a sequence).
     """
 
-    def __init__(self, params: QuadParams, dt: float = 0.01, *, bandwidth: dict[str, float] | None = None) -> None:
+    def __init__(
+        self,
+        params: QuadParams | Sequence[QuadParams],
+        dt: float = 0.01,
+        *,
+        bandwidth: dict[str, float] | None = None,
+        n: int | None = None,
+    ) -> None:
         bw = DEFAULT_BANDWIDTH | (bandwidth or {})
         unknown = sorted(set(bw) - set(AXES))
         if unknown:
             raise ValueError(f"bandwidth keys must be among {AXES}, got {unknown}")
-        self.params = params
+        single = isinstance(params, QuadParams)
+        if n is None and not single:
+            n = len(params)
+        self.n = n
+        self.stack = stack_params(params, n or 1)
+        self.params = self.stack if n is not None else params
         self.dt = dt
-        limits = default_limits(params)
-        damping = dict(zip(AXES, channel_damping(params), strict=True))
-        self.axes: dict[str, PID] = {}
-        for axis in AXES:
-            kp, ki, kd = design_pid(damping[axis], bw[axis], dt)
-            lo, hi = limits[axis]
-            gains = PIDGains(kp=kp, ki=ki, kd=kd, output_min=lo, output_max=hi)
-            self.axes[axis] = PID(gains, dt, angle=axis == "psi")
-        self._pids = tuple(self.axes[a] for a in AXES)
+        rows = np.array([_channel_gains(p, dt, tuple(sorted(bw.items()))) for p in self.stack.items])  # (N, 5, 4)
+        table = rows if n is not None else rows[0]
+        kp, ki, kd, lo, hi = np.moveaxis(table, -2, 0)
+        gains = PIDGains(kp=kp, ki=ki, kd=kd, output_min=lo, output_max=hi)
+        self.pid = PID(gains, dt, angle=np.array([a == "psi" for a in AXES]))
 
-    def reset(self) -> None:
-        for pid in self.axes.values():
-            pid.reset()
+    def reset(self, ids: np.ndarray | None = None) -> None:
+        """Clear the state of vehicles ``ids`` (default: all)."""
+        self.pid.reset(ids)
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2)."""
-        pids = self._pids
-        return np.array(
-            [
-                pid.update(r, m)
-                for pid, r, m in zip(pids, np.asarray(reference).tolist(), np.asarray(y).tolist(), strict=True)
-            ]
-        )
+        """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2), (4,) or (N, 4)."""
+        return self.pid.update(reference, y)
 
     def update(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """u = [T, tau_phi, tau_theta, tau_psi] (N, N m) for set-point ``reference`` and measurement ``y``."""
-        return generalised_input(self.virtual_acceleration(reference, y), np.asarray(y)[1:4], self.params)
+        return generalised_input(self.virtual_acceleration(reference, y), np.asarray(y)[..., 1:4], self.params)
+
+
+@functools.lru_cache(maxsize=256)
+def _channel_gains(params: QuadParams, dt: float, bandwidth: tuple[tuple[str, float], ...]) -> np.ndarray:
+    """(5, 4) rows kp, ki, kd, output_min, output_max of the four channels (design once per parameter set)."""
+    bw = dict(bandwidth)
+    limits = default_limits(params)
+    damping = dict(zip(AXES, channel_damping(params), strict=True))
+    table = np.zeros((5, 4))
+    for j, axis in enumerate(AXES):
+        table[:3, j] = design_pid(damping[axis], bw[axis], dt)
+        table[3:, j] = limits[axis]
+    return table

@@ -44,11 +44,13 @@ __all__ = [
     "DrydenConfig",
     "DrydenTurbulence",
     "GustWind",
+    "WindBatch",
     "WindModel",
     "dryden_low_altitude",
     "mean_wind_at_altitude",
     "wind_force",
     "wind_from_config",
+    "wind_series",
 ]
 
 FT = 0.3048
@@ -156,6 +158,14 @@ class WindModel(Protocol):
         ...
 
 
+def wind_series(model: WindModel, times: np.ndarray) -> np.ndarray:
+    """w at each of the non-decreasing ``times`` (s), (len(times), 3) m/s: ``model.velocities(times)`` where the
+    model has it (every quadsim model, vectorised), else ``velocity(t)`` one time at a time."""
+    if hasattr(model, "velocities"):
+        return model.velocities(times)
+    return np.array([model.velocity(float(t)) for t in times]).reshape(len(times), 3)
+
+
 class ConstantWind:
     """Constant wind w(t) = ``velocity`` (m/s, world frame, z up).
 
@@ -175,6 +185,10 @@ class ConstantWind:
         """w(t) = w0 (m/s)."""
         _time(t)
         return self.velocity_vector.copy()
+
+    def velocities(self, times: np.ndarray) -> np.ndarray:
+        """w at each time (s), (n, 3) m/s."""
+        return np.tile(self.velocity_vector, (len(times), 1))
 
     def __repr__(self) -> str:
         return f"ConstantWind(velocity={self.velocity_vector.tolist()})"
@@ -217,6 +231,13 @@ class GustWind:
             return np.zeros(3)
         return 0.5 * self.amplitude * (1.0 - math.cos(2.0 * math.pi * tau / self.duration))
 
+    def velocities(self, times: np.ndarray) -> np.ndarray:
+        """w at each time (s), (n, 3) m/s (the same formula as :meth:`velocity`)."""
+        tau = np.asarray(times, dtype=float) - self.onset
+        inside = (tau >= 0) & (tau <= self.duration)
+        shape = 0.5 * (1.0 - np.cos(2.0 * math.pi * tau / self.duration))
+        return np.where(inside[:, None], shape[:, None] * self.amplitude, 0.0)
+
     def __repr__(self) -> str:
         return f"GustWind(amplitude={self.amplitude.tolist()}, onset={self.onset}, duration={self.duration})"
 
@@ -253,8 +274,62 @@ class CompositeWind:
             total += model.velocity(t)
         return total
 
+    def velocities(self, times: np.ndarray) -> np.ndarray:
+        """Sum of the components' series (m/s), (n, 3)."""
+        total = np.zeros((len(times), 3))
+        for model in self.models:
+            total += wind_series(model, times)
+        return total
+
     def __repr__(self) -> str:
         return "CompositeWind(" + ", ".join(repr(m) for m in self.models) + ")"
+
+
+class WindBatch:
+    """The winds of N vehicles (a model, or None for still air, each), sampled once per control period.
+
+    Each vehicle's series is taken ``block`` periods at a time with :func:`wind_series`, so the Python work is one
+    call per vehicle and block, and vehicle i's wind does not depend on the others.
+
+    Parameters
+    ----------
+    models
+        One wind model or None per vehicle.
+    dt
+        Control period (s): sample k of a vehicle is w(k dt) after its reset.
+    block
+        Periods per refill.
+    """
+
+    def __init__(self, models: Sequence[WindModel | None], *, dt: float, block: int = 256) -> None:
+        self.models = list(models)
+        self.n = len(self.models)
+        self.dt = _positive("WindBatch.dt", dt, "s")
+        self.block = block
+        self.windy = [i for i, m in enumerate(self.models) if m is not None]
+        self._buffer = np.zeros((self.n, block, 3))
+        self._pos = np.full(self.n, block)
+        self._k0 = np.zeros(self.n, dtype=np.int64)
+
+    def reset(self, ids: Sequence[int], seeds: Sequence[int | np.random.SeedSequence | None]) -> None:
+        """Restart the winds of vehicles ``ids`` at t = 0, reseeded from ``seeds`` (one each)."""
+        for i, seed in zip(np.asarray(ids, dtype=int).tolist(), seeds, strict=True):
+            if self.models[i] is not None:
+                self.models[i].reset(seed)
+            self._k0[i] = -self.block
+            self._pos[i] = self.block
+
+    def sample(self) -> np.ndarray:
+        """w of every vehicle in its next period (m/s, world frame), (N, 3); zeros in still air."""
+        for i in self.windy:
+            if self._pos[i] >= self.block:
+                self._k0[i] += self.block
+                times = (self._k0[i] + np.arange(self.block)) * self.dt
+                self._buffer[i] = wind_series(self.models[i], times)
+                self._pos[i] = 0
+        out = self._buffer[np.arange(self.n), np.minimum(self._pos, self.block - 1)]
+        self._pos += 1
+        return out
 
 
 def wind_force(w: Sequence[float] | np.ndarray, params: QuadParams) -> np.ndarray:
@@ -590,21 +665,37 @@ class DrydenTurbulence:
 
     def velocity(self, t: float) -> np.ndarray:
         """Turbulence velocity at the grid time ``t`` = k dt (m/s, world frame); advances the filters to k."""
-        t = _time(t)
-        kf = t / self.dt
-        k = round(kf)
-        if abs(kf - k) > 1e-6 or k < 0:
+        return self.velocities(np.array([_time(t)]))[0]
+
+    def velocities(self, times: np.ndarray) -> np.ndarray:
+        """Turbulence velocity at non-decreasing grid times k dt (s), (n, 3) m/s; advances the filters."""
+        times = np.asarray(times, dtype=float)
+        kf = times / self.dt
+        ks = np.round(kf).astype(np.int64)
+        off = (np.abs(kf - ks) > 1e-6) | (ks < 0)
+        if off.any():
+            t = float(times[np.argmax(off)])
             raise ValueError(
                 f"DrydenTurbulence.velocity: t = {t!r} s is not on the sample grid k * dt (dt = {self.dt} s, k >= 0)"
             )
-        if k < self._k:
+        previous = np.concatenate([[self._k], ks[:-1]])
+        if np.any(ks < previous):
+            i = int(np.argmax(ks < previous))
             raise ValueError(
-                f"DrydenTurbulence.velocity: t must be non-decreasing, got t = {t!r} s after {self._k * self.dt} s"
+                f"DrydenTurbulence.velocity: t must be non-decreasing, got t = {float(times[i])!r} s after "
+                f"{previous[i] * self.dt} s"
             )
-        self._k = k
-        while k >= self._block_start + self._BLOCK:
-            self._next_block()
-        return self._block[k - self._block_start].copy()
+        out = np.empty((len(ks), 3))
+        i = 0
+        while i < len(ks):
+            while ks[i] >= self._block_start + self._BLOCK:
+                self._next_block()
+            j = int(np.searchsorted(ks, self._block_start + self._BLOCK))
+            out[i:j] = self._block[ks[i:j] - self._block_start]
+            i = j
+        if len(ks):
+            self._k = int(ks[-1])
+        return out
 
     def __repr__(self) -> str:
         return f"DrydenTurbulence({self.config!r}, dt={self.dt})"

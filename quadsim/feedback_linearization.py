@@ -25,11 +25,17 @@ __all__ = ["MIN_TILT_COSINE", "channel_damping", "generalised_input"]
 MIN_TILT_COSINE = 0.1
 
 
-def generalised_input(v: np.ndarray, eta: np.ndarray, params: QuadParams) -> np.ndarray:
-    """u = [T (N), tau_phi, tau_theta, tau_psi (N m)] from virtual accelerations ``v`` at attitude ``eta`` (rad)."""
+def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
+    """u = [T (N), tau_phi, tau_theta, tau_psi (N m)] from virtual accelerations ``v`` (..., 4) at attitude ``eta``
+    (..., 3 or more; rad): one vehicle, or N with a :class:`~quadsim.params.ParamsStack` of their parameters."""
     v = np.asarray(v, dtype=float)
-    tilt = max(np.cos(eta[0]) * np.cos(eta[1]), MIN_TILT_COSINE)
-    return np.array([params.m * (params.g + v[0]) / tilt, params.Ixx * v[1], params.Iyy * v[2], params.Izz * v[3]])
+    eta = np.asarray(eta, dtype=float)
+    tilt = np.maximum(np.cos(eta[..., 0]) * np.cos(eta[..., 1]), MIN_TILT_COSINE)
+    return np.stack(
+        [params.m * (params.g + v[..., 0]) / tilt, params.Ixx * v[..., 1], params.Iyy * v[..., 2],
+         params.Izz * v[..., 3]],
+        axis=-1,
+    )  # fmt: skip
 
 
 def channel_damping(params: QuadParams) -> np.ndarray:

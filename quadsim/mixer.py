@@ -12,7 +12,8 @@ at arm length L from the centre of mass. Rotors 1 and 3 spin about +z (counter-c
 with rotor thrust ``f_i = k w_i^2`` (N). Eq (26) is the inverse of this map, written in w_i^2 = f_i / k.
 The gyroscopic term of eq (12) uses Omega_Gamma = w1 - w2 + w3 - w4 = sum(spin_i * w_i).
 
-All functions accept arrays with any leading batch shape (..., 4).
+All functions accept arrays with any leading batch shape (..., 4). A mixer of N vehicles with their own parameters
+(a :class:`~quadsim.params.ParamsStack`) maps (N, 4) arrays with each vehicle's matrices.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.params import QuadParams
+from quadsim.params import ParamsStack, QuadParams
 
 __all__ = ["ROTOR_DIRECTIONS", "ROTOR_SPIN", "MixResult", "Mixer", "Saturation"]
 
@@ -82,37 +83,56 @@ class Mixer:
         Vehicle parameters: uses L, k, b and the rotor thrust limits ``k omega_min^2 .. k omega_max^2``.
     """
 
-    def __init__(self, params: QuadParams) -> None:
+    def __init__(self, params: QuadParams | ParamsStack) -> None:
         self.params = params
-        L, c = params.L, params.yaw_per_thrust
-        #: u = matrix @ f, eq (8).
-        self.matrix = np.array(
-            [
-                [1.0, 1.0, 1.0, 1.0],
-                [0.0, -L, 0.0, L],
-                [-L, 0.0, L, 0.0],
-                -c * ROTOR_SPIN,
-            ]
+        stacked = isinstance(params, ParamsStack) and not params.uniform
+        one = params.items[0] if isinstance(params, ParamsStack) and not stacked else params
+        L, c = (np.asarray(one.L, dtype=float), np.asarray(one.yaw_per_thrust, dtype=float))
+        zero, ones = np.zeros_like(L), np.ones_like(L)
+        #: u = matrix @ f, eq (8); (4, 4), or (N, 4, 4) per vehicle.
+        self.matrix = np.moveaxis(
+            np.array(
+                [
+                    [ones, ones, ones, ones],
+                    [zero, -L, zero, L],
+                    [-L, zero, L, zero],
+                    [-c * ROTOR_SPIN[0], -c * ROTOR_SPIN[1], -c * ROTOR_SPIN[2], -c * ROTOR_SPIN[3]],
+                ]
+            ),
+            (0, 1),
+            (-2, -1),
         )
         #: f = inverse @ u, eq (26) multiplied by k.
-        self.inverse = np.array(
-            [
-                [0.25, 0.0, -0.5 / L, -0.25 / c],
-                [0.25, -0.5 / L, 0.0, 0.25 / c],
-                [0.25, 0.0, 0.5 / L, -0.25 / c],
-                [0.25, 0.5 / L, 0.0, 0.25 / c],
-            ]
+        self.inverse = np.moveaxis(
+            np.array(
+                [
+                    [0.25 * ones, zero, -0.5 / L, -0.25 / c],
+                    [0.25 * ones, -0.5 / L, zero, 0.25 / c],
+                    [0.25 * ones, zero, 0.5 / L, -0.25 / c],
+                    [0.25 * ones, 0.5 / L, zero, 0.25 / c],
+                ]
+            ),
+            (0, 1),
+            (-2, -1),
         )
-        self.thrust_min = params.thrust_min
-        self.thrust_max = params.thrust_max
+        #: Rotor thrust limits (N): numbers, or (N, 1) per vehicle.
+        if stacked:
+            self.thrust_min, self.thrust_max = params.thrust_min[:, None], params.thrust_max[:, None]
+        else:
+            self.thrust_min, self.thrust_max = one.thrust_min, one.thrust_max
+
+    def _apply(self, matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
+        # einsum: the same sum for every row whatever the batch size (a vehicle's numbers do not depend on N)
+        x = np.asarray(x, dtype=float)
+        return np.einsum("...ij,...j->...i", matrix, x)
 
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
         """Generalised input [T (N), tau_phi, tau_theta, tau_psi (N m)] from rotor thrusts (N), eq (8)."""
-        return np.asarray(thrusts, dtype=float) @ self.matrix.T
+        return self._apply(self.matrix, thrusts)
 
     def thrusts(self, u: np.ndarray) -> np.ndarray:
         """Rotor thrusts (N) that produce u exactly, eq (26); no limits applied."""
-        return np.asarray(u, dtype=float) @ self.inverse.T
+        return self._apply(self.inverse, u)
 
     def mix(self, u: np.ndarray) -> MixResult:
         """Rotor thrusts for u, clipped to the rotor limits; the clipping is reported, never silent."""
@@ -125,7 +145,8 @@ class Mixer:
         thrusts = np.asarray(thrusts, dtype=float)
         if np.any(thrusts < 0):
             raise ValueError(f"rotor thrusts must be >= 0 N to have a rotor speed, got {thrusts}")
-        return np.sqrt(thrusts / self.params.k)
+        k = np.asarray(self.params.k, dtype=float)
+        return np.sqrt(thrusts / (k[:, None] if k.ndim else k))
 
     def omega_gamma(self, thrusts: np.ndarray) -> np.ndarray:
         """Omega_Gamma = w1 - w2 + w3 - w4 (rad/s) of eq (12)-(13)."""

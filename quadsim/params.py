@@ -21,10 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["PRESETS", "QuadParams"]
+import numpy as np
+
+__all__ = ["PRESETS", "ParamsStack", "QuadParams", "stack_params"]
 
 
 def _p(default: float, unit: str, source: str, *, allow_zero: bool = False) -> Any:
@@ -148,3 +151,44 @@ PRESETS: dict[str, QuadParams] = {
     "paper": QuadParams(),
     "luukkonen": QuadParams(Ax=0.25, Ay=0.25, Az=0.25, Ar=0.0),
 }
+
+
+class ParamsStack:
+    """The parameters of N vehicles side by side: every field and derived property of :class:`QuadParams` as an
+    array with a leading vehicle axis ((N,) for a number, (N, 3) for ``inertia``), computed by QuadParams itself
+    (one source of truth), so code written for one vehicle's ``params.m`` runs unchanged on arrays.
+
+    Parameters
+    ----------
+    params
+        One :class:`QuadParams` per vehicle (at least one).
+    """
+
+    def __init__(self, params: Sequence[QuadParams]) -> None:
+        items = tuple(params)
+        if not items or not all(isinstance(p, QuadParams) for p in items):
+            raise ValueError("ParamsStack needs one or more QuadParams")
+        self.items = items
+        self.uniform = all(p == items[0] for p in items)
+        self._cache: dict[str, np.ndarray] = {}
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name.startswith("_") or (not hasattr(QuadParams, name) and name not in QuadParams.__dataclass_fields__):
+            raise AttributeError(name)
+        cache = self.__dict__["_cache"]
+        if name not in cache:
+            values = np.array([getattr(p, name) for p in self.items], dtype=float)
+            values.flags.writeable = False
+            cache[name] = values
+        return cache[name]
+
+
+def stack_params(params: QuadParams | Sequence[QuadParams], n: int) -> ParamsStack:
+    """A :class:`ParamsStack` of ``n`` vehicles from one QuadParams (shared) or a sequence of ``n``."""
+    items = (params,) * n if isinstance(params, QuadParams) else tuple(params)
+    if len(items) != n:
+        raise ValueError(f"params: need one QuadParams or {n} of them (one per vehicle), got {len(items)}")
+    return ParamsStack(items)

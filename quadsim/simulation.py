@@ -1,24 +1,33 @@
-"""The closed loop on the MuJoCo plant: one loop for scenarios, experiments and (later) the Gymnasium env.
+"""The closed loop on the MuJoCo plant, for N >= 1 vehicles at once: one loop for scenarios, experiments, campaigns
+and the Gymnasium envs (single and vector).
 
-One control period k (DESIGN.md, "The data flow")::
+One control period k, for every vehicle i at once (DESIGN.md, "The data flow")::
 
-    y_k    = [z, phi, theta, psi] of the plant          -> sensor faults (+ noise) -> y_f,k
+    y_k    = [z, phi, theta, psi] of the plant          -> sensor noise, sensor faults -> y_f,k
     y_c    = y_f,k - f_s_hat,k                           (FTC, output side)
     u_cmd  = controller(reference(t_k), y_c)             (PID + eq 27)
     u_k    = u_cmd - f_a_hat,k                           (FTC, input side)
-    u_f    = actuator faults(u_k)                        -> mixer eq (26), saturation reported
+    u_f    = actuator faults(u_k)                        -> mixer eq (26), clipped at the rotor limits, reported
     thrust = rotor faults(mixer(u_f))                    -> MuJoCo ctrl, control_dt / physics_dt physics steps
     (x_hat, f_hat)_{k+1} = observer.update(u_k, y_f,k)   (PI observer, eq 33)
 
-:class:`ClosedLoop` runs one period at a time (the env's hook); :func:`simulate` runs a whole flight and
-returns a :class:`Rollout` holding every signal of every period.
+Every stage works on arrays with a leading vehicle axis (N, ...), in NumPy, with no Python loop over vehicles:
+the plant is one :class:`mujoco.batch.Batch` (:class:`~quadsim.batch_plant.BatchPlant`), the faults one
+:class:`~quadsim.fault_bank.FaultBank`, noise and wind per-vehicle streams drawn in blocks
+(:class:`~quadsim.random_streams.NormalStreams`, :class:`~quadsim.disturbances.WindBatch`), so that vehicle i's
+numbers do not depend on the others. Vehicles whose observer differs (fault channels, nominal parameters, FTC on
+or off) are estimated by one :class:`~quadsim.agents.pi_observer.PIObserver` per distinct design; everything
+else is per-vehicle arrays. Termination (crash, flip, fly-away, non-finite state) is per vehicle: a terminated
+vehicle stops being stepped, the others fly on, and a NaN in one vehicle's row never reaches another's.
+
+:class:`ClosedLoop` runs one period at a time (the envs' hook); :func:`simulate` flies one configuration and
+returns a :class:`Rollout`, :func:`simulate_batch` flies many in one batch and returns one Rollout each.
 """
 
 from __future__ import annotations
 
 import functools
-import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,18 +36,36 @@ from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.augmented import augment
-from quadsim.disturbances import WindModel
+from quadsim.batch_plant import BatchPlant
+from quadsim.disturbances import WindBatch, WindModel
+from quadsim.fault_bank import FaultBank
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
 from quadsim.feedback_linearization import generalised_input
 from quadsim.linear_model import linear_model
+from quadsim.mixer import Mixer
 from quadsim.model import HOVER_HEIGHT
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
+from quadsim.params import QuadParams, stack_params
+from quadsim.random_streams import NormalStreams
 from quadsim.rotations import euler_from_quat, wrap_angle
 
-__all__ = ["ClosedLoop", "Rollout", "SimulationConfig", "constant_reference", "simulate"]
+__all__ = [
+    "FLY_AWAY",
+    "RECORDED",
+    "ClosedLoop",
+    "Rollout",
+    "SimulationConfig",
+    "constant_reference",
+    "simulate",
+    "simulate_batch",
+]
 
 Reference = Callable[[float], np.ndarray]
+#: Distance from the start (m) beyond which a vehicle has flown away.
+FLY_AWAY = 50.0
+#: Height (m) at or below which the vehicle has hit the floor.
+CRASH_HEIGHT = 0.05
+#: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
+_DONE = "flew its duration"
 
 
 def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float = 0.0, psi: float = 0.0) -> Reference:
@@ -49,10 +76,13 @@ def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float =
 
 @dataclass(frozen=True, kw_only=True)
 class SimulationConfig:
-    """What :func:`simulate` flies. Times in s; ``sensor_noise_std`` per output channel (m, rad).
+    """What one vehicle flies. Times in s; ``sensor_noise_std`` per output channel (m, rad).
+
+    ``params`` are the vehicle parameters the controllers and the observer are designed with; ``plant_params``
+    (default: the same) the vehicle MuJoCo flies, so a run can fly parameter uncertainty or parameter faults.
 
     ``wind`` (a :mod:`quadsim.disturbances` model, sampled once per control period) adds the drag of the air's
-    motion, A w(t) (N, world frame), to the body: the drag is -A (zeta_dot - w).
+    motion, A w(t) (N, world frame, A of the plant), to the body: the drag is -A (zeta_dot - w).
 
     ``observer_channels`` names the fault channels the PI observer estimates (default: every actuator and sensor
     channel of ``faults``); :func:`quadsim.augmented.augment` raises if they fail the rank conditions, e.g. a
@@ -60,6 +90,7 @@ class SimulationConfig:
     """
 
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
+    plant_params: QuadParams | None = None
     duration: float = 10.0
     physics_dt: float = 0.001
     control_dt: float = 0.01
@@ -77,7 +108,7 @@ class SimulationConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"SimulationConfig.{name} must be a finite number > 0 s, got {value!r}")
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9:
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(
                 f"SimulationConfig.control_dt ({self.control_dt}) must be a whole multiple of physics_dt "
                 f"({self.physics_dt})"
@@ -86,11 +117,35 @@ class SimulationConfig:
             raise ValueError(f"SimulationConfig.sensor_noise_std must be 4 numbers >= 0, got {self.sensor_noise_std}")
         if self.ftc and not self.observer:
             raise ValueError("SimulationConfig.ftc needs observer=True: the compensation uses its fault estimates")
+        if self.plant_params is not None and not isinstance(self.plant_params, QuadParams):
+            raise ValueError(f"SimulationConfig.plant_params must be a QuadParams or None, got {self.plant_params!r}")
+
+    @property
+    def plant(self) -> QuadParams:
+        """The parameters MuJoCo flies (``plant_params``, or ``params``)."""
+        return self.plant_params or self.params
+
+
+#: Every signal a period records, the fields of :class:`Rollout` (``f_hat`` in the layout of :data:`ALL_CHANNELS`).
+RECORDED = (
+    "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas", "y_control",
+    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_hat", "f_actuator", "f_sensor", "wind",
+)  # fmt: skip
+#: The eight fault channels in the loop's layout of f_hat: actuator [T, tau_phi, tau_theta, tau_psi], then sensor.
+ALL_CHANNELS = (
+    Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI, Channel.Z, Channel.PHI, Channel.THETA, Channel.PSI
+)  # fmt: skip
+_U = ("T", "tau_phi", "tau_theta", "tau_psi")
+_Y = ("z", "phi", "theta", "psi")
+_ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 
 
 @dataclass(frozen=True)
 class Rollout:
-    """Every signal of a closed-loop run, one row per control period (arrays documented in the README)."""
+    """Every signal of one vehicle's closed-loop run, one row per control period (arrays documented in the README).
+
+    A run that records only some signals (``simulate(..., record=...)``) holds empty (0, ...) arrays for the rest.
+    """
 
     t: np.ndarray  # (K,) s, start of each period
     position: np.ndarray  # (K, 3) m, world
@@ -128,6 +183,8 @@ class Rollout:
         out = {"t": self.t}
         for key, suffixes in names.items():
             values = getattr(self, key)
+            if len(values) != len(self.t):
+                continue  # not recorded
             for i, suffix in enumerate(suffixes):
                 out[f"{key}_{suffix}"] = values[:, i]
         return out
@@ -150,153 +207,289 @@ class Rollout:
         )
 
 
-_RECORDED = (
-    "t", "position", "quat", "euler", "velocity", "body_rates", "reference", "y_true", "y_meas", "y_control",
-    "u_cmd", "u", "u_applied", "thrusts", "saturation", "f_true", "f_hat", "f_actuator", "f_sensor", "wind",
-)  # fmt: skip
-_NO_WIND = np.zeros(3)
-_U = ("T", "tau_phi", "tau_theta", "tau_psi")
-_Y = ("z", "phi", "theta", "psi")
-_ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
+@dataclass(frozen=True)
+class _ObserverGroup:
+    """Vehicles estimated with one design: their rows, the observer, the compensator and f_hat's columns."""
+
+    rows: np.ndarray
+    observer: PIObserver
+    compensator: FaultTolerantCompensator
+    columns: np.ndarray  # columns of the design's channels in the loop's (N, 8) f_hat
+    all_rows: bool
+
+
+def _channels_of(config: SimulationConfig) -> tuple[tuple[Channel, ...], tuple[Channel, ...]]:
+    """(actuator, sensor) fault channels the observer of ``config`` estimates."""
+    faults = config.faults or FaultSchedule(())
+    if config.observer_channels is None:
+        channels = faults.channels(ChannelGroup.ACTUATOR) + faults.channels(ChannelGroup.SENSOR)
+    else:
+        channels = tuple(Channel.parse(c, field_name="observer_channels") for c in config.observer_channels)
+    act = tuple(c for c in channels if c.group is ChannelGroup.ACTUATOR)
+    sen = tuple(c for c in channels if c.group is ChannelGroup.SENSOR)
+    if len(act) + len(sen) != len(channels):
+        raise ValueError("SimulationConfig.observer_channels: the observer estimates actuator and sensor channels only")
+    return act, sen
 
 
 class ClosedLoop:
-    """The loop of one control period at a time (module docstring); :func:`simulate` and the env drive it.
+    """The loop of one control period at a time for N vehicles (module docstring); the simulators and envs drive it.
 
     Parameters
     ----------
-    config
-        What to fly.
+    configs
+        What each vehicle flies: one :class:`SimulationConfig` (one vehicle) or a sequence (one per vehicle). All
+        share ``physics_dt`` and ``control_dt`` (one batch, one clock).
     controller
-        A :class:`~quadsim.protocols.Controller` (``reset()``, ``virtual_acceleration(reference, y) -> v``;
-        default: the PID of :class:`~quadsim.agents.pid.AttitudeAltitudePID`); eq (27) turns v into u.
+        A :class:`~quadsim.protocols.Controller` for all N vehicles (``reset(ids)``,
+        ``virtual_acceleration(reference, y) -> v`` on (N, 4) arrays; default: the PID of
+        :class:`~quadsim.agents.pid.AttitudeAltitudePID` with each vehicle's ``params``); eq (27) turns v into u.
+    nthread
+        Threads of the physics batch (0: all CPUs).
+
+    Attributes
+    ----------
+    n
+        Number of vehicles.
+    k
+        (N,) control periods flown by each vehicle since its reset.
+    terminated
+        (N,) object array: the reason a vehicle stopped (crash, flip, fly-away, non-finite state), or None.
+    channels
+        Per vehicle, the fault channels its observer estimates.
     """
 
-    def __init__(self, config: SimulationConfig, *, controller=None) -> None:
-        self.config = config
-        params = config.params
-        self.plant = QuadPlant(params, physics_dt=config.physics_dt)
-        self.controller = controller or AttitudeAltitudePID(params, config.control_dt)
-        self.faults = config.faults or FaultSchedule(())
-        self._noise_std = np.asarray(config.sensor_noise_std, dtype=float)
-        self.wind = config.wind
-        self._drag = np.array(params.translational_drag)
-        self._substeps = round(config.control_dt / config.physics_dt)
+    def __init__(self, configs: SimulationConfig | Sequence[SimulationConfig], *, controller=None, nthread: int = 0):
+        configs = [configs] if isinstance(configs, SimulationConfig) else list(configs)
+        if not configs or not all(isinstance(c, SimulationConfig) for c in configs):
+            raise ValueError("ClosedLoop needs one SimulationConfig or a non-empty sequence of them")
+        first = configs[0]
+        for i, c in enumerate(configs):
+            if abs(c.physics_dt - first.physics_dt) > 1e-15 or abs(c.control_dt - first.control_dt) > 1e-15:
+                raise ValueError(
+                    f"ClosedLoop: configs[{i}] has physics_dt {c.physics_dt} and control_dt {c.control_dt}; a batch "
+                    f"shares configs[0]'s ({first.physics_dt}, {first.control_dt})"
+                )
+        self.configs = configs
+        self.n = n = len(configs)
+        self.control_dt = first.control_dt
+        self._substeps = round(first.control_dt / first.physics_dt)
+        self.params = stack_params([c.params for c in configs], n)
+        self.plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
+        self.mixer = Mixer(self.params)
+        self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
+        self.schedules = [c.faults or FaultSchedule(()) for c in configs]
+        self.faults = FaultBank(self.schedules)
+        self._noise_std = np.array([c.sensor_noise_std for c in configs], dtype=float)
+        self._noisy = bool(self._noise_std.any())
+        self._noise = NormalStreams(n, 4)
+        self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
+        self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
+        self._start = np.array([0.0, 0.0, HOVER_HEIGHT])
 
-        faults = self.faults
-        if config.observer_channels is None:
-            channels = faults.channels(ChannelGroup.ACTUATOR) + faults.channels(ChannelGroup.SENSOR)
-        else:
-            channels = tuple(Channel.parse(c, field_name="observer_channels") for c in config.observer_channels)
-        act = tuple(c for c in channels if c.group is ChannelGroup.ACTUATOR)
-        sen = tuple(c for c in channels if c.group is ChannelGroup.SENSOR)
-        if len(act) + len(sen) != len(channels):
-            raise ValueError(
-                "SimulationConfig.observer_channels: the observer estimates actuator and sensor channels only"
+        groups: dict[tuple, list[int]] = {}
+        self.channels: list[tuple[Channel, ...]] = []
+        for i, c in enumerate(configs):
+            act, sen = _channels_of(c)
+            self.channels.append(act + sen)
+            if c.observer:
+                groups.setdefault((c.params, act, sen, c.ftc), []).append(i)
+        self._groups = []
+        for (params, act, sen, ftc), rows in groups.items():
+            design = _observer_design(params, first.control_dt, act, sen)
+            self._groups.append(
+                _ObserverGroup(
+                    rows=np.array(rows),
+                    observer=PIObserver(design, n=len(rows)),
+                    compensator=FaultTolerantCompensator(design.system, enabled=ftc),
+                    columns=np.array([ALL_CHANNELS.index(ch) for ch in act + sen], dtype=int),
+                    all_rows=len(rows) == n,
+                )
             )
-        self.channels = act + sen
-        self._act_idx, self._sen_idx = [c.index for c in act], [c.index for c in sen]
-        self.observer = self.compensator = None
-        if config.observer:
-            design = _observer_design(params, config.control_dt, act, sen)
-            self.observer = PIObserver(design)
-            self.compensator = FaultTolerantCompensator(design.system, enabled=config.ftc)
+        self.seeds = [c.seed for c in configs]
+        self.k = np.zeros(n, dtype=np.int64)
+        self.terminated = np.full(n, None, dtype=object)
+        self.f_hat = np.zeros((n, len(ALL_CHANNELS)))
+        self._psi = np.zeros(n)
+        self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.reset()
 
-    def reset(self, seed: int | None = None, *, faults: FaultSchedule | None = None) -> None:
-        """Back to the hover keyframe at t = 0; ``seed`` (default: the config's) seeds noise and fault generators.
+    # ------------------------------------------------------------------ episodes
+    def reset(
+        self,
+        ids: Sequence[int] | np.ndarray | None = None,
+        *,
+        seeds: Sequence[int] | None = None,
+        faults: Sequence[FaultSchedule] | None = None,
+    ) -> None:
+        """Vehicles ``ids`` (default: all) back to the hover keyframe at t = 0.
 
-        ``faults`` replaces the fault schedule for the next run. The observer's channels (:attr:`channels`) are
-        fixed at construction: faults on other channels are injected but neither estimated nor compensated.
+        ``seeds`` (one per vehicle; default: each config's) seed their sensor noise, fault and wind streams.
+        ``faults`` (one schedule per vehicle) replaces their fault schedules for the next run. The observers'
+        channels (:attr:`channels`) are fixed at construction: faults on other channels are injected but neither
+        estimated nor compensated.
         """
-        seed = self.config.seed if seed is None else seed
-        if faults is not None:
-            self.faults = faults
-        self.plant.reset()
-        self.controller.reset()
-        self.faults.reset(seed=seed)
-        self._rng = np.random.default_rng(seed)
-        if self.wind is not None:
-            self.wind.reset(seed)
-        if self.observer is not None:
-            self.observer.reset(x0=np.r_[HOVER_HEIGHT, np.zeros(7)])
-        self.f_hat = np.zeros(len(self.channels))
-        self.k = 0
-        self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._psi: float | None = None
-        self.terminated: str | None = None
+        ids = np.arange(self.n) if ids is None else np.asarray(ids, dtype=int)
+        seeds = [self.seeds[i] for i in ids] if seeds is None else [int(s) for s in seeds]
+        if len(seeds) != len(ids) or (faults is not None and len(faults) != len(ids)):
+            raise ValueError(f"ClosedLoop.reset: need one seed and one fault schedule per vehicle of ids ({len(ids)})")
+        for j, i in enumerate(ids.tolist()):
+            self.seeds[i] = seeds[j]
+            if faults is not None:
+                self.schedules[i] = faults[j]
+                self.faults.set_schedule(i, faults[j], seed=seeds[j])
+        if faults is None:
+            self.faults.reset(ids, seeds)
+        self.plant.reset(ids)
+        self.controller.reset(ids if len(ids) < self.n else None)
+        self._noise.reset(ids, seeds)
+        self.wind.reset(ids, seeds)
+        x0 = np.r_[HOVER_HEIGHT, np.zeros(7)]
+        for g in self._groups:
+            mine = np.nonzero(np.isin(g.rows, ids))[0]
+            if mine.size:
+                g.observer.reset(x0=x0, ids=None if mine.size == len(g.rows) else mine)
+        self.f_hat[ids] = 0.0
+        self.k[ids] = 0
+        self.terminated[ids] = None
+        self._psi[ids] = np.nan
+        if self._measured is not None:  # the others keep this period's measurement (drawn once per period)
+            self._sense(ids)
 
     @property
-    def t(self) -> float:
-        """Time of the next control period (s)."""
-        return self.k * self.config.control_dt
+    def t(self) -> np.ndarray:
+        """(N,) time of each vehicle's next control period (s)."""
+        return self.k * self.control_dt
 
+    @property
+    def active(self) -> np.ndarray:
+        """(N,) bool: the vehicles still flying."""
+        return np.equal(self.terminated, None)
+
+    # ------------------------------------------------------------------ one period
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(y, y_f, f_s) of the current period: true output, measured output (noise and sensor faults) and the
-        sensor faults. Drawn once per period: calling it again before :meth:`step` returns the same values."""
+        """(y, y_f, f_s) of the current period, (N, 4) each: true output, measured output (noise and sensor faults)
+        and the sensor faults. Drawn once per period: calling it again before :meth:`step` returns the same."""
         if self._measured is None:
-            qpos = self.plant.data.qpos
-            y = np.concatenate([qpos[2:3], euler_from_quat(qpos[3:7])])
-            # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by
-            # the controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
-            if self._psi is not None:
-                y[3] = self._psi + wrap_angle(y[3] - self._psi)
-            self._psi = y[3]
-            noisy = y + self._noise_std * self._rng.standard_normal(4) if self._noise_std.any() else y
-            y_f, f_s = self.faults.apply_sensor(self.t, noisy)
-            self._measured = (y, y_f, f_s)
+            self._measured = self._sense(None)
         return self._measured
 
-    def controller_view(self) -> np.ndarray:
-        """y_c of the current period: the measurement after FTC output compensation (what controllers see)."""
-        _, y_f, _ = self.measure()
-        return self.compensator.output(y_f, self.f_hat) if self.compensator else y_f
+    def _sense(self, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Measure every vehicle, or update the cached measurement of vehicles ``rows`` (after their reset)."""
+        qpos = self.plant.qpos
+        y = np.empty((self.n, 4))
+        y[:, 0] = qpos[:, 2]
+        y[:, 1:] = euler_from_quat(qpos[:, 3:7])
+        # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by the
+        # controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
+        prev = self._psi
+        y[:, 3] = np.where(np.isnan(prev), y[:, 3], prev + wrap_angle(y[:, 3] - prev))
+        if rows is None:
+            self._psi = y[:, 3].copy()
+            noisy = y + self._noise_std * self._noise.draw() if self._noisy else y
+            return (y, *self.faults.apply(ChannelGroup.SENSOR, self.t, noisy))
+        self._psi[rows] = y[rows, 3]
+        noisy = y.copy()
+        if self._noisy:
+            noisy[rows] += self._noise_std[rows] * self._noise.draw(rows)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        y_f, f_s = self.faults.apply(ChannelGroup.SENSOR, self.t, noisy, rows=mask)
+        cached = self._measured
+        for old, new in zip(cached, (y, y_f, f_s), strict=True):
+            old[rows] = new[rows]
+        return cached
 
-    def step(self, reference: np.ndarray, *, override: dict[int, float] | None = None) -> dict[str, np.ndarray]:
-        """One control period with set-point ``reference``; returns what was measured and applied.
+    def controller_view(self) -> np.ndarray:
+        """y_c of the current period, (N, 4): the measurement after FTC output compensation (what controllers see)."""
+        _, y_f, _ = self.measure()
+        y_c = y_f
+        for g in self._groups:
+            if g.compensator.enabled and len(g.compensator.sensor_indices):
+                f_hat = self.f_hat[g.rows][:, g.columns] if not g.all_rows else self.f_hat[:, g.columns]
+                y_c = y_c.copy() if y_c is y_f else y_c
+                y_c[g.rows] = g.compensator.output(y_f[g.rows], f_hat)
+        return y_c
+
+    def step(self, reference: np.ndarray, *, override: dict[int, np.ndarray | float] | None = None) -> dict:
+        """One control period with set-points ``reference`` ((N, 4) or (4,) for all); returns what was measured
+        and applied, one (N, ...) array per signal of :data:`RECORDED`.
 
         ``override`` replaces the controller's virtual acceleration of some channels ({index: v}, index 0-3 of
-        [z, phi, theta, psi]; m/s^2 or rad/s^2): the hook through which an agent drives one axis.
+        [z, phi, theta, psi]; v (N,) or one number; m/s^2 or rad/s^2): the hook through which an agent drives an
+        axis. Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
+        vehicle has terminated raises RuntimeError.
         """
-        if self.terminated:
-            raise RuntimeError(f"the run has terminated ({self.terminated}); call reset()")
-        plant, t = self.plant, self.t
+        active = self.active
+        if not active.any():
+            raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
+        n, t, plant = self.n, self.t, self.plant
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
-        r = np.asarray(reference, dtype=float)
-        v = self.controller.virtual_acceleration(r, y_c)
+        r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
+        v = np.array(self.controller.virtual_acceleration(r, y_c), dtype=float).reshape(n, 4)
         for i, value in (override or {}).items():
-            v[i] = value
-        u_cmd = generalised_input(v, y_c[1:], self.config.params)
-        u = self.compensator.input(u_cmd, self.f_hat) if self.compensator else u_cmd
-        u_f, f_a = self.faults.apply_actuator(t, u)
-        mix = plant.mixer.mix(u_f)
-        faulty, _ = self.faults.apply_rotor(t, mix.thrusts)
+            v[:, i] = value
+        u_cmd = generalised_input(v, y_c[:, 1:], self.params)
+        u = u_cmd
+        for g in self._groups:
+            if g.compensator.enabled and len(g.compensator.actuator_indices):
+                u = u.copy() if u is u_cmd else u
+                f_hat = self.f_hat[:, g.columns] if g.all_rows else self.f_hat[g.rows][:, g.columns]
+                u[g.rows] = g.compensator.input(u_cmd[g.rows], f_hat)
+        u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u)
+        requested = self.mixer.thrusts(u_f)
+        lo, hi = plant.thrust_min, plant.thrust_max  # the rotors of the flown vehicle saturate
+        clipped = np.minimum(np.maximum(requested, lo), hi)
+        faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped)
         # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
-        thrusts = np.minimum(np.maximum(faulty, plant.mixer.thrust_min), plant.mixer.thrust_max)
-        qpos, qvel = plant.data.qpos, plant.data.qvel
+        thrusts = np.minimum(np.maximum(faulty, lo), hi)
+        qpos, qvel = plant.qpos, plant.qvel
         record = {
-            "t": t, "position": qpos[0:3].copy(), "quat": qpos[3:7].copy(), "euler": y[1:],
-            "velocity": qvel[0:3].copy(), "body_rates": qvel[3:6].copy(), "reference": r, "y_true": y,
+            "t": t, "position": qpos[:, 0:3].copy(), "quat": qpos[:, 3:7].copy(), "euler": y[:, 1:],
+            "velocity": qvel[:, 0:3].copy(), "body_rates": qvel[:, 3:6].copy(), "reference": r, "y_true": y,
             "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts,
-            "saturation": mix.saturation.excess + (faulty - thrusts),
-            "f_true": np.concatenate([f_a[self._act_idx], f_s[self._sen_idx]]), "f_hat": self.f_hat.copy(),
+            "saturation": (requested - clipped) + (faulty - thrusts), "f_hat": self.f_hat.copy(),
             "f_actuator": f_a, "f_sensor": f_s,
         }  # fmt: skip
-        if self.wind is not None:
-            wind = self.wind.velocity(t)
+        wind = self.wind.sample()
+        record["wind"] = wind
+        if self.wind.windy:
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.disturbances
-            record["wind"] = wind
-        else:
-            record["wind"] = _NO_WIND
-        plant.apply_thrusts(thrusts)
-        plant.step(self._substeps)
-        if self.observer is not None:
-            _, self.f_hat = self.observer.update(u, y_f)
-        self.k += 1
+        # A vehicle whose command went non-finite stops here; the others are stepped.
+        finite = np.isfinite(thrusts).all(axis=1)
+        self.terminated[active & ~finite] = "non-finite state"
+        step = active & finite
+        ids = None if step.all() else np.nonzero(step)[0]
+        if ids is None:
+            plant.apply_thrusts(thrusts)
+        elif ids.size:
+            plant.apply_thrusts(thrusts[ids], ids)
+        if ids is None or ids.size:
+            plant.step(self._substeps, ids)
+        for g in self._groups:
+            _, f_hat = g.observer.update(u[g.rows] if not g.all_rows else u, y_f[g.rows] if not g.all_rows else y_f)
+            self.f_hat[np.ix_(g.rows, g.columns)] = f_hat
+        self.k[step] += 1
         self._measured = None
-        self.terminated = _termination(plant)
+        self._terminate(step)
         return record
+
+    def _terminate(self, stepped: np.ndarray) -> None:
+        """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
+        qpos, qvel = self.plant.qpos, self.plant.qvel
+        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1) & ~self.plant.failed()
+        up = 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)  # body z . world z, from the quaternion (w, x, y, z)
+        away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > FLY_AWAY
+        for mask, reason in (
+            (~finite, "non-finite state"),
+            (qpos[:, 2] <= CRASH_HEIGHT, "crash: hit the floor"),
+            (up <= 0.0, "flip: body z points down"),
+            (away, f"fly-away: more than {FLY_AWAY:g} m from the start"),
+        ):
+            hit = stepped & mask & np.equal(self.terminated, None)
+            if hit.any():
+                self.terminated[hit] = reason
 
 
 @functools.lru_cache(maxsize=64)
@@ -307,42 +500,104 @@ def _observer_design(params: QuadParams, dt: float, act: tuple[Channel, ...], se
     return design_pi_observer(system)
 
 
-def simulate(
-    config: SimulationConfig, reference: Reference | None = None, *, controller=None, progress: bool = False
-) -> Rollout:
-    """Fly ``config`` from the hover keyframe; stop early if the vehicle crashes, flips or goes non-finite.
+def simulate_batch(
+    configs: Sequence[SimulationConfig],
+    reference: Reference | np.ndarray | None = None,
+    *,
+    controller=None,
+    record: Sequence[str] | None = None,
+    nthread: int = 0,
+    progress: bool = False,
+) -> list[Rollout]:
+    """Fly every config in one batch from the hover keyframe; one :class:`Rollout` per config, in order.
 
-    ``progress`` shows a tqdm progress bar over the control periods.
+    Parameters
+    ----------
+    configs
+        One :class:`SimulationConfig` per vehicle (shared physics and control periods). Each flies its own
+        ``duration`` and stops early if it crashes, flips, flies away or goes non-finite.
+    reference
+        Set-points: a function t -> (4,) or (N, 4), an (N, 4) or (4,) array, or None (hover at 1 m).
+    controller
+        A :class:`~quadsim.protocols.Controller` for all N vehicles (default: PID).
+    record
+        The signals of :data:`RECORDED` to keep (default: all); the others are empty arrays in the rollouts. A
+        throughput run records ``()`` and still gets the termination and the flown time of each vehicle.
+    nthread
+        Threads of the physics batch (0: all CPUs).
+    progress
+        A tqdm progress bar over the control periods.
     """
-    reference = reference or constant_reference()
-    loop = ClosedLoop(config, controller=controller)
-    rec: dict[str, list] = {k: [] for k in _RECORDED}
-    periods = range(round(config.duration / config.control_dt))
+    loop = ClosedLoop(configs, controller=controller, nthread=nthread)
+    keep = RECORDED if record is None else tuple(record)
+    unknown = sorted(set(keep) - set(RECORDED))
+    if unknown:
+        raise ValueError(f"simulate_batch: record names unknown signals {unknown}; allowed: {list(RECORDED)}")
+    if reference is None:
+        reference = constant_reference()
+    if callable(reference):
+        ref_of = reference
+    else:
+        fixed = np.asarray(reference, dtype=float)
+        ref_of = lambda _t: fixed  # noqa: E731
+    periods = np.array([round(c.duration / loop.control_dt) for c in loop.configs])
+    horizon_len = int(periods.max())
+    store: dict[str, np.ndarray] = {}
+    flown = np.zeros(loop.n, dtype=np.int64)
+    horizon = range(horizon_len)
     if progress:
         from tqdm import tqdm
 
-        periods = tqdm(periods, desc="simulating", unit=" sim-s", unit_scale=config.control_dt, mininterval=0.5)
-    for _ in periods:
-        for key, value in loop.step(reference(loop.t)).items():
-            rec[key].append(value)
-        if loop.terminated:
+        horizon = tqdm(horizon, desc="simulating", unit=" sim-s", unit_scale=loop.control_dt, mininterval=0.5)
+    for k in horizon:
+        flying = loop.active & (k < periods)
+        if not flying.any():
             break
-    arrays = {k: np.array(v, dtype=float).reshape(len(v), -1) if k != "t" else np.array(v) for k, v in rec.items()}
-    return Rollout(
-        **arrays,
-        channels=tuple(c.value for c in loop.channels),
-        terminated=loop.terminated,
-        meta={"faults": loop.faults.name, "observer": config.observer, "ftc": config.ftc, "seed": config.seed},
-    )
+        loop.terminated[~flying & loop.active] = _DONE  # flew its whole duration: stop stepping it
+        rec = loop.step(ref_of(k * loop.control_dt))
+        for key in keep:
+            value = rec[key].reshape(loop.n, -1)
+            if key not in store:  # (K, N, width): memory 8 bytes x K x N x width per recorded signal
+                store[key] = np.zeros((horizon_len, loop.n, value.shape[1]))
+            store[key][k] = value
+        flown[flying] += 1
+    reasons = [None if r is _DONE else r for r in loop.terminated.tolist()]
+    out = []
+    for i, config in enumerate(loop.configs):
+        arrays = {key: store[key][: flown[i], i] if key in store else np.zeros((0, 1)) for key in RECORDED}
+        cols = [ALL_CHANNELS.index(c) for c in loop.channels[i]]
+        if "f_actuator" in store and "f_sensor" in store:
+            f_true = np.hstack([arrays["f_actuator"], arrays["f_sensor"]])[:, cols]
+        else:
+            f_true = np.zeros((0, len(cols)))
+        out.append(
+            Rollout(
+                t=arrays["t"].reshape(-1),
+                **{k: arrays[k] for k in RECORDED if k not in ("t", "f_hat")},
+                f_true=f_true,
+                f_hat=arrays["f_hat"][:, cols] if "f_hat" in store else np.zeros((0, len(cols))),
+                channels=tuple(c.value for c in loop.channels[i]),
+                terminated=reasons[i],
+                meta={
+                    "faults": loop.schedules[i].name,
+                    "observer": config.observer,
+                    "ftc": config.ftc,
+                    "seed": config.seed,
+                    "flown_periods": int(flown[i]),
+                },
+            )
+        )
+    return out
 
 
-def _termination(plant: QuadPlant) -> str | None:
-    qpos, qvel = plant.data.qpos, plant.data.qvel
-    if not math.isfinite(qpos.sum() + qvel.sum()):  # any NaN or inf makes the sum non-finite
-        return "non-finite state"
-    if qpos[2] <= 0.05:
-        return "crash: hit the floor"
-    up = 1.0 - 2.0 * (qpos[4] ** 2 + qpos[5] ** 2)  # body z . world z, from the quaternion (w, x, y, z)
-    if up <= 0.0:
-        return "flip: body z points down"
-    return None
+def simulate(
+    config: SimulationConfig,
+    reference: Reference | None = None,
+    *,
+    controller=None,
+    record: Sequence[str] | None = None,
+    progress: bool = False,
+) -> Rollout:
+    """Fly ``config`` from the hover keyframe; stop early if the vehicle crashes, flips, flies away or goes
+    non-finite. The one-vehicle case of :func:`simulate_batch` (same arguments)."""
+    return simulate_batch([config], reference, controller=controller, record=record, nthread=1, progress=progress)[0]

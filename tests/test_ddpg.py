@@ -132,7 +132,7 @@ def test_controller_observation_matches_the_env():
     for k in range(31 * 10):
         loop.step(ref)
         if k % 10 == 0:
-            ctrl_obs.append(controller.observation.copy())
+            ctrl_obs.append(controller.observation[0].copy())  # vehicle 0 of the loop
     np.testing.assert_allclose(np.array(ctrl_obs), np.array(env_obs), atol=1e-6)
 
 

@@ -35,7 +35,8 @@ def test_ftc_keeps_flying_where_no_ftc_fails(name):
     settled = with_ftc.t > max(schedule.onsets) + 3.0
     assert np.max(np.abs(with_ftc.y_true - with_ftc.reference)[settled]) <= 1e-3
     # Without compensation the saturated PID loses the vehicle (paper Fig. 5: "without FTC").
-    assert without.terminated is not None and without.terminated.startswith("flip")
+    # (lost: it flips, or flies sideways past the fly-away distance first)
+    assert without.terminated is not None and without.terminated.startswith(("flip", "fly-away"))
 
 
 def test_paper_3_sensor_biases_are_not_estimable_and_remain():
@@ -113,20 +114,20 @@ def test_closed_loop_override_drives_one_axis_and_resets(params):
     reference = np.array([1.0, 0.0, 0.0, 0.0])
     for _ in range(5):
         loop.step(reference, override={3: 2.0})
-    t = loop.t
-    psi = loop.plant.euler[2]
+    t = loop.t[0]
+    psi = loop.plant.euler[0, 2]
     damping = params.Ar / params.Izz
     expected = 2.0 / damping * (t - (1 - np.exp(-damping * t)) / damping)  # s_ddot = -a s_dot + v from rest
     assert psi == pytest.approx(expected, rel=0.05)
     loop.reset()
-    assert loop.t == 0.0 and loop.plant.euler[2] == 0.0
+    assert loop.t[0] == 0.0 and loop.plant.euler[0, 2] == 0.0
 
 
 def test_closed_loop_refuses_to_step_after_termination():
     loop = ClosedLoop(SimulationConfig(observer=False, ftc=False))
     loop.plant.set_state(position=[0, 0, 0.01], euler=[0, 0, 0])
     loop.step(np.array([1.0, 0, 0, 0]))
-    assert loop.terminated.startswith("crash")
+    assert loop.terminated[0].startswith("crash")
     with pytest.raises(RuntimeError, match="call reset"):
         loop.step(np.array([1.0, 0, 0, 0]))
 
@@ -136,7 +137,8 @@ def test_constant_wind_pushes_the_vehicle_downwind_and_the_drag_balances(params)
     from quadsim.disturbances import ConstantWind, wind_force
 
     wind = ConstantWind(velocity=(2.0, -1.0, 0.0))
-    rollout = simulate(SimulationConfig(duration=30.0, wind=wind, observer=False, ftc=False))
+    # 20 s: 13 drag time constants m / A, and 40 m downwind, inside the fly-away distance
+    rollout = simulate(SimulationConfig(duration=20.0, wind=wind, observer=False, ftc=False))
     assert rollout.terminated is None
     np.testing.assert_allclose(rollout.wind[-1], [2.0, -1.0, 0.0])
     np.testing.assert_allclose(rollout.velocity[-1, :2], [2.0, -1.0], atol=1e-3)

@@ -1,0 +1,312 @@
+"""The task of ``QuadFault-v0`` for N vehicles at once: the one implementation behind the single env, the Gymnasium
+vector env and the SB3 VecEnv.
+
+The paper's learning task (§V-VI, NOTES items 6-8) by default: the agent drives the yaw channel psi through a
+normalised virtual acceleration (the u_r of eq 27) while PID holds z, phi and theta; the PI observer and the
+fault-tolerant compensator run inside the loop (:class:`quadsim.simulation.ClosedLoop`, the same loop as
+:func:`quadsim.simulation.simulate`). Every per-step quantity is an array over the N envs; env i has its own
+random generator (set-point, fault draw, the seeds of its noise, fault and wind streams), so env i of a batch
+flies exactly as a single env with the same seed.
+
+Spaces (per env)
+----------------
+action
+    ``Box(-1, 1, (1,))``: virtual acceleration of the axis as a fraction of its limit
+    (:func:`quadsim.agents.pid.default_limits`: m/s^2 for z, rad/s^2 for the angles). Actions outside [-1, 1]
+    are clipped and reported in ``info["action_clipped"]``; NaN, inf or a wrong shape raise ValueError.
+observation
+    ``[y_axis, e, integral of e]`` (float32), y the measurement the controllers see (after FTC), e = r - y
+    (angles wrapped to [-pi, pi)), the integral over the episode (units x s). Symmetric bounds (NOTES item 6):
+    y in [-pi, pi] (z: [-50, 50] m), e in [-pi, pi] (z: [-50, 50] m), integral in +-``integral_limit``;
+    the integral is clipped there and ``info["integral_clipped"]`` says so.
+
+Reward
+------
+``"paper"``: 10 if |e| < ``tolerance`` (0.01) else 1 (NOTES item 7). ``"dense"``: -|e| / e_scale - 0.01 a^2,
+e_scale = 1 rad (z: 1 m). ``info["reward_terms"]`` has the parts.
+
+Episodes (NOTES item 8)
+-----------------------
+``episode_steps`` (1000) agent steps of ``agent_dt`` (0.1 s) = 100 s, a random set-point per episode uniform in
+``setpoint_range`` (psi: [-pi/2, pi/2] rad; phi, theta: [-0.3, 0.3] rad; z: [0.5, 2] m). Terminated on a crash
+(floor), a flip, a fly-away (50 m from the start) or a non-finite state, with ``info["termination"]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+
+from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
+from quadsim.disturbances import WindModel, wind_from_config
+from quadsim.fault_sampling import FaultDistribution
+from quadsim.faults import FaultSchedule, FaultSpec, preset
+from quadsim.model import HOVER_HEIGHT
+from quadsim.params import QuadParams
+from quadsim.rotations import wrap_angle
+from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
+
+__all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "AxisTask"]
+
+DEFAULT_SETPOINT_RANGE = {"z": (0.5, 2.0), "phi": (-0.3, 0.3), "theta": (-0.3, 0.3), "psi": (-np.pi / 2, np.pi / 2)}
+REWARDS = ("paper", "dense")
+#: Bound of y and e in the observation: pi on the angles, the fly-away distance on z (m).
+OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in AXES}
+ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
+
+FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution
+
+
+def parse_faults(faults: FaultsArg) -> FaultSchedule | FaultDistribution | None:
+    """The ``faults`` keyword of the envs: None, a preset name, a schedule, a list of specs or a distribution."""
+    if faults is None or isinstance(faults, FaultSchedule | FaultDistribution):
+        return faults
+    if isinstance(faults, str):
+        return preset(faults)
+    if isinstance(faults, Sequence) and all(isinstance(f, FaultSpec) for f in faults):
+        return FaultSchedule(tuple(faults))
+    raise ValueError(
+        "QuadFaultEnv: faults must be None, a preset name, a FaultSchedule, a list of FaultSpec or a "
+        f"FaultDistribution, got {type(faults).__name__}"
+    )
+
+
+class AxisTask:
+    """The QuadFault task of ``n`` envs over one :class:`~quadsim.simulation.ClosedLoop` (module docstring).
+
+    Keyword arguments are those of :class:`quadsim.envs.quad_fault.QuadFaultEnv` (validated here, errors name
+    the keyword and the allowed range), plus ``n`` (envs) and ``nthread`` (threads of the physics batch).
+    """
+
+    def __init__(
+        self,
+        *,
+        n: int = 1,
+        axis: str = "psi",
+        faults: FaultsArg = None,
+        observer: bool = True,
+        ftc: bool = True,
+        reward: str = "paper",
+        agent_dt: float = 0.1,
+        control_dt: float = 0.01,
+        physics_dt: float = 0.001,
+        episode_steps: int = 1000,
+        setpoint_range: tuple[float, float] | None = None,
+        sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+        wind: WindModel | Mapping | Sequence[Mapping] | None = None,
+        params: QuadParams | None = None,
+        tolerance: float = 0.01,
+        integral_limit: float = 100.0,
+        nthread: int = 0,
+    ) -> None:
+        if axis not in AXES:
+            raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
+        if reward not in REWARDS:
+            raise ValueError(f"QuadFaultEnv: reward must be one of {REWARDS}, got {reward!r}")
+        if not (isinstance(episode_steps, int) and episode_steps >= 1):
+            raise ValueError(f"QuadFaultEnv: episode_steps must be an integer >= 1, got {episode_steps!r}")
+        if not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"QuadFaultEnv: num_envs must be an integer >= 1, got {n!r}")
+        ratio = agent_dt / control_dt
+        if not (agent_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+            raise ValueError(
+                f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
+            )
+        for name, value in (("tolerance", tolerance), ("integral_limit", integral_limit)):
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0, got {value!r}")
+        self.n = n
+        self.axis = axis
+        self.axis_index = AXES.index(axis)
+        self.angle = axis in ANGLE_AXES
+        self.reward_mode = reward
+        self.agent_dt = agent_dt
+        self.control_periods = round(ratio)
+        self.episode_steps = episode_steps
+        self.tolerance = tolerance
+        self.integral_limit = integral_limit
+        self.params = params or QuadParams.preset("paper")
+        lo, hi = setpoint_range if setpoint_range is not None else DEFAULT_SETPOINT_RANGE[axis]
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            raise ValueError(
+                f"QuadFaultEnv: setpoint_range must be finite (low, high) with low <= high, got {(lo, hi)}"
+            )
+        self.setpoint_range = (float(lo), float(hi))
+        self.action_scale = float(default_limits(self.params)[axis][1])
+        self.fault_source = parse_faults(faults)
+        #: The fault channels the observer estimates (the four actuator channels; none without observer).
+        self.estimated = ACTUATOR_CHANNELS if observer else ()
+        winds = [
+            wind if wind is None or hasattr(wind, "velocity") else wind_from_config(wind, dt=control_dt)
+            for _ in range(n)
+        ]
+        if n > 1 and wind is not None and hasattr(wind, "velocity"):
+            raise ValueError(
+                "QuadFaultEnv: a wind model object cannot be shared by several envs (each needs its own stream); "
+                "pass its scenario-file form, e.g. {'kind': 'dryden', ...}"
+            )
+        configs = [
+            SimulationConfig(
+                params=self.params,
+                duration=episode_steps * agent_dt,
+                physics_dt=physics_dt,
+                control_dt=control_dt,
+                observer=observer,
+                ftc=ftc,
+                observer_channels=ACTUATOR_CHANNELS if observer else (),
+                sensor_noise_std=tuple(sensor_noise_std),
+                wind=winds[i],
+            )
+            for i in range(n)
+        ]
+        self.loop = ClosedLoop(configs, nthread=nthread)
+        bound_y = OBSERVATION_BOUND[axis]
+        self.observation_space = spaces.Box(
+            low=np.array([-bound_y, -bound_y, -integral_limit], dtype=np.float32),
+            high=np.array([bound_y, bound_y, integral_limit], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(n)]
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.integral = np.zeros(n)
+        self.setpoint = np.zeros(n)
+        self.last_obs = np.zeros((n, 3), dtype=np.float32)
+        self.fault_names = ["none"] * n
+
+    # ------------------------------------------------------------------ helpers
+    def _error(self, y_axis: np.ndarray, rows=slice(None)) -> np.ndarray:
+        e = self.setpoint[rows] - y_axis
+        return wrap_angle(e) if self.angle else e
+
+    def _observe(self, y_axis: np.ndarray, e: np.ndarray, rows=slice(None)) -> np.ndarray:
+        y_obs = wrap_angle(y_axis) if self.angle else y_axis
+        return np.stack([y_obs, e, self.integral[rows]], axis=-1).astype(np.float32)
+
+    def reference(self) -> np.ndarray:
+        """(N, 4) set-points: hover at 1 m, the episode's set-point on the agent's axis."""
+        r = np.tile([HOVER_HEIGHT, 0.0, 0.0, 0.0], (self.n, 1))
+        r[:, self.axis_index] = self.setpoint
+        return r
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, ids: Sequence[int], options: Sequence[dict[str, Any] | None]) -> tuple[np.ndarray, list[dict]]:
+        """Start a new episode in envs ``ids`` with their current generators (:attr:`rngs`; the caller seeds
+        them); returns their observations (len(ids), 3) and one info dict each."""
+        ids = np.asarray(ids, dtype=int)
+        seeds, schedules = [], []
+        for i, opts in zip(ids.tolist(), options, strict=True):
+            rng = self.rngs[i]
+            opts = opts or {}
+            if "setpoint" in opts:
+                self.setpoint[i] = float(opts["setpoint"])
+            else:
+                self.setpoint[i] = float(rng.uniform(*self.setpoint_range))
+            source = self.fault_source
+            schedule = source.sample(rng) if isinstance(source, FaultDistribution) else source
+            schedules.append(schedule or FaultSchedule(()))
+            seeds.append(int(rng.integers(2**31)))
+            self.fault_names[i] = schedules[-1].name
+        self.steps[ids] = 0
+        self.integral[ids] = 0.0
+        self.loop.reset(ids, seeds=seeds, faults=schedules)
+        y_axis = self.loop.controller_view()[ids, self.axis_index]
+        obs = self._observe(y_axis, self._error(y_axis, ids), ids)
+        self.last_obs[ids] = obs
+        infos = [{"setpoint": float(self.setpoint[i]), "faults": self.fault_names[i]} for i in ids.tolist()]
+        return obs, infos
+
+    def check_actions(self, actions: Any) -> np.ndarray:
+        """(N,) actions from an (N, 1) (or, one env, (1,) or ()) array; NaN, inf or a wrong shape raise."""
+        a = np.asarray(actions, dtype=np.float64)
+        allowed = ((self.n, 1), (self.n,)) if self.n > 1 else ((1, 1), (1,), ())
+        if a.shape not in allowed:
+            want = f"({self.n}, 1)" if self.n > 1 else "(1,) (a value in [-1, 1])"
+            raise ValueError(f"QuadFaultEnv.step: action must have shape {want}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"QuadFaultEnv.step: action must be finite, got {actions!r}")
+        return a.reshape(self.n)
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One agent step of every env from its (N,) actions: (obs, reward, terminated, truncated, info) with
+        (N, ...) arrays in ``info`` (no reset: the envs decide when)."""
+        loop = self.loop
+        if not loop.active.all():
+            stopped = np.nonzero(~loop.active)[0].tolist()
+            raise RuntimeError(f"QuadFaultEnv.step called after the episode terminated (envs {stopped}); call reset()")
+        clipped = np.clip(actions, -1.0, 1.0)
+        override = {self.axis_index: clipped * self.action_scale}
+        reference = self.reference()
+        saturated = np.zeros(self.n, dtype=np.int64)
+        y_c = f_a = f_s = f_hat = None
+        for _ in range(self.control_periods):
+            flying = loop.active
+            record = loop.step(reference, override=override)
+            if y_c is None:
+                y_c, f_a, f_s, f_hat = (record[k].copy() for k in ("y_control", "f_actuator", "f_sensor", "f_hat"))
+            else:  # keep each env's last flown period
+                for dst, key in ((y_c, "y_control"), (f_a, "f_actuator"), (f_s, "f_sensor"), (f_hat, "f_hat")):
+                    dst[flying] = record[key][flying]
+            saturated += flying & np.any(record["saturation"] != 0, axis=1)
+            if not loop.active.any():
+                break
+        termination = loop.terminated.copy()
+        done = ~np.equal(termination, None)
+        self.steps += 1
+        # After a termination the state may be non-finite: observe the last flown period's measurement instead.
+        y_now = loop.controller_view() if not done.all() else y_c
+        y_obs = np.where(done[:, None], y_c, y_now)[:, self.axis_index]
+        e = self._error(y_obs)
+        finite = np.isfinite(e) & np.isfinite(y_obs)
+        raw_integral = np.where(finite, self.integral + e * self.agent_dt, self.integral)
+        self.integral = np.clip(raw_integral, -self.integral_limit, self.integral_limit)
+        bound = float(self.observation_space.high[1])
+        obs = np.where(finite[:, None], self._observe(y_obs, np.clip(e, -bound, bound)), self.last_obs)
+        termination[~finite & ~done] = "non-finite state"
+        self.last_obs = obs.astype(np.float32)
+        in_tolerance = finite & (np.abs(np.where(finite, e, np.inf)) < self.tolerance)
+        if self.reward_mode == "paper":
+            terms = {"tracking": np.where(in_tolerance, 10.0, 1.0)}
+        else:
+            terms = {"tracking": np.where(finite, -np.abs(np.where(finite, e, 0.0)), -np.pi),
+                     "action": -0.01 * clipped**2}  # fmt: skip
+        reward = sum(terms.values())
+        terminated = ~np.equal(termination, None)
+        truncated = (self.steps >= self.episode_steps) & ~terminated
+        info = {
+            "setpoint": self.setpoint.copy(),
+            "error": np.where(finite, e, np.nan),
+            "in_tolerance": in_tolerance,
+            "reward_terms": terms,
+            "action_clipped": clipped != actions,
+            "integral_clipped": raw_integral != self.integral,
+            "saturated_periods": saturated,
+            "termination": termination,
+            "t": loop.t.copy(),
+            "f_actuator": f_a,
+            "f_sensor": f_s,
+            "f_hat": f_hat[:, : len(self.estimated)],  # the observer's channels, :attr:`estimated`
+        }
+        return self.last_obs.copy(), reward.astype(np.float64), terminated, truncated, info
+
+    def info_of(self, info: dict[str, Any], i: int) -> dict[str, Any]:
+        """Env i's entries of a :meth:`step` info, as plain Python values (the single env's ``info``)."""
+        error = info["error"][i]
+        return {
+            "setpoint": float(info["setpoint"][i]),
+            "error": None if np.isnan(error) else float(error),  # keep NaN out of what leaves the env
+            "in_tolerance": bool(info["in_tolerance"][i]),
+            "reward_terms": {k: float(v[i]) for k, v in info["reward_terms"].items()},
+            "action_clipped": bool(info["action_clipped"][i]),
+            "integral_clipped": bool(info["integral_clipped"][i]),
+            "saturated_periods": int(info["saturated_periods"][i]),
+            "termination": info["termination"][i],
+            "t": float(info["t"][i]),
+            "f_actuator": info["f_actuator"][i].copy(),
+            "f_sensor": info["f_sensor"][i].copy(),
+            "f_hat": dict(zip(self.estimated, info["f_hat"][i].tolist(), strict=True)),
+        }
