@@ -138,8 +138,9 @@ class PID:
             self._started = np.zeros(shape, dtype=bool)
         raw = self._wrap(measurement - self._last) / dt
         self.rate = np.where(self._started, self.rate + self._alpha * (raw - self.rate), self.rate)
-        self._last = np.broadcast_to(measurement, self.integral.shape).copy()
-        self._started = np.ones_like(self._started)
+        same = measurement.shape == self._last.shape
+        self._last = measurement.copy() if same else np.broadcast_to(measurement, self._last.shape).copy()
+        self._started[...] = True
         error = self._wrap(np.asarray(reference, dtype=float) - measurement)
         unclipped = g.kp * error + g.ki * self.integral - g.kd * self.rate
         out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)

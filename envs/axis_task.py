@@ -45,7 +45,7 @@ from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
 from quadsim.disturbances import WindModel, wind_from_config
 from quadsim.fault_sampling import FaultDistribution
 from quadsim.faults import FaultSchedule, FaultSpec, preset
-from quadsim.model import HOVER_HEIGHT
+from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.rotations import wrap_angle
 from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
@@ -93,7 +93,7 @@ class AxisTask:
         reward: str = "paper",
         agent_dt: float = 0.1,
         control_dt: float = 0.01,
-        physics_dt: float = 0.001,
+        physics_dt: float = DEFAULT_PHYSICS_DT,
         episode_steps: int = 1000,
         setpoint_range: tuple[float, float] | None = None,
         sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),

@@ -11,7 +11,6 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import numpy as np
 
 from quadsim.disturbances import WindModel
 from quadsim.envs.axis_task import (
@@ -22,6 +21,8 @@ from quadsim.envs.axis_task import (
     AxisTask,
     FaultsArg,
 )
+from quadsim.envs.rendering import VehicleRenderer
+from quadsim.model import DEFAULT_PHYSICS_DT
 from quadsim.params import QuadParams
 
 __all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "QuadFaultEnv"]
@@ -78,7 +79,7 @@ class QuadFaultEnv(gym.Env):
         reward: str = "paper",
         agent_dt: float = 0.1,
         control_dt: float = 0.01,
-        physics_dt: float = 0.001,
+        physics_dt: float = DEFAULT_PHYSICS_DT,
         episode_steps: int = 1000,
         setpoint_range: tuple[float, float] | None = None,
         sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
@@ -133,46 +134,3 @@ class QuadFaultEnv(gym.Env):
 
     def close(self) -> None:
         self.renderer.close()
-
-
-class VehicleRenderer:
-    """Renders one vehicle of a :class:`~quadsim.batch_plant.BatchPlant`: offscreen frames or the MuJoCo viewer."""
-
-    def __init__(self, plant, *, width: int, height: int) -> None:
-        self.plant = plant
-        self.width, self.height = width, height
-        self._renderer = self._viewer = self._data = None
-
-    def rgb_array(self, vehicle: int) -> np.ndarray:
-        """An (height, width, 3) uint8 frame of ``vehicle`` from its ``chase`` camera."""
-        model = self.plant.get_model(vehicle)
-        if self._renderer is None:
-            import mujoco  # quadsim/__init__.py chose MUJOCO_GL=egl on a headless machine
-
-            try:
-                self._renderer = mujoco.Renderer(model, self.height, self.width)
-            except Exception as exc:  # the GL back-end is the usual culprit on headless machines
-                raise RuntimeError(
-                    f"offscreen rendering failed ({exc}); on a headless machine set MUJOCO_GL=egl (Mesa EGL) "
-                    "or MUJOCO_GL=osmesa (Debian package libosmesa6) before importing mujoco"
-                ) from exc
-        self._data = self.plant.get_data(vehicle, self._data)
-        self._renderer.update_scene(self._data, camera="chase")
-        return self._renderer.render()
-
-    def show(self, vehicle: int) -> None:
-        """Show ``vehicle`` in MuJoCo's passive viewer (needs a display)."""
-        self._data = self.plant.get_data(vehicle, self._data)
-        if self._viewer is None:
-            import mujoco.viewer
-
-            self._viewer = mujoco.viewer.launch_passive(self.plant.get_model(vehicle), self._data)
-        self._viewer.sync()
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None

@@ -25,7 +25,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from quadsim.model import ROTOR_ACTUATORS, build_model
+from quadsim.model import DEFAULT_PHYSICS_DT, ROTOR_ACTUATORS, build_model
 from quadsim.params import QuadParams, stack_params
 from quadsim.rotations import euler_from_quat, quat_from_euler
 
@@ -61,7 +61,7 @@ class BatchPlant:
         params: QuadParams | Sequence[QuadParams] | None = None,
         *,
         n: int | None = None,
-        physics_dt: float = 0.001,
+        physics_dt: float = DEFAULT_PHYSICS_DT,
         nthread: int = 0,
         **model_kwargs,
     ) -> None:

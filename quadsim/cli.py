@@ -119,12 +119,34 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep_dt(args: argparse.Namespace, params: QuadParams) -> int:
+    from pathlib import Path
+
+    from quadsim.validation import STEP_TOLERANCE, cheapest_step, sweep_physics_step, sweep_table
+
+    rows = sweep_physics_step(args.cases, seed=args.seed, params=params, progress=not args.quiet)
+    best = cheapest_step(rows)
+    verdict = f"Cheapest setting within {STEP_TOLERANCE:g} m and {STEP_TOLERANCE:g} rad: " + (
+        f"{best['integrator']} at {best['physics_dt_s'] * 1e3:g} ms." if best else "none."
+    )
+    text = f"{args.cases} validation cases of 3 s (seeds {args.seed}..{args.seed + args.cases - 1}).\n\n"
+    text += sweep_table(rows) + "\n\n" + verdict + "\n"
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep_dt.md").write_text(text)
+    (out / "sweep_dt.json").write_text(json.dumps({"rows": rows, "cheapest": best}, indent=2))
+    print(text)
+    return 0
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     import mujoco
 
     from quadsim.validation import run_validation, write_report
 
     params = QuadParams.preset(args.preset)
+    if args.sweep_dt:
+        return _sweep_dt(args, params)
     start = time.perf_counter()
     results = run_validation(args.cases, seed=args.seed, params=params, progress=not args.quiet)
     meta = {
@@ -233,6 +255,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="compare the MuJoCo model with the reference equations")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--cases", type=_positive_int, default=20, help="number of random cases (default 20)")
+    p.add_argument(
+        "--sweep-dt",
+        action="store_true",
+        help="compare integrators and physics steps (error and cost) instead; writes sweep_dt.md and .json",
+    )
     p.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="vehicle preset (default paper)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -24,6 +24,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -56,6 +57,25 @@ class _Col(enum.IntEnum):
     EFFECTIVENESS = 9
 
 
+@dataclass(frozen=True)
+class _Layer:
+    """The faults of one composition layer (at most one per vehicle and channel), as columns."""
+
+    idx: np.ndarray  # entries of the bank
+    vehicle: np.ndarray
+    channel: np.ndarray
+    onset: np.ndarray
+    start: np.ndarray  # onset - tolerance
+    stop: np.ndarray  # end - tolerance (inf: no end)
+    gain: np.ndarray  # s_f = gain s + bias for bias_gain, intermittent, loss_of_effectiveness, rotor_off
+    bias: np.ndarray
+    params: np.ndarray  # rows of the bank's parameter table
+    intermittent: np.ndarray | None  # masks of the kinds that need more than gain and bias (None: none here)
+    stuck: np.ndarray | None
+    drift: np.ndarray | None
+    noise: np.ndarray | None
+
+
 class FaultBank:
     """The fault schedules of N vehicles, applied together (module docstring).
 
@@ -66,16 +86,19 @@ class FaultBank:
     """
 
     def __init__(self, schedules: Sequence[FaultSchedule]) -> None:
-        self.schedules = list(schedules)
-        self.n = len(self.schedules)
+        # the specs and seeds only: a schedule that owns a bank must not be referenced back (no cycle)
+        self._specs = [tuple(s.faults) for s in schedules]
+        self._seeds = [s.seed for s in schedules]
+        self.names = [s.name for s in schedules]
+        self.n = len(self._specs)
         self._build()
         self.reset()
 
     # ------------------------------------------------------------------ layout
     def _build(self) -> None:
         rows, owner, local = [], [], []
-        for v, schedule in enumerate(self.schedules):
-            for j, spec in enumerate(schedule.faults):
+        for v, specs in enumerate(self._specs):
+            for j, spec in enumerate(specs):
                 value = math.nan if spec.value is None else spec.value
                 end = math.inf if spec.end is None else spec.end
                 rows.append(
@@ -94,44 +117,74 @@ class FaultBank:
         for e, (v, g, c, _) in enumerate(owner):
             layer[e] = seen.get((v, g, c), 0)
             seen[(v, g, c)] = layer[e] + 1
-        self._layers = {
-            g: [np.nonzero((self._group == g) & (layer == lv))[0] for lv in range(int(layer.max(initial=-1)) + 1)]
+        self._layers = {}
+        for g in _GROUP.values():
+            idxs = [np.nonzero((self._group == g) & (layer == lv))[0] for lv in range(int(layer.max(initial=-1)) + 1)]
+            self._layers[g] = [self._layer(idx) for idx in idxs if idx.size]
+        self._earliest = {
+            g: float(self._params[self._group == g, _Col.ONSET].min(initial=math.inf)) - _TIME_TOL
             for g in _GROUP.values()
         }
-        self._layers = {g: [idx for idx in layers if idx.size] for g, layers in self._layers.items()}
-        first = np.full((len(_GROUP), self.n), math.inf)
-        for e in range(len(rows)):
-            g, v = self._group[e], self._vehicle[e]
-            first[g, v] = min(first[g, v], self._params[e, _Col.ONSET])
-        self._first_onset = first
         self._noise = np.nonzero(self._kind == _KIND[FaultKind.NOISE])[0]
         self._held = np.full(len(rows), math.nan)
         self._generators: list[np.random.Generator | None] = [None] * len(rows)
-        self._noise_buffer = np.zeros((len(rows), _NOISE_BLOCK))
+        self._noise_buffer: dict[int, np.ndarray] = {}  # noise faults' blocks of draws, by entry
         self._noise_pos = np.full(len(rows), _NOISE_BLOCK)
 
-    def set_schedule(self, vehicle: int, schedule: FaultSchedule, seed: int | None = None) -> None:
-        """Replace ``vehicle``'s faults (its fault state restarts from ``seed``, default the schedule's, as after
-        :meth:`reset`); the other vehicles keep theirs."""
+    def _layer(self, idx: np.ndarray) -> _Layer:
+        """The precomputed columns of one layer: s_f = gain s + bias, plus the kinds that need more."""
+        P, kind = self._params[idx], self._kind[idx]
+
+        def mask(k: FaultKind) -> np.ndarray | None:
+            m = kind == _KIND[k]
+            return m if m.any() else None
+
+        affine = np.isin(kind, [_KIND[FaultKind.BIAS_GAIN], _KIND[FaultKind.INTERMITTENT]])
+        gain = np.select(
+            [affine,
+             kind == _KIND[FaultKind.LOSS_OF_EFFECTIVENESS],
+             np.isin(kind, [_KIND[FaultKind.STUCK], _KIND[FaultKind.ROTOR_OFF]])],
+            [P[:, _Col.ALPHA], P[:, _Col.EFFECTIVENESS], 0.0],
+            default=1.0,  # drift, noise: s + (their term)
+        )  # fmt: skip
+        bias = np.where(
+            np.isin(kind, [_KIND[FaultKind.BIAS_GAIN], _KIND[FaultKind.INTERMITTENT]]), P[:, _Col.BETA], 0.0
+        )
+        return _Layer(
+            idx=idx, vehicle=self._vehicle[idx], channel=self._channel[idx], onset=P[:, _Col.ONSET],
+            start=P[:, _Col.ONSET] - _TIME_TOL, stop=P[:, _Col.END] - _TIME_TOL, gain=gain, bias=bias,
+            params=P, intermittent=mask(FaultKind.INTERMITTENT), stuck=mask(FaultKind.STUCK),
+            drift=mask(FaultKind.DRIFT), noise=mask(FaultKind.NOISE),
+        )  # fmt: skip
+
+    def set_schedules(
+        self, vehicles: Sequence[int], schedules: Sequence[FaultSchedule], seeds: Sequence[int | None] | None = None
+    ) -> None:
+        """Replace the faults of ``vehicles`` (one schedule each; their fault state restarts from ``seeds``, default
+        each schedule's own, as after :meth:`reset`); the other vehicles keep theirs. One rebuild of the columns."""
+        vehicles = [int(v) for v in vehicles]
         old_vehicle, old_held = self._vehicle, self._held
         old_generators, old_buffer, old_pos = self._generators, self._noise_buffer, self._noise_pos
-        self.schedules[vehicle] = schedule
+        for v, schedule in zip(vehicles, schedules, strict=True):
+            self._specs[v], self._seeds[v], self.names[v] = tuple(schedule.faults), schedule.seed, schedule.name
         self._build()
-        kept_old = np.nonzero(old_vehicle != vehicle)[0]
-        kept_new = np.nonzero(self._vehicle != vehicle)[0]  # the same faults, in the same order
+        kept_old = np.nonzero(~np.isin(old_vehicle, vehicles))[0]
+        kept_new = np.nonzero(~np.isin(self._vehicle, vehicles))[0]  # the same faults, in the same order
         self._held[kept_new] = old_held[kept_old]
-        self._noise_buffer[kept_new] = old_buffer[kept_old]
         self._noise_pos[kept_new] = old_pos[kept_old]
         for new, old in zip(kept_new.tolist(), kept_old.tolist(), strict=True):
             self._generators[new] = old_generators[old]
-        self.reset([vehicle], None if seed is None else [seed])
+            if old in old_buffer:
+                self._noise_buffer[new] = old_buffer[old]
+        self.reset(vehicles, seeds)
 
     def reset(self, ids: Sequence[int] | np.ndarray | None = None, seeds: Sequence[int | None] | None = None) -> None:
         """Restart the fault state of vehicles ``ids`` (default: all): forget held ``stuck`` values, restart the
-        noise streams from ``seeds`` (one per vehicle; default: each schedule's own seed)."""
+        noise streams from ``seeds`` (one per vehicle; default: each schedule's seed, which they then keep)."""
         vehicles = list(range(self.n)) if ids is None else np.asarray(ids, dtype=int).tolist()
-        seeds = [self.schedules[v].seed for v in vehicles] if seeds is None else list(seeds)
+        seeds = [self._seeds[v] for v in vehicles] if seeds is None else list(seeds)
         for v, seed in zip(vehicles, seeds, strict=True):
+            self._seeds[v] = seed
             entries = np.nonzero(self._vehicle == v)[0]
             self._held[entries] = math.nan
             children = np.random.SeedSequence(seed).spawn(len(entries))
@@ -167,53 +220,41 @@ class FaultBank:
         """
         g = _GROUP[group]
         s = np.asarray(signal, dtype=float)
-        t = np.broadcast_to(np.asarray(t, dtype=float), (self.n,))
         layers = self._layers[g]
-        if not layers or np.all(t < self._first_onset[g] - _TIME_TOL):  # no fault on this signal yet (or ever)
+        if not layers or np.max(t) < self._earliest[g]:  # no fault on this signal yet (or ever)
             return s.copy(), np.zeros_like(s)
         out = s.copy()
-        P = self._params
-        for idx in layers:
-            v, c, kind = self._vehicle[idx], self._channel[idx], self._kind[idx]
-            te = t[v]
-            onset = P[idx, _Col.ONSET]
-            active = (te >= onset - _TIME_TOL) & (te < P[idx, _Col.END] - _TIME_TOL)
+        scalar_t = np.ndim(t) == 0
+        for L in layers:
+            te = t if scalar_t else t[L.vehicle]
+            active = (te >= L.start) & (te < L.stop)
             if rows is not None:
-                active &= rows[v]
-            intermittent = kind == _KIND[FaultKind.INTERMITTENT]
-            if intermittent.any():
-                phase = ((te - onset + _TIME_TOL) % P[idx, _Col.PERIOD]) / P[idx, _Col.PERIOD]
-                active &= ~intermittent | (phase < P[idx, _Col.DUTY])
+                active &= rows[L.vehicle]
+            if L.intermittent is not None:
+                P = L.params
+                phase = ((te - L.onset + _TIME_TOL) % P[:, _Col.PERIOD]) / P[:, _Col.PERIOD]
+                active &= ~L.intermittent | (phase < P[:, _Col.DUTY])
             if not active.any():
                 continue
-            cur = out[v, c]
-            value = P[idx, _Col.VALUE]
-            stuck = kind == _KIND[FaultKind.STUCK]
-            capture = active & stuck & np.isnan(value) & np.isnan(self._held[idx])
-            if capture.any():
-                self._held[idx[capture]] = cur[capture]
-            noise = np.zeros(len(idx))
-            draw = active & (kind == _KIND[FaultKind.NOISE])
-            if draw.any():
-                noise[draw] = self._draw_noise(idx[draw])
-            new = np.select(
-                [
-                    (kind == _KIND[FaultKind.BIAS_GAIN]) | intermittent,
-                    stuck,
-                    kind == _KIND[FaultKind.DRIFT],
-                    kind == _KIND[FaultKind.NOISE],
-                    kind == _KIND[FaultKind.LOSS_OF_EFFECTIVENESS],
-                ],
-                [
-                    P[idx, _Col.ALPHA] * cur + P[idx, _Col.BETA],
-                    np.where(np.isnan(value), self._held[idx], value),
-                    cur + P[idx, _Col.RATE] * (te - onset),
-                    cur + P[idx, _Col.SIGMA] * noise,
-                    P[idx, _Col.EFFECTIVENESS] * cur,
-                ],
-                default=0.0,  # rotor_off
-            )
-            out[v, c] = np.where(active, new, cur)
+            cur = out[L.vehicle, L.channel]
+            new = L.gain * cur + L.bias
+            if L.drift is not None:
+                new = np.where(L.drift, new + L.params[:, _Col.RATE] * (te - L.onset), new)
+            if L.noise is not None:
+                draw = active & L.noise
+                n = np.zeros(len(L.idx))
+                if draw.any():
+                    n[draw] = self._draw_noise(L.idx[draw])
+                new = np.where(L.noise, new + L.params[:, _Col.SIGMA] * n, new)
+            if L.stuck is not None:
+                value = L.params[:, _Col.VALUE]
+                held = self._held[L.idx]
+                capture = active & L.stuck & np.isnan(value) & np.isnan(held)
+                if capture.any():
+                    held[capture] = cur[capture]
+                    self._held[L.idx] = held
+                new = np.where(L.stuck, np.where(np.isnan(value), held, value), new)
+            out[L.vehicle, L.channel] = np.where(active, new, cur)
         return out, out - s
 
     def _draw_noise(self, entries: np.ndarray) -> np.ndarray:
@@ -223,4 +264,4 @@ class FaultBank:
             self._noise_pos[e] = 0
         pos = self._noise_pos[entries]
         self._noise_pos[entries] = pos + 1
-        return self._noise_buffer[entries, pos]
+        return np.array([self._noise_buffer[e][p] for e, p in zip(entries.tolist(), pos.tolist(), strict=True)])

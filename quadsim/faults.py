@@ -73,7 +73,7 @@ class FaultSchedule:
     faults: Sequence[FaultSpec] = ()
     seed: int | None = 0
     name: str = "custom"
-    _bank: FaultBank = field(init=False, repr=False, compare=False)
+    _bank: FaultBank | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         faults = tuple(self.faults)
@@ -89,13 +89,14 @@ class FaultSchedule:
                         f"{a.target.value!r} overlap in time (ambiguous); give them disjoint [onset, end) intervals"
                     )
         self.faults = faults
-        self._bank = FaultBank([self])  # the one implementation of the fault models, for one vehicle
+        self._bank = None  # the one implementation of the fault models (FaultBank), made on first use
 
     def reset(self, seed: int | None = None) -> None:
         """Forget held ``stuck`` values and re-seed the noise generators (``seed`` None keeps the schedule's)."""
         if seed is not None:
             self.seed = seed
-        self._bank.reset()
+        if self._bank is not None:
+            self._bank.reset(seeds=[self.seed])
 
     # ------------------------------------------------------------------ queries
     def channels(self, group: ChannelGroup | str) -> tuple[Channel, ...]:
@@ -135,6 +136,8 @@ class FaultSchedule:
         s = np.asarray(signal, dtype=float)
         if s.shape != (4,):
             raise ValueError(f"{group.value} signal must have shape (4,), got {s.shape}")
+        if self._bank is None:
+            self._bank = FaultBank([self])
         out, f = self._bank.apply(group, t, s[None])
         return out[0], f[0]
 

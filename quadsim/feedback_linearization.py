@@ -31,11 +31,10 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     eta = np.asarray(eta, dtype=float)
     tilt = np.maximum(np.cos(eta[..., 0]) * np.cos(eta[..., 1]), MIN_TILT_COSINE)
-    return np.stack(
-        [params.m * (params.g + v[..., 0]) / tilt, params.Ixx * v[..., 1], params.Iyy * v[..., 2],
-         params.Izz * v[..., 3]],
-        axis=-1,
-    )  # fmt: skip
+    u = np.empty(np.broadcast_shapes(v.shape, (*eta.shape[:-1], 4)))
+    u[..., 0] = params.m * (params.g + v[..., 0]) / tilt
+    u[..., 1:] = np.asarray(params.inertia) * v[..., 1:]  # (Ixx, Iyy, Izz) v_eta
+    return u
 
 
 def channel_damping(params: QuadParams) -> np.ndarray:

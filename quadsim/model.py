@@ -23,8 +23,9 @@ What the compiled model contains
 * ``imu`` site with ``gyro``, ``accelerometer``, ``orientation`` (framequat), ``position`` and ``velocimeter``.
 * keyframe ``hover``: at rest 1 m above the floor with every rotor at m g / 4.
 
-Integrator: RK4 at 1 ms by default. The MuJoCo-vs-reference test (3 s, random commands near hover) needs it: the
-semi-implicit Euler integrators are first order and drift by about ``a t dt / 2`` (over 1e-3 m within 3 s).
+Integrator: RK4, at :data:`DEFAULT_PHYSICS_DT` (10 ms) by default: the MuJoCo-vs-reference comparison (3 s,
+random commands near hover) stays within 1.2e-6 m there, and within 1e-10 m at 1 ms. The semi-implicit Euler
+integrators are first order and drift by about ``a t dt / 2`` (over 1e-3 m within 3 s even at 1 ms).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from quadsim.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN
 from quadsim.params import QuadParams
 
 __all__ = [
+    "DEFAULT_PHYSICS_DT",
     "DRAG_ACTUATORS",
     "DRAG_GROUP",
     "FLYWHEEL_MASS",
@@ -56,6 +58,10 @@ DRAG_GROUP = 1
 FLYWHEEL_MASS = 1e-6
 #: Height of the hover keyframe (m).
 HOVER_HEIGHT = 1.0
+#: Default physics step (s): RK4 at 10 ms, one step per control period, the cheapest setting whose worst error
+#: against the paper's equations over the validation cases stays within 1e-5 m and 1e-5 rad over 3 s
+#: (``quadsim validate --sweep-dt``; README, "Choosing the physics step").
+DEFAULT_PHYSICS_DT = 0.01
 
 _INTEGRATORS = {
     "RK4": mujoco.mjtIntegrator.mjINT_RK4,
@@ -73,7 +79,7 @@ def template_path() -> str:
 def build_spec(
     params: QuadParams | None = None,
     *,
-    timestep: float = 0.001,
+    timestep: float = DEFAULT_PHYSICS_DT,
     integrator: str = "RK4",
     drag: bool = True,
     gyroscopic: bool = True,

@@ -170,7 +170,6 @@ class ParamsStack:
             raise ValueError("ParamsStack needs one or more QuadParams")
         self.items = items
         self.uniform = all(p == items[0] for p in items)
-        self._cache: dict[str, np.ndarray] = {}
 
     def __len__(self) -> int:
         return len(self.items)
@@ -178,12 +177,10 @@ class ParamsStack:
     def __getattr__(self, name: str) -> np.ndarray:
         if name.startswith("_") or (not hasattr(QuadParams, name) and name not in QuadParams.__dataclass_fields__):
             raise AttributeError(name)
-        cache = self.__dict__["_cache"]
-        if name not in cache:
-            values = np.array([getattr(p, name) for p in self.items], dtype=float)
-            values.flags.writeable = False
-            cache[name] = values
-        return cache[name]
+        values = np.array([getattr(p, name) for p in self.items], dtype=float)
+        values.flags.writeable = False
+        self.__dict__[name] = values  # found by plain attribute lookup from now on
+        return values
 
 
 def stack_params(params: QuadParams | Sequence[QuadParams], n: int) -> ParamsStack:

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from quadsim.mixer import Mixer
-from quadsim.model import DRAG_GROUP, ROTOR_ACTUATORS, build_model
+from quadsim.model import DEFAULT_PHYSICS_DT, DRAG_GROUP, ROTOR_ACTUATORS, build_model
 from quadsim.params import QuadParams
 from quadsim.rotations import euler_from_quat, quat_from_euler
 
@@ -34,7 +34,9 @@ class QuadPlant:
         Passed to :func:`quadsim.model.build_model` (``integrator``, ``drag``, ``gyroscopic``).
     """
 
-    def __init__(self, params: QuadParams | None = None, *, physics_dt: float = 0.001, **model_kwargs) -> None:
+    def __init__(
+        self, params: QuadParams | None = None, *, physics_dt: float = DEFAULT_PHYSICS_DT, **model_kwargs
+    ) -> None:
         self.params = params or QuadParams.preset("paper")
         self.model = build_model(self.params, timestep=physics_dt, **model_kwargs)
         self.data = mujoco.MjData(self.model)

@@ -12,7 +12,7 @@ Layout (every table and key optional; unknown keys are errors)::
 
     [timing]
     duration = 100.0                 # s
-    physics_dt = 0.001               # s
+    physics_dt = 0.01                # s (default: quadsim.model.DEFAULT_PHYSICS_DT)
     control_dt = 0.01                # s
 
     [reference]                      # constant set-point [z (m), phi, theta, psi (rad)] ...
@@ -54,7 +54,7 @@ import numpy as np
 from quadsim.agents.pid import AXES
 from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.faults import FaultSchedule, FaultSpec, available_presets, preset
-from quadsim.model import HOVER_HEIGHT
+from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.simulation import SimulationConfig
 
@@ -211,7 +211,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
         lambda: SimulationConfig(
             params=params,
             duration=float(timing.get("duration", 10.0)),
-            physics_dt=float(timing.get("physics_dt", 0.001)),
+            physics_dt=float(timing.get("physics_dt", DEFAULT_PHYSICS_DT)),
             control_dt=control_dt,
             faults=schedule,
             observer=observer.get("enabled", True),

@@ -43,7 +43,7 @@ from quadsim.faults import Channel, ChannelGroup, FaultSchedule
 from quadsim.feedback_linearization import generalised_input
 from quadsim.linear_model import linear_model
 from quadsim.mixer import Mixer
-from quadsim.model import HOVER_HEIGHT
+from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.params import QuadParams, stack_params
 from quadsim.random_streams import NormalStreams
 from quadsim.rotations import euler_from_quat, wrap_angle
@@ -92,7 +92,7 @@ class SimulationConfig:
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
     plant_params: QuadParams | None = None
     duration: float = 10.0
-    physics_dt: float = 0.001
+    physics_dt: float = DEFAULT_PHYSICS_DT
     control_dt: float = 0.01
     faults: FaultSchedule | None = None
     observer: bool = True
@@ -309,6 +309,8 @@ class ClosedLoop:
         self.seeds = [c.seed for c in configs]
         self.k = np.zeros(n, dtype=np.int64)
         self.terminated = np.full(n, None, dtype=object)
+        self._flying = np.ones(n, dtype=bool)
+        self._still_air = np.zeros((n, 3))
         self.f_hat = np.zeros((n, len(ALL_CHANNELS)))
         self._psi = np.zeros(n)
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -337,12 +339,14 @@ class ClosedLoop:
             self.seeds[i] = seeds[j]
             if faults is not None:
                 self.schedules[i] = faults[j]
-                self.faults.set_schedule(i, faults[j], seed=seeds[j])
         if faults is None:
             self.faults.reset(ids, seeds)
+        else:
+            self.faults.set_schedules(ids, faults, seeds)
         self.plant.reset(ids)
         self.controller.reset(ids if len(ids) < self.n else None)
-        self._noise.reset(ids, seeds)
+        if self._noisy:
+            self._noise.reset(ids, seeds)
         self.wind.reset(ids, seeds)
         x0 = np.r_[HOVER_HEIGHT, np.zeros(7)]
         for g in self._groups:
@@ -352,6 +356,7 @@ class ClosedLoop:
         self.f_hat[ids] = 0.0
         self.k[ids] = 0
         self.terminated[ids] = None
+        self._flying[ids] = True
         self._psi[ids] = np.nan
         if self._measured is not None:  # the others keep this period's measurement (drawn once per period)
             self._sense(ids)
@@ -364,7 +369,14 @@ class ClosedLoop:
     @property
     def active(self) -> np.ndarray:
         """(N,) bool: the vehicles still flying."""
-        return np.equal(self.terminated, None)
+        return self._flying.copy()
+
+    def stop(self, mask: np.ndarray, reason: str) -> None:
+        """Terminate the still-flying vehicles of the (N,) bool ``mask`` with ``reason``."""
+        hit = mask & self._flying
+        if hit.any():
+            self.terminated[hit] = reason
+            self._flying &= ~hit
 
     # ------------------------------------------------------------------ one period
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -420,16 +432,18 @@ class ClosedLoop:
         axis. Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
         vehicle has terminated raises RuntimeError.
         """
-        active = self.active
+        active = self._flying
         if not active.any():
             raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
         n, t, plant = self.n, self.t, self.plant
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
-        v = np.array(self.controller.virtual_acceleration(r, y_c), dtype=float).reshape(n, 4)
-        for i, value in (override or {}).items():
-            v[:, i] = value
+        v = np.asarray(self.controller.virtual_acceleration(r, y_c), dtype=float).reshape(n, 4)
+        if override:
+            v = v.copy()
+            for i, value in override.items():
+                v[:, i] = value
         u_cmd = generalised_input(v, y_c[:, 1:], self.params)
         u = u_cmd
         for g in self._groups:
@@ -452,14 +466,16 @@ class ClosedLoop:
             "saturation": (requested - clipped) + (faulty - thrusts), "f_hat": self.f_hat.copy(),
             "f_actuator": f_a, "f_sensor": f_s,
         }  # fmt: skip
-        wind = self.wind.sample()
-        record["wind"] = wind
         if self.wind.windy:
+            wind = record["wind"] = self.wind.sample()
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.disturbances
+        else:
+            record["wind"] = self._still_air
         # A vehicle whose command went non-finite stops here; the others are stepped.
-        finite = np.isfinite(thrusts).all(axis=1)
-        self.terminated[active & ~finite] = "non-finite state"
-        step = active & finite
+        finite = np.isfinite(thrusts.sum(axis=1))
+        if not finite.all():
+            self.stop(~finite, "non-finite state")
+        step = self._flying.copy()
         ids = None if step.all() else np.nonzero(step)[0]
         if ids is None:
             plant.apply_thrusts(thrusts)
@@ -478,18 +494,19 @@ class ClosedLoop:
     def _terminate(self, stepped: np.ndarray) -> None:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         qpos, qvel = self.plant.qpos, self.plant.qvel
-        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1) & ~self.plant.failed()
-        up = 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)  # body z . world z, from the quaternion (w, x, y, z)
+        non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1)) | self.plant.failed()
+        crash = qpos[:, 2] <= CRASH_HEIGHT
+        flip = qpos[:, 4] ** 2 + qpos[:, 5] ** 2 >= 0.5  # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z)
         away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > FLY_AWAY
+        if not (non_finite | crash | flip | away).any():
+            return
         for mask, reason in (
-            (~finite, "non-finite state"),
-            (qpos[:, 2] <= CRASH_HEIGHT, "crash: hit the floor"),
-            (up <= 0.0, "flip: body z points down"),
+            (non_finite, "non-finite state"),
+            (crash, "crash: hit the floor"),
+            (flip, "flip: body z points down"),
             (away, f"fly-away: more than {FLY_AWAY:g} m from the start"),
         ):
-            hit = stepped & mask & np.equal(self.terminated, None)
-            if hit.any():
-                self.terminated[hit] = reason
+            self.stop(stepped & mask, reason)
 
 
 @functools.lru_cache(maxsize=64)
@@ -553,7 +570,7 @@ def simulate_batch(
         flying = loop.active & (k < periods)
         if not flying.any():
             break
-        loop.terminated[~flying & loop.active] = _DONE  # flew its whole duration: stop stepping it
+        loop.stop(~flying, _DONE)  # flew its whole duration: stop stepping it
         rec = loop.step(ref_of(k * loop.control_dt))
         for key in keep:
             value = rec[key].reshape(loop.n, -1)

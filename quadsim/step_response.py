@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.agents.pid import AXES, AttitudeAltitudePID
-from quadsim.model import HOVER_HEIGHT
+from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
 
@@ -42,7 +42,7 @@ def step_response(
     params: QuadParams | None = None,
     duration: float = 4.0,
     control_dt: float = 0.01,
-    physics_dt: float = 0.001,
+    physics_dt: float = DEFAULT_PHYSICS_DT,
 ) -> StepMetrics:
     """Fly a set-point step on one channel from the hover keyframe and measure it."""
     if axis not in AXES:

@@ -22,7 +22,18 @@ from quadsim.plant import QuadPlant
 from quadsim.reference import euler_accel_lagrange, euler_accel_newton_euler, simulate_reference
 from quadsim.rotations import attitude_error, quat_from_euler
 
-__all__ = ["CaseResult", "ValidationCase", "random_case", "run_case", "run_validation", "write_report"]
+__all__ = [
+    "CaseResult",
+    "ValidationCase",
+    "cheapest_step",
+    "random_case",
+    "reference_trajectory",
+    "run_case",
+    "run_validation",
+    "sweep_physics_step",
+    "sweep_table",
+    "write_report",
+]
 
 #: Agreement required by the test suite (m and rad).
 POSITION_TOLERANCE = 1e-3
@@ -90,9 +101,19 @@ def random_case(
 
 
 def run_case(
-    case: ValidationCase, params: QuadParams, *, physics_dt: float = 0.001, sample_dt: float = 0.01, **model_kwargs
+    case: ValidationCase,
+    params: QuadParams,
+    *,
+    physics_dt: float = 0.001,
+    sample_dt: float = 0.01,
+    reference: tuple[np.ndarray, np.ndarray] | None = None,
+    **model_kwargs,
 ) -> CaseResult:
-    """Fly one case in MuJoCo and in the reference model and compare them every ``sample_dt`` seconds."""
+    """Fly one case in MuJoCo and in the reference model and compare them every ``sample_dt`` seconds.
+
+    ``reference`` is the (t, x) of :func:`quadsim.reference.simulate_reference` for this case when already
+    computed (the expensive part; :func:`sweep_physics_step` reuses it across steps and integrators).
+    """
     samples = round(case.segment_duration / sample_dt)
     steps = round(sample_dt / physics_dt)
     if not np.isclose(samples * steps * physics_dt, case.segment_duration):
@@ -106,8 +127,7 @@ def run_case(
             plant.step(steps)
             positions.append(plant.position)
             quats.append(plant.quat)
-    x0 = np.concatenate([case.position, case.velocity, case.euler, case.body_rates])
-    t, x = simulate_reference(x0, case.thrusts, case.segment_duration, params, samples_per_segment=samples)
+    t, x = reference or reference_trajectory(case, params, sample_dt=sample_dt)
     positions, quats = np.array(positions), np.array(quats)
     return CaseResult(
         case=case,
@@ -118,6 +138,104 @@ def run_case(
         position_error=np.linalg.norm(positions - x[:, :3], axis=1),
         attitude_error=attitude_error(quats, quat_from_euler(x[:, 6:9])),
     )
+
+
+def reference_trajectory(
+    case: ValidationCase, params: QuadParams, *, sample_dt: float = 0.01
+) -> tuple[np.ndarray, np.ndarray]:
+    """(t, x) of the reference integration of ``case``, sampled every ``sample_dt`` seconds."""
+    x0 = np.concatenate([case.position, case.velocity, case.euler, case.body_rates])
+    samples = round(case.segment_duration / sample_dt)
+    return simulate_reference(x0, case.thrusts, case.segment_duration, params, samples_per_segment=samples)
+
+
+#: The settings :func:`sweep_physics_step` compares: (integrator, physics step in s).
+SWEEP_SETTINGS = (
+    ("RK4", 0.001), ("RK4", 0.002), ("RK4", 0.005), ("RK4", 0.01),
+    ("Euler", 0.001), ("Euler", 0.005), ("implicitfast", 0.001), ("implicitfast", 0.005),
+)  # fmt: skip
+#: The accuracy the default physics step must keep over the validation cases (m and rad over 3 s).
+STEP_TOLERANCE = 1e-5
+
+
+def sweep_physics_step(
+    cases: int = 20,
+    *,
+    seed: int = 0,
+    params: QuadParams | None = None,
+    settings: tuple[tuple[str, float], ...] = SWEEP_SETTINGS,
+    cost_duration: float = 20.0,
+    progress: bool = False,
+) -> list[dict]:
+    """Error against the reference equations and cost of each (integrator, physics step) setting.
+
+    Every setting flies the same ``cases`` validation cases (:func:`random_case`; the reference is integrated
+    once per case). Cost: wall time of :class:`~quadsim.plant.QuadPlant` stepping ``cost_duration`` simulated
+    seconds at hover (one ``step(nstep)`` call per 10-ms period, the loop's pattern), as microseconds per
+    simulated second and as a ratio to RK4 at 1 ms measured in the same run. A setting ``meets`` the
+    :data:`STEP_TOLERANCE` when both worst errors stay within it.
+    """
+    import time
+
+    params = params or QuadParams.preset("paper")
+    drawn = [random_case(s, params) for s in range(seed, seed + cases)]
+    references = [reference_trajectory(c, params) for c in drawn]
+    rows = []
+    iterator = settings
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(settings, desc="settings", unit="setting")
+    for integrator, dt in iterator:
+        results = [
+            run_case(c, params, physics_dt=dt, reference=ref, integrator=integrator)
+            for c, ref in zip(drawn, references, strict=True)
+        ]
+        plant = QuadPlant(params, physics_dt=dt, integrator=integrator)
+        per_period = round(0.01 / dt)
+        periods = round(cost_duration / 0.01)
+        best = np.inf
+        for _ in range(3):
+            plant.reset()
+            start = time.perf_counter()
+            for _ in range(periods):
+                plant.step(per_period)
+            best = min(best, time.perf_counter() - start)
+        pos = max(r.max_position_error for r in results)
+        att = max(r.max_attitude_error for r in results)
+        rows.append({
+            "integrator": integrator, "physics_dt_s": dt, "max_position_error_m": pos,
+            "max_attitude_error_rad": att, "us_per_simulated_s": best / cost_duration * 1e6,
+            "meets_tolerance": bool(pos <= STEP_TOLERANCE and att <= STEP_TOLERANCE),
+        })  # fmt: skip
+    base = next(
+        (r["us_per_simulated_s"] for r in rows if r["integrator"] == "RK4" and r["physics_dt_s"] == 0.001), None
+    )
+    for r in rows:
+        r["cost_vs_rk4_1ms"] = r["us_per_simulated_s"] / base if base else None
+    return rows
+
+
+def cheapest_step(rows: list[dict]) -> dict | None:
+    """The setting of :func:`sweep_physics_step` with the lowest cost among those that meet the tolerance."""
+    ok = [r for r in rows if r["meets_tolerance"]]
+    return min(ok, key=lambda r: r["us_per_simulated_s"]) if ok else None
+
+
+def sweep_table(rows: list[dict]) -> str:
+    """The sweep as a Markdown table (the README's)."""
+    lines = [
+        "| integrator | physics step | worst position error | worst attitude error | cost per simulated s | "
+        "cost vs RK4 1 ms | within 1e-5 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['integrator']} | {r['physics_dt_s'] * 1e3:g} ms | {r['max_position_error_m']:.1e} m | "
+            f"{r['max_attitude_error_rad']:.1e} rad | {r['us_per_simulated_s']:.0f} us | "
+            f"{r['cost_vs_rk4_1ms']:.2f} | {'yes' if r['meets_tolerance'] else 'no'} |"
+        )
+    return "\n".join(lines)
 
 
 def run_validation(

@@ -160,7 +160,7 @@ def test_gyroscopic_momentum_conserved_over_a_control_period(params):
 def test_hover_keyframe_holds(params):
     plant = QuadPlant(params)
     start = plant.position
-    plant.step(10_000)
+    plant.step(round(10.0 / plant.physics_dt))
     assert plant.time == pytest.approx(10.0)
     assert np.max(np.abs(plant.position - start)) <= 1e-6
     assert np.max(np.abs(plant.euler)) <= 1e-9
@@ -180,7 +180,7 @@ def test_apply_thrusts_rejects_bad_commands(params):
 
 def test_motor_lag_is_first_order(params):
     lagged = params.replace(motor_tau=0.05)
-    plant = QuadPlant(lagged)
+    plant = QuadPlant(lagged, physics_dt=0.001)  # steps of 1 ms: 50 of them are one time constant
     hover = lagged.hover_thrust / 4
     plant.apply_thrusts(np.full(4, hover + 0.2))
     plant.step(50)  # one time constant

@@ -90,7 +90,7 @@ def test_hover_holds_and_recovers_with_pid(params):
     for _ in range(500):
         y = np.concatenate([[plant.position[2]], plant.euler])
         plant.apply_thrusts(plant.mixer.mix(controller.update(reference, y)).thrusts)
-        plant.step(10)
+        plant.step(round(0.01 / plant.physics_dt))  # one 10-ms control period
     assert abs(plant.position[2] - 1.0) <= 1e-3
     assert np.max(np.abs(plant.euler)) <= 1e-4
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from quadsim.augmented import FaultObservabilityError
-from quadsim.faults import preset
+from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.metrics import convergence_times, summarize, tracking_rmse
-from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
+from quadsim.simulation import ClosedLoop, SimulationConfig, simulate, simulate_batch
 
 SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
 
@@ -172,3 +172,80 @@ def test_yaw_past_pi_keeps_the_observer_and_ftc_sound():
     assert np.max(np.abs(np.diff(rollout.y_true[:, 3]))) < 0.1
     assert np.max(np.abs(rollout.f_hat)) < 0.05  # no spurious fault estimate across the wrap
     np.testing.assert_allclose(rollout.y_true[-1, 3], 3.6, atol=1e-2)
+
+
+@pytest.mark.parametrize("physics_dt", [0.01, 0.001])
+def test_a_fall_to_the_floor_terminates_cleanly_at_the_default_step(physics_dt):
+    """Every rotor off at 0.2 s: a free fall from 1 m meets the floor at about 4.4 m/s. At the default 10-ms step
+    the crash is detected within a period of the contact (the floor stops the hull, no NaN, no bounce through)."""
+    off = FaultSchedule([FaultSpec(target=f"rotor{i}", kind="rotor_off", onset=0.2) for i in range(1, 5)])
+    rollout = simulate(SimulationConfig(duration=3.0, physics_dt=physics_dt, faults=off, observer=False, ftc=False))
+    assert rollout.terminated is not None and rollout.terminated.startswith("crash")
+    assert 0.55 < rollout.t[-1] < 0.75  # 0.2 s + sqrt(2 * 0.95 m / g) = 0.64 s
+    for name in ("position", "velocity", "quat", "thrusts"):
+        assert np.all(np.isfinite(getattr(rollout, name)))
+    assert rollout.position[-1, 2] > -0.05  # did not pass through the floor
+
+
+def _varied_configs(n: int) -> list[SimulationConfig]:
+    """n different vehicles: faults of every group and several kinds, noise, wind, perturbed parameters."""
+    from quadsim.disturbances import DrydenConfig, DrydenTurbulence
+    from quadsim.params import QuadParams
+
+    nominal = QuadParams.preset("paper")
+    configs = []
+    for i in range(n):
+        kind = i % 4
+        if kind == 0:
+            extra = {"faults": preset("paper-1", time_shift=-49.0)}
+        elif kind == 1:
+            faults = FaultSchedule(
+                [f for f in preset("paper-3", time_shift=-49.5).faults if f.target.group.value == "actuator"]
+            )
+            extra = {"faults": faults, "sensor_noise_std": (0.01, 0.002, 0.002, 0.004)}
+        elif kind == 2:
+            wind = DrydenTurbulence(DrydenConfig(wind_speed_6m=4.0, altitude=5.0), dt=0.01)
+            loe = FaultSpec(target="rotor2", kind="loss_of_effectiveness", onset=0.5, effectiveness=0.7)
+            extra = {"faults": FaultSchedule([loe]), "wind": wind, "observer": False, "ftc": False}
+        else:
+            faults = FaultSchedule([
+                FaultSpec(target="phi", kind="noise", onset=0.3, sigma=0.002),
+                FaultSpec(target="tau_psi", kind="stuck", onset=1.0, end=2.0),
+                FaultSpec(target="T", kind="drift", onset=0.5, rate=0.2),
+            ], seed=i)  # fmt: skip
+            extra = {
+                "faults": faults,
+                "observer_channels": ("T", "tau_psi"),  # a sensor fault on an angle is not estimable here
+                "plant_params": nominal.replace(m=nominal.m * (1.0 + 0.01 * (i % 7))),
+            }
+        configs.append(SimulationConfig(duration=3.0, seed=i, **extra))
+    return configs
+
+
+def test_vehicle_k_of_a_batch_of_64_flies_as_it_does_alone():
+    """Same answers: 64 different vehicles in one batch (faults on actuators, sensors and rotors, sensor noise,
+    Dryden wind, perturbed masses, per-vehicle set-points); vehicle k's rollout is bit-identical to flying its
+    config alone."""
+    configs = _varied_configs(64)
+    refs = np.tile([1.0, 0.0, 0.0, 0.0], (64, 1))
+    refs[:, 3] = np.linspace(-0.5, 0.5, 64)
+    batch = simulate_batch(configs, refs)
+    for k in (0, 1, 2, 3, 42):
+        alone = simulate(configs[k], lambda _t, r=refs[k]: r)
+        assert batch[k].terminated == alone.terminated and batch[k].channels == alone.channels
+        for name in ("t", "position", "quat", "velocity", "body_rates", "y_meas", "u", "thrusts", "f_hat", "wind"):
+            np.testing.assert_array_equal(getattr(batch[k], name), getattr(alone, name), err_msg=f"{k}: {name}")
+    assert len({r.position[-1].tobytes() for r in batch}) == 64  # they really are 64 different flights
+
+
+def test_one_vehicles_nan_never_touches_another():
+    """A NaN set-point in vehicle 3's row: it stops with a non-finite state; the others fly as they do alone."""
+    configs = _varied_configs(8)
+    refs = np.tile([1.0, 0.0, 0.0, 0.2], (8, 1))
+    refs[3, 1] = np.nan
+    batch = simulate_batch(configs, refs)
+    assert batch[3].terminated == "non-finite state"
+    for k in (2, 4):
+        alone = simulate(configs[k], lambda _t, r=refs[k]: r)
+        np.testing.assert_array_equal(batch[k].position, alone.position)
+        assert batch[k].terminated is None
