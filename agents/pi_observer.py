@@ -185,6 +185,8 @@ class PIObserver:
         self._phi = np.ascontiguousarray(design.error_matrix)
         self._gamma = np.ascontiguousarray(np.vstack([sys.B_o, np.zeros((self._r, sys.B_o.shape[1]))]))
         self._L = np.ascontiguousarray(design.L_bar)
+        #: [Phi | Gamma | L_bar]: the whole update as one product with [xi; u - u_trim; y_o].
+        self._update = np.ascontiguousarray(np.hstack([self._phi, self._gamma, self._L]))
         if sys.has_filter:
             M = sys.M
             self._IM = np.eye(M.shape[0]) - M
@@ -235,9 +237,5 @@ class PIObserver:
             self._z = np.einsum("ij,...j->...i", self._IM, self._z) + np.einsum("ij,...j->...i", self._M, y)
         else:
             y_o = y
-        self._xi = (
-            np.einsum("ij,...j->...i", self._phi, self._xi)
-            + np.einsum("ij,...j->...i", self._gamma, du)
-            + np.einsum("ij,...j->...i", self._L, y_o)
-        )
+        self._xi = np.einsum("ij,...j->...i", self._update, np.concatenate([self._xi, du, y_o], axis=-1))
         return self._xi[..., : self._n].copy(), self._xi[..., self._no :].copy()

@@ -31,12 +31,9 @@ from quadsim.rotations import euler_from_quat, quat_from_euler
 
 __all__ = ["BatchPlant"]
 
-#: MuJoCo's warnings for a state it had to reset (NaN, inf or a huge value in qpos, qvel or qacc).
-_INSTABILITY_WARNINGS = [
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-]
+#: MuJoCo's warnings for a state it had to reset (NaN, inf or a huge value in qpos, qvel or qacc): consecutive.
+_INSTABILITY_WARNINGS = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADQACC) + 1)
+assert _INSTABILITY_WARNINGS.stop - _INSTABILITY_WARNINGS.start == 3
 
 
 class BatchPlant:
@@ -103,7 +100,7 @@ class BatchPlant:
         self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self.xfrc_applied = b.bind("xfrc_applied")
         self.act = b.bind("act") if m.na else None
-        self._warnings = np.zeros((n, len(_INSTABILITY_WARNINGS)), dtype=np.int64)
+        self._warnings = np.zeros(n, dtype=np.int64)
         self.reset()
 
     # ------------------------------------------------------------------ state (copies, paper frames)
@@ -144,7 +141,7 @@ class BatchPlant:
 
     def failed(self) -> np.ndarray:
         """(N,) bool: the vehicles whose state MuJoCo found NaN, infinite or huge since their last reset."""
-        return np.any(self.batch.warning[:, _INSTABILITY_WARNINGS, 1] > self._warnings, axis=1)
+        return self.batch.warning[:, _INSTABILITY_WARNINGS, 1].sum(axis=1) > self._warnings
 
     # ------------------------------------------------------------------ commands
     def reset(self, ids: np.ndarray | None = None) -> None:
@@ -152,7 +149,7 @@ class BatchPlant:
         sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
         self.batch.reset(None if ids is None else sel, keyframe=self._key)
         self.xfrc_applied[sel] = 0.0
-        self._warnings[sel] = self.batch.warning[sel][:, _INSTABILITY_WARNINGS, 1]
+        self._warnings[sel] = self.batch.warning[sel, _INSTABILITY_WARNINGS, 1].sum(axis=1)
         self._sync_gyroscopic(self.thrusts[sel], sel)
 
     def set_state(

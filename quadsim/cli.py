@@ -31,7 +31,7 @@ __all__ = ["main"]
 
 log = logging.getLogger("quadsim")
 
-BENCHMARKS = ("physics", "observer", "closed_loop", "recording", "training")
+BENCHMARKS = ("physics", "observer", "closed_loop", "batch", "vector_env", "recording", "training")
 #: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
 DELEGATED = {"train": "quadsim.training", "evaluate": "quadsim.evaluation"}
 

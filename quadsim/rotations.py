@@ -59,10 +59,11 @@ def euler_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
             ]
         )
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([phi, theta, psi], axis=-1)
+    out = np.empty((*q.shape[:-1], 3))
+    out[..., 0] = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    out[..., 1] = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    out[..., 2] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return out
 
 
 def quat_from_euler(eta: np.ndarray) -> np.ndarray:

@@ -484,8 +484,10 @@ class ClosedLoop:
         if ids is None or ids.size:
             plant.step(self._substeps, ids)
         for g in self._groups:
-            _, f_hat = g.observer.update(u[g.rows] if not g.all_rows else u, y_f[g.rows] if not g.all_rows else y_f)
-            self.f_hat[np.ix_(g.rows, g.columns)] = f_hat
+            if g.all_rows:
+                self.f_hat[:, g.columns] = g.observer.update(u, y_f)[1]
+            else:
+                self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_f[g.rows])[1]
         self.k[step] += 1
         self._measured = None
         self._terminate(step)

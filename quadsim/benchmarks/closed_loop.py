@@ -1,17 +1,19 @@
-"""Closed-loop benchmark: a 100-s faulty flight with observer and FTC, and ``QuadFault-v0`` steps, against bare physics.
+"""Closed-loop benchmark of one vehicle: a 100-s faulty flight with observer and FTC, and ``QuadFault-v0`` steps,
+against bare physics at the same step.
 
 Measured in the same run, interleaved over rounds (median reported):
 
 ``flight``
-    :func:`quadsim.simulation.simulate` of ``paper-1`` (faults at 50 s), PI observer and FTC on, no recording.
+    :func:`quadsim.simulation.simulate` of ``paper-1`` (faults at 50 s), PI observer and FTC on, recording nothing
+    (``record=()``), at the default physics step.
 ``physics``
-    the same simulated time of bare MuJoCo physics on the full model: ``mj_step(nstep=10)`` per 10 ms period with
-    a ``ctrl`` write, from a moving state (what the loop costs at least).
+    the same simulated time of bare MuJoCo physics on the full model at the same step: ``mj_step(nstep)`` per
+    10 ms period with a ``ctrl`` write, from a moving state (what the loop costs at least).
 ``env``
     ``QuadFault-v0`` steps (yaw agent, 10 control periods each) with a fixed action.
 
-``ratio`` = flight / physics (goal <= 1.5); ``env_ratio`` = env time per agent step / physics time of its 10
-periods. Prints one JSON line.
+``ratio`` = flight / physics (goal <= 1.3); ``env_ratio`` = env time per agent step / physics time of its 10
+periods; real-time factors = simulated seconds per wall second. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> di
 
     samples: dict[str, list[float]] = {"flight": [], "physics": [], "env": []}
     for _ in range(rounds):
-        for name, fn in (("physics", physics), ("flight", lambda: simulate(config)), ("env", env_loop)):
+        for name, fn in (("physics", physics), ("flight", lambda: simulate(config, record=())), ("env", env_loop)):
             start = time.perf_counter()
             fn()
             samples[name].append(time.perf_counter() - start)
@@ -75,7 +77,11 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> di
         "physics_s": round(med["physics"], 4),
         "flight_s": round(med["flight"], 4),
         "ratio": round(med["flight"] / med["physics"], 3),
-        "goal_ratio": 1.5,
+        "goal_ratio": 1.3,
+        "physics_dt_s": config.physics_dt,
+        "flight_real_time_factor": round(duration / med["flight"], 1),
+        "physics_real_time_factor": round(duration / med["physics"], 1),
+        "env_real_time_factor": round(env.agent_dt * env_steps / med["env"], 1),
         "flight_us_per_period": round(med["flight"] / periods * 1e6, 1),
         "physics_us_per_period": round(physics_per_period * 1e6, 1),
         "env_steps_per_s": round(1.0 / env_per_step, 1),
