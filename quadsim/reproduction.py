@@ -1,6 +1,6 @@
 """The paper's experiments (§VI, Figs. 4-5) as figures and numbers: ``quadsim reproduce --out DIR``.
 
-Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 1 ms RK4 / 10 ms control, from
+Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
 hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on the attitude at the default levels
 of :data:`quadsim.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: white 3-cm
 altitude noise differentiated by the z PID saturates the thrust channel and swamps the thrust-fault estimate

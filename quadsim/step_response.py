@@ -1,7 +1,7 @@
 """Closed-loop step responses of the PID channels on the MuJoCo plant (what the PID gains are judged by).
 
 ``quadsim steps`` prints the table the README quotes: for each of z, phi, theta, psi a set-point step from hover,
-the others held, 1 ms RK4 physics, 10 ms control period, no faults or noise.
+the others held, RK4 physics at the default step (10 ms), 10 ms control period, no faults or noise.
 """
 
 from __future__ import annotations

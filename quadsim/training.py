@@ -17,6 +17,10 @@ Configs (:data:`CONFIGS`)
     f9446dd), an exploring agent spinning past +-pi made the observer's estimates diverge and the FTC crash the
     vehicle ~14 s into each 100-s episode; the shipped policy and every number in the report were trained this
     way. Evaluation flies the default loop (observer and FTC on).
+``batch``
+    ``fast`` on 8 envs stepped as one batch (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`), 8 gradient
+    steps per vector step: the replay ratio of ``fast`` (one update per transition), with the simulation's cost
+    shared by 8 envs. ``--n-envs N`` sets the number of envs of any config.
 ``fast``
     What reaches the yaw spec on this machine (seed 0: 16 000 env steps): the same networks, critic rate, gamma and
     batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
@@ -96,11 +100,12 @@ class TrainConfig:
     eval_duration: float = 15.0
     stop_on_spec: bool = False
     checkpoint_every: int = 5000
+    n_envs: int = 1  # envs stepped as one batch (QuadFaultVecEnv); train_freq counts vector steps of n_envs each
 
     def __post_init__(self) -> None:
         if self.noise not in ("gaussian", "ou", "none"):
             raise ValueError(f"TrainConfig.noise must be 'gaussian', 'ou' or 'none', got {self.noise!r}")
-        for name in ("batch_size", "episode_steps", "total_steps", "eval_every", "checkpoint_every"):
+        for name in ("batch_size", "episode_steps", "total_steps", "eval_every", "checkpoint_every", "n_envs"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
 
@@ -121,6 +126,9 @@ CONFIGS: dict[str, TrainConfig] = {
         stop_on_spec=True,
     ),
 }
+#: ``batch``: ``fast`` with 8 envs stepped as one batch and 8 gradient steps per vector step (replay ratio 1, as
+#: ``fast``): the same learning per env step, the simulation 8 envs at a time (README, "Training to spec").
+CONFIGS["batch"] = dataclasses.replace(CONFIGS["fast"], name="batch", n_envs=8, gradient_steps=8)
 
 
 def _atomic_json(path: Path, data: Any) -> None:
@@ -152,13 +160,16 @@ def _atomic_buffer(model: Any, path: Path) -> None:
 
 
 def make_env(*, axis: str, config: TrainConfig):
-    """The training env: ``QuadFault-v0`` on ``axis`` with the config's reward and episode length, no fault."""
-    from stable_baselines3.common.monitor import Monitor
+    """The training env: ``config.n_envs`` envs of ``QuadFault-v0`` on ``axis`` in one batch
+    (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`, env i seeded seed + i by SB3) with the config's reward and
+    episode length, no fault; :class:`~stable_baselines3.common.vec_env.VecMonitor` records the episodes."""
+    from stable_baselines3.common.vec_env import VecMonitor
 
-    from quadsim.envs.quad_fault import QuadFaultEnv
+    from quadsim.envs.sb3_vec_env import QuadFaultVecEnv
 
-    return Monitor(
-        QuadFaultEnv(
+    return VecMonitor(
+        QuadFaultVecEnv(
+            config.n_envs,
             axis=axis,
             reward=config.reward,
             episode_steps=config.episode_steps,
@@ -212,7 +223,7 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
             return time.perf_counter() - self.t0
 
         def _on_step(self) -> bool:
-            self.bar.update(1)
+            self.bar.update(self.training_env.num_envs)
             keep_going = True
             for info in self.locals.get("infos", []):
                 if "episode" in info:
@@ -437,6 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
     parser.add_argument("--total-steps", type=int, default=None, help="env-step budget (default: the config's)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-envs", type=int, default=None, help="envs stepped as one batch (default: the config's)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -451,6 +463,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         resume=args.resume,
         progress=not args.no_progress,
         command=command,
+        overrides=None if args.n_envs is None else {"n_envs": args.n_envs},
     )
     brief = {k: summary[k] for k in ("algo", "config", "env_steps", "episodes", "wall_time_s", "spec")}
     print(json.dumps(brief | {"final_evaluation": summary["final_evaluation"]}))

@@ -53,3 +53,26 @@ def test_closed_loop_bench_prints_one_json_line(capsys):
     record = json.loads(capsys.readouterr().out.strip())
     assert record["benchmark"] == "closed_loop" and record["periods"] == 50
     assert record["ratio"] > 0 and record["env_steps_per_s"] > 0
+
+
+def test_batch_and_vector_env_benches_print_one_json_line_each(capsys):
+    main(["bench", "batch", "--sizes", "1", "3", "--duration", "0.3", "--rounds", "1"])
+    record = json.loads(capsys.readouterr().out.strip())
+    assert record["benchmark"] == "batch" and [row["n"] for row in record["sizes"]] == [1, 3]
+    assert all(row["ratio"] > 0 and row["aggregate_real_time_factor"] > 0 for row in record["sizes"])
+    main(["bench", "vector_env", "--sizes", "2", "--steps", "3", "--rounds", "1"])
+    record = json.loads(capsys.readouterr().out.strip())
+    assert record["benchmark"] == "vector_env" and record["sizes"][0]["env_steps_per_s"] > 0
+
+
+def test_validate_sweep_dt_writes_the_table_and_the_cheapest_setting(tmp_path, capsys):
+    from quadsim.validation import cheapest_step, sweep_physics_step
+
+    rows = sweep_physics_step(2, settings=(("RK4", 0.001), ("RK4", 0.01), ("Euler", 0.005)), cost_duration=0.5)
+    assert [r["meets_tolerance"] for r in rows] == [True, True, False]
+    assert rows[0]["cost_vs_rk4_1ms"] == 1.0 and rows[0]["max_position_error_m"] < rows[1]["max_position_error_m"]
+    # the choice among the accurate settings (costs are wall time: a synthetic table, no timing asserted)
+    table = [{"meets_tolerance": ok, "us_per_simulated_s": c} for ok, c in ((True, 9.0), (True, 2.0), (False, 1.0))]
+    assert cheapest_step(table) is table[1] and cheapest_step([table[2]]) is None
+    assert main(["validate", "--sweep-dt", "--out", str(tmp_path), "--cases", "1", "--quiet"]) == 0
+    assert "Cheapest setting within 1e-05 m and 1e-05 rad: RK4 at" in (tmp_path / "sweep_dt.md").read_text()

@@ -5,7 +5,7 @@ reported:
 
 ``physics``
     one control period of :class:`~quadsim.plant.QuadPlant` at the default rates: ``apply_thrusts`` +
-    ``step(10)`` (10 x ``mj_step`` at 1 ms, RK4), from a moving state, contacts off.
+    ``step(nstep)`` (RK4 at the default physics step, 10 ms: one ``mj_step``), from a moving state, contacts off.
 ``observer``
     one :meth:`~quadsim.agents.pi_observer.PIObserver.update` per control period, for the paper-1 design (four
     actuator faults, eq 33, 12 states) and for the filter form of eq (30) (same faults with the filter, 16 states).

@@ -8,9 +8,9 @@ that machine noise hits both sides alike; the median of the rounds is reported:
     one ``mj_step(nstep=N)`` call on each model under constant tilted-hover commands: the cost of the extras
     inside MuJoCo alone.
 ``plant`` (the headline ``ratio``, goal <= 1.3)
-    :class:`~quadsim.plant.QuadPlant` driven at a 10 ms control period (``apply_thrusts`` + ``step(10)``)
-    against the bare model driven through the same random commands with a plain ``ctrl`` write and
-    ``mj_step(nstep=10)``: the extras and all of quadsim's Python per control period together.
+    :class:`~quadsim.plant.QuadPlant` driven at a 10 ms control period (``apply_thrusts`` + ``step(nstep)``,
+    nstep = 10 ms / physics step) against the bare model driven through the same random commands with a plain
+    ``ctrl`` write and ``mj_step(nstep)``: the extras and all of quadsim's Python per control period together.
 
 Both sides start from the same moving state (MuJoCo is measurably cheaper on a body exactly at rest, which
 would flatter whichever side sits still). Contacts are disabled on both sides: the benchmark measures flight.
@@ -26,7 +26,7 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.model import build_model
+from quadsim.model import DEFAULT_PHYSICS_DT, build_model
 from quadsim.params import QuadParams
 from quadsim.plant import QuadPlant
 
@@ -39,14 +39,17 @@ def _time(fn, *args) -> float:
     return time.perf_counter() - start
 
 
-def run(*, steps: int = 20_000, rounds: int = 7, control_steps: int = 10, integrator: str = "RK4") -> dict:
-    """Measure and return the benchmark record (steps/s and ratios)."""
+def run(
+    *, steps: int = 20_000, rounds: int = 7, physics_dt: float = DEFAULT_PHYSICS_DT, integrator: str = "RK4"
+) -> dict:
+    """Measure and return the benchmark record (steps/s and ratios); one control period is 10 ms."""
     params = QuadParams.preset("paper")
-    bare_model = build_model(params, drag=False, gyroscopic=False, integrator=integrator)
+    control_steps = max(1, round(0.01 / physics_dt))
+    bare_model = build_model(params, drag=False, gyroscopic=False, integrator=integrator, timestep=physics_dt)
     bare_data = mujoco.MjData(bare_model)
-    full_model = build_model(params, integrator=integrator)
+    full_model = build_model(params, integrator=integrator, timestep=physics_dt)
     full_data = mujoco.MjData(full_model)
-    plant = QuadPlant(params, integrator=integrator)
+    plant = QuadPlant(params, integrator=integrator, physics_dt=physics_dt)
     # The benchmark measures flight: contacts off on both sides (the random commands may reach the floor).
     for model in (bare_model, full_model, plant.model):
         model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -104,8 +107,9 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--steps", type=int, default=20_000, help="physics steps per measurement (default 20000)")
     parser.add_argument("--rounds", type=int, default=7, help="interleaved rounds, median reported (default 7)")
     parser.add_argument("--integrator", default="RK4", help="MuJoCo integrator (default RK4)")
+    parser.add_argument("--physics-dt", type=float, default=DEFAULT_PHYSICS_DT, help="physics step (s)")
     args = parser.parse_args(argv)
-    record = run(steps=args.steps, rounds=args.rounds, integrator=args.integrator)
+    record = run(steps=args.steps, rounds=args.rounds, integrator=args.integrator, physics_dt=args.physics_dt)
     print(json.dumps(record))
     return record
 

@@ -67,12 +67,55 @@ def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 200, rounds: 
     return {"benchmark": "vector_env", "steps": steps, "rounds": rounds, "sizes": rows}
 
 
+def _rss_kb() -> int:
+    """Resident set size of this process (kB), from /proc (Linux)."""
+    with open("/proc/self/status") as status:
+        return int(next(line for line in status if line.startswith("VmRSS")).split()[1])
+
+
+def soak(*, env_steps: int = 1_000_000, n: int = 256, episode_steps: int = 150, samples: int = 10) -> dict:
+    """``env_steps`` env steps of N envs (episodes of ``episode_steps``, faults drawn per episode, sensor noise):
+    resident memory at ``samples`` points; the record says how much it grew after the first sample."""
+    from quadsim.fault_sampling import FaultDistribution
+
+    env = gym.make_vec(
+        "quadsim:QuadFault-v0", num_envs=n, vectorization_mode="vector_entry_point", episode_steps=episode_steps,
+        faults=FaultDistribution(probability=1.0, onset=(1.0, 10.0)), sensor_noise_std=(0.03, 0.003, 0.003, 0.008),
+    )  # fmt: skip
+    env.reset(seed=0)
+    steps = env_steps // n
+    every = max(1, steps // samples)
+    rng = np.random.default_rng(0)
+    rss, ends = [], 0
+    start = time.perf_counter()
+    for k in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, (n, 1)).astype(np.float32))
+        ends += int((terminated | truncated).sum())
+        if k % every == every - 1:
+            rss.append(_rss_kb())
+    wall = time.perf_counter() - start
+    env.close()
+    return {
+        "benchmark": "vector_env_soak", "n": n, "env_steps": steps * n, "episode_ends": ends,
+        "wall_s": round(wall, 1), "env_steps_per_s": round(steps * n / wall, 1), "rss_kb": rss,
+        "rss_growth_after_first_sample_kb": rss[-1] - rss[0],
+    }  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="quadsim bench vector_env", description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16, 64, 256], help="numbers of envs")
     parser.add_argument("--steps", type=int, default=200, help="agent steps per round (default 200)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds, median reported (default 3)")
+    parser.add_argument(
+        "--soak", type=int, default=None, metavar="ENV_STEPS",
+        help="instead: ENV_STEPS env steps of 256 envs, resident memory sampled ten times",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    if args.soak is not None:
+        record = soak(env_steps=args.soak)
+        print(json.dumps(record))
+        return record
     record = run(sizes=tuple(args.sizes), steps=args.steps, rounds=args.rounds)
     print(json.dumps(record))
     return record
