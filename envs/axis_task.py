@@ -160,6 +160,7 @@ class AxisTask:
                 observer_channels=ACTUATOR_CHANNELS if observer else (),
                 sensor_noise_std=tuple(sensor_noise_std),
                 wind=winds[i],
+                fly_away=FLY_AWAY,
             )
             for i in range(n)
         ]

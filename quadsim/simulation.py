@@ -60,7 +60,7 @@ __all__ = [
 ]
 
 Reference = Callable[[float], np.ndarray]
-#: Distance from the start (m) beyond which a vehicle has flown away.
+#: Distance from the start (m) beyond which QuadFault-v0 ends an episode as a fly-away (SimulationConfig.fly_away).
 FLY_AWAY = 50.0
 #: Height (m) at or below which the vehicle has hit the floor.
 CRASH_HEIGHT = 0.05
@@ -84,6 +84,10 @@ class SimulationConfig:
     ``wind`` (a :mod:`quadsim.disturbances` model, sampled once per control period) adds the drag of the air's
     motion, A w(t) (N, world frame, A of the plant), to the body: the drag is -A (zeta_dot - w).
 
+    ``fly_away`` (m, or None: no limit) ends a run that flies farther than that from its start in any world axis.
+    The paper's loop has no horizontal position control, so a tilted vehicle drifts: scenario runs and the
+    experiments fly without a limit; ``QuadFault-v0`` ends episodes at :data:`FLY_AWAY` (50 m).
+
     ``observer_channels`` names the fault channels the PI observer estimates (default: every actuator and sensor
     channel of ``faults``); :func:`quadsim.augmented.augment` raises if they fail the rank conditions, e.g. a
     constant sensor bias on an angle, indistinguishable from a real attitude offset.
@@ -101,6 +105,7 @@ class SimulationConfig:
     wind: WindModel | None = None
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     seed: int = 0
+    fly_away: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_dt", "control_dt"):
@@ -117,6 +122,8 @@ class SimulationConfig:
             raise ValueError(f"SimulationConfig.sensor_noise_std must be 4 numbers >= 0, got {self.sensor_noise_std}")
         if self.ftc and not self.observer:
             raise ValueError("SimulationConfig.ftc needs observer=True: the compensation uses its fault estimates")
+        if self.fly_away is not None and not (np.isfinite(self.fly_away) and self.fly_away > 0):
+            raise ValueError(f"SimulationConfig.fly_away must be a distance > 0 m or None, got {self.fly_away!r}")
         if self.plant_params is not None and not isinstance(self.plant_params, QuadParams):
             raise ValueError(f"SimulationConfig.plant_params must be a QuadParams or None, got {self.plant_params!r}")
 
@@ -286,6 +293,7 @@ class ClosedLoop:
         self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
         self._start = np.array([0.0, 0.0, HOVER_HEIGHT])
+        self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
 
         groups: dict[tuple, list[int]] = {}
         self.channels: list[tuple[Channel, ...]] = []
@@ -499,16 +507,17 @@ class ClosedLoop:
         non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1)) | self.plant.failed()
         crash = qpos[:, 2] <= CRASH_HEIGHT
         flip = qpos[:, 4] ** 2 + qpos[:, 5] ** 2 >= 0.5  # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z)
-        away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > FLY_AWAY
+        away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
         if not (non_finite | crash | flip | away).any():
             return
         for mask, reason in (
             (non_finite, "non-finite state"),
             (crash, "crash: hit the floor"),
             (flip, "flip: body z points down"),
-            (away, f"fly-away: more than {FLY_AWAY:g} m from the start"),
         ):
             self.stop(stepped & mask, reason)
+        for limit in np.unique(self._fly_away[away & stepped]):
+            self.stop(stepped & away & (self._fly_away == limit), f"fly-away: more than {limit:g} m from the start")
 
 
 @functools.lru_cache(maxsize=64)

@@ -17,18 +17,19 @@ Configs (:data:`CONFIGS`)
     f9446dd), an exploring agent spinning past +-pi made the observer's estimates diverge and the FTC crash the
     vehicle ~14 s into each 100-s episode; the shipped policy and every number in the report were trained this
     way. Evaluation flies the default loop (observer and FTC on).
-``batch``
-    ``fast`` on 8 envs stepped as one batch (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`), 8 gradient
-    steps per vector step: the replay ratio of ``fast`` (one update per transition), with the simulation's cost
-    shared by 8 envs. ``--n-envs N`` sets the number of envs of any config.
 ``fast``
-    What reaches the yaw spec on this machine (seed 0: 16 000 env steps): the same networks, critic rate, gamma and
+    What reached the yaw spec on this machine at 1-ms physics (seed 0: 16 000 env steps; at the 10-ms default
+    seed 0 did not within 24 000, README "Training to spec"): the same networks, critic rate, gamma and
     batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
     the 0.01-rad band too slowly on 1 of 9 evaluation set-points), 15-s episodes (150 agent steps: a 100-s episode
     spends 95 % of its steps at a settled set-point, so short episodes see ten times more set-point changes per env
     step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise (sigma 0.3). At most 24 000 env steps; stops as
     soon as the in-training evaluation meets the spec on its nine set-points spread over [-pi/2, pi/2] (five were
     too few: a policy passing them kept a 0.011-rad offset near -1 rad).
+``batch``
+    ``fast`` on 8 envs stepped as one batch (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`), 8 gradient
+    steps per vector step: the replay ratio of ``fast`` (one update per transition), with the simulation's cost
+    shared by 8 envs. ``--n-envs N`` sets the number of envs of any config.
 
 Evaluation during training
 --------------------------

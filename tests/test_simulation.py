@@ -35,8 +35,7 @@ def test_ftc_keeps_flying_where_no_ftc_fails(name):
     settled = with_ftc.t > max(schedule.onsets) + 3.0
     assert np.max(np.abs(with_ftc.y_true - with_ftc.reference)[settled]) <= 1e-3
     # Without compensation the saturated PID loses the vehicle (paper Fig. 5: "without FTC").
-    # (lost: it flips, or flies sideways past the fly-away distance first)
-    assert without.terminated is not None and without.terminated.startswith(("flip", "fly-away"))
+    assert without.terminated is not None and without.terminated.startswith("flip")
 
 
 def test_paper_3_sensor_biases_are_not_estimable_and_remain():
@@ -137,8 +136,7 @@ def test_constant_wind_pushes_the_vehicle_downwind_and_the_drag_balances(params)
     from quadsim.disturbances import ConstantWind, wind_force
 
     wind = ConstantWind(velocity=(2.0, -1.0, 0.0))
-    # 20 s: 13 drag time constants m / A, and 40 m downwind, inside the fly-away distance
-    rollout = simulate(SimulationConfig(duration=20.0, wind=wind, observer=False, ftc=False))
+    rollout = simulate(SimulationConfig(duration=30.0, wind=wind, observer=False, ftc=False))
     assert rollout.terminated is None
     np.testing.assert_allclose(rollout.wind[-1], [2.0, -1.0, 0.0])
     np.testing.assert_allclose(rollout.velocity[-1, :2], [2.0, -1.0], atol=1e-3)
@@ -249,3 +247,19 @@ def test_one_vehicles_nan_never_touches_another():
         alone = simulate(configs[k], lambda _t, r=refs[k]: r)
         np.testing.assert_array_equal(batch[k].position, alone.position)
         assert batch[k].terminated is None
+
+
+def test_fly_away_ends_a_run_only_where_asked():
+    """A steady 2 m/s wind carries the vehicle 50 m downwind in about 26 s: with fly_away=50 the run ends there as a
+    fly-away (the env's rule); without a limit (the default of scenario runs) it flies the whole 30 s."""
+    from quadsim.disturbances import ConstantWind
+
+    def run(limit):
+        wind = ConstantWind(velocity=(2.0, 0.0, 0.0))
+        return simulate(SimulationConfig(duration=30.0, wind=wind, observer=False, ftc=False, fly_away=limit))
+
+    limited, free = run(50.0), run(None)
+    assert limited.terminated == "fly-away: more than 50 m from the start" and 24.0 < limited.t[-1] < 28.0
+    assert free.terminated is None and free.position[-1, 0] > 50.0
+    with pytest.raises(ValueError, match="fly_away"):
+        SimulationConfig(fly_away=-1.0)
