@@ -36,8 +36,8 @@ from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from quadsim.agents.pid import ANGLE_AXES, AXES, AttitudeAltitudePID, default_limits
 from quadsim.envs.quad_fault import OBSERVATION_BOUND
-from quadsim.params import QuadParams
-from quadsim.rotations import wrap_angle
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import wrap_angle
 
 __all__ = ["ALGORITHMS", "DDPG", "SAC", "TD3", "PolicyController", "PolicyLoadError", "load_policy"]
 

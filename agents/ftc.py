@@ -20,7 +20,8 @@ alpha > 0, and u_f = u_cmd exactly. The loop f_hat -> f has static gain (1 - alp
 for alpha in :func:`guaranteed_alpha_range`. Assumed: alpha constant between onsets, alpha > 0 (alpha = 0 removes
 the channel, nothing can compensate it), no actuator saturation (the compensated command stays within the rotor
 limits; on the vehicle the compensated thrust is about m g / alpha, beyond the 4 k omega_max^2 = 11.9 N of the
-``paper`` preset for alpha < ~0.39), and the fault channels pass the estimability checks of :mod:`quadsim.augmented`.
+``paper`` preset for alpha < ~0.39), and the fault channels pass the estimability checks of
+:mod:`quadsim.control.augmented`.
 The default pole-placement design has ||H||_inf = 1.0 (measured), so the small-gain range is the whole of (0, 2);
 the loop settles more slowly as alpha -> 0 or 2 (the contraction factor per observer time constant is
 |1 - alpha|). The same argument holds on the output side with y in place of u.
@@ -34,9 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.agents.pi_observer import PIObserver, PIObserverDesign
-from quadsim.augmented import AugmentedSystem
+from quadsim.control.augmented import AugmentedSystem
 from quadsim.faults import ChannelGroup, FaultSchedule
-from quadsim.linear_model import DiscreteLinearModel
+from quadsim.physics.linear_model import DiscreteLinearModel
 
 __all__ = [
     "FaultTolerantCompensator",

@@ -1,6 +1,7 @@
 """The discrete PI observer of paper §IV, eq (33), and its fault-augmented form (30)-(31), as one estimator.
 
-On the observer's system (A_o, B_o, E_o, C_o) of :class:`quadsim.augmented.AugmentedSystem` (the plant itself for
+On the observer's system (A_o, B_o, E_o, C_o) of :class:`quadsim.control.augmented.AugmentedSystem` (the plant itself
+for
 actuator faults, eq 32; the filter-augmented system of eq 30 with erratum 4 when sensor faults are present)::
 
     x_hat_{k+1} = A_o x_hat_k + B_o u_k + E_o f_hat_k + L_P (y_k - C_o x_hat_k)       (33)
@@ -24,14 +25,14 @@ from typing import Literal
 import control
 import numpy as np
 
-from quadsim.augmented import AugmentedSystem
+from quadsim.control.augmented import AugmentedSystem
 
 __all__ = ["PIObserver", "PIObserverDesign", "default_poles", "design_pi_observer"]
 
 
 @dataclass(frozen=True, kw_only=True)
 class PIObserverDesign:
-    """Gains of the PI observer (33) for one :class:`~quadsim.augmented.AugmentedSystem`.
+    """Gains of the PI observer (33) for one :class:`~quadsim.control.augmented.AugmentedSystem`.
 
     Attributes
     ----------
@@ -97,7 +98,7 @@ def design_pi_observer(
     Parameters
     ----------
     system
-        Observer's model with its fault channels (:func:`quadsim.augmented.augment`, which checked the rank and
+        Observer's model with its fault channels (:func:`quadsim.control.augmented.augment`, which checked the rank and
         observability conditions).
     method
         ``"place"``: pole placement, ``L_bar = place(A_bar^T, C_bar^T, poles)^T`` (python-control, YT algorithm).
@@ -151,7 +152,7 @@ def design_pi_observer(
 
 
 class PIObserver:
-    """State and fault estimator (33); satisfies :class:`quadsim.protocols.Estimator`.
+    """State and fault estimator (33); satisfies :class:`quadsim.control.protocols.Estimator`.
 
     Parameters
     ----------

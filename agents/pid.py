@@ -1,6 +1,6 @@
 """PID control of z, phi, theta and psi through the feedback linearisation of eq (27).
 
-Each channel sees, after :func:`quadsim.feedback_linearization.generalised_input`, the plant
+Each channel sees, after :func:`quadsim.control.feedback_linearization.generalised_input`, the plant
 ``s_ddot = -a s_dot + v`` with a = Az/m, Ar/Ixx, Ar/Iyy, Ar/Izz (1/s). :class:`PID` drives one channel:
 
     v_k = Kp e_k + Ki I_k - Kd d_k,     e = r - y,     I_{k+1} = I_k + e_k dt
@@ -27,9 +27,9 @@ import control
 import numpy as np
 from scipy.signal import cont2discrete
 
-from quadsim.feedback_linearization import channel_damping, generalised_input
-from quadsim.params import QuadParams, stack_params
-from quadsim.rotations import wrap_angle
+from quadsim.control.feedback_linearization import channel_damping, generalised_input
+from quadsim.physics.params import QuadParams, stack_params
+from quadsim.physics.rotations import wrap_angle
 
 __all__ = ["AXES", "DEFAULT_BANDWIDTH", "PID", "AttitudeAltitudePID", "PIDGains", "default_limits", "design_pid"]
 

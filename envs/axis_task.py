@@ -42,13 +42,13 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
-from quadsim.disturbances import WindModel, wind_from_config
-from quadsim.fault_sampling import FaultDistribution
 from quadsim.faults import FaultSchedule, FaultSpec, preset
-from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
-from quadsim.params import QuadParams
-from quadsim.rotations import wrap_angle
+from quadsim.faults.sampling import FaultDistribution
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
+from quadsim.simulation.disturbances import WindModel, wind_from_config
 
 __all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "AxisTask"]
 

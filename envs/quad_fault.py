@@ -12,7 +12,6 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 
-from quadsim.disturbances import WindModel
 from quadsim.envs.axis_task import (
     ACTUATOR_CHANNELS,
     DEFAULT_SETPOINT_RANGE,
@@ -22,8 +21,9 @@ from quadsim.envs.axis_task import (
     FaultsArg,
 )
 from quadsim.envs.rendering import VehicleRenderer
-from quadsim.model import DEFAULT_PHYSICS_DT
-from quadsim.params import QuadParams
+from quadsim.physics.model import DEFAULT_PHYSICS_DT
+from quadsim.physics.params import QuadParams
+from quadsim.simulation.disturbances import WindModel
 
 __all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "QuadFaultEnv"]
 
@@ -52,10 +52,10 @@ class QuadFaultEnv(gym.Env):
         (low, high) of the random set-point (m or rad); default per axis in the module docstring.
     sensor_noise_std
         Noise on y = [z, phi, theta, psi] (m, rad); default none
-        (:data:`quadsim.disturbances.DEFAULT_SENSOR_NOISE_STD` holds realistic levels).
+        (:data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` holds realistic levels).
     wind
-        A :mod:`quadsim.disturbances` wind model, or its scenario-file form (``{"kind": "dryden", ...}`` or a
-        list of such tables, :func:`quadsim.disturbances.wind_from_config`); seeded from the env's generator.
+        A :mod:`quadsim.simulation.disturbances` wind model, or its scenario-file form (``{"kind": "dryden", ...}`` or a
+        list of such tables, :func:`quadsim.simulation.disturbances.wind_from_config`); seeded from the env's generator.
     params
         Vehicle parameters (default ``paper`` preset).
     tolerance

@@ -8,7 +8,8 @@ __all__ = ["VehicleRenderer"]
 
 
 class VehicleRenderer:
-    """Renders one vehicle of a :class:`~quadsim.batch_plant.BatchPlant`: offscreen frames or the MuJoCo viewer."""
+    """Renders one vehicle of a :class:`~quadsim.physics.batch_plant.BatchPlant`: offscreen frames or the MuJoCo
+    viewer."""
 
     def __init__(self, plant, *, width: int, height: int) -> None:
         self.plant = plant

@@ -9,10 +9,10 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from quadsim.metrics import summarize
-from quadsim.recording import fault_events, save_rrd
-from quadsim.scenario import load_scenario
 from quadsim.simulation import simulate
+from quadsim.simulation.metrics import summarize
+from quadsim.simulation.recording import fault_events, save_rrd
+from quadsim.simulation.scenario import load_scenario
 
 DEFAULT = Path(__file__).with_name("scenarios") / "gusty_yaw_steps.toml"
 

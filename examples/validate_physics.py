@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 
 from quadsim import QuadParams
-from quadsim.validation import random_case, run_case
+from quadsim.physics.validation import random_case, run_case
 
 
 def main(argv: list[str] | None = None) -> None:

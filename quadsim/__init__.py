@@ -1,8 +1,12 @@
 """quadsim: a MuJoCo quadcopter simulator for fault-tolerant, learning-oriented flight control.
 
-Implements the system of "Advancing Fault-Tolerant Learning-Oriented Control for Unmanned Aerial Systems":
-the MJCF quadcopter (:mod:`quadsim.model`, :mod:`quadsim.plant`), the paper's equations as an independent
-reference (:mod:`quadsim.reference`), the mixer (:mod:`quadsim.mixer`) and the parameters (:mod:`quadsim.params`).
+Implements the system of "Advancing Fault-Tolerant Learning-Oriented Control for Unmanned Aerial Systems", in
+layers: :mod:`quadsim.physics` (parameters, the MJCF model, plants for one and for N vehicles, the paper's
+equations), :mod:`quadsim.faults`, :mod:`quadsim.control` (protocols, feedback linearisation, the augmented
+system), :mod:`quadsim.agents` (PID, PI observer, FTC, learned policies), :mod:`quadsim.simulation` (the one closed
+loop for N vehicles, disturbances, scenarios, metrics, recordings), :mod:`quadsim.envs` (QuadFault-v0, single and
+vector), :mod:`quadsim.experiments` (reproduction, training, evaluation) and :mod:`quadsim.benchmarks`. The former
+flat module names (``quadsim.params``, ``quadsim.recording``, ...) still import (:mod:`quadsim._flat_names`).
 """
 
 import os
@@ -15,9 +19,12 @@ import quadsim.envs  # noqa: F401  registers QuadFault-v0 with Gymnasium
 if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from quadsim.mixer import Mixer, MixResult, Saturation
-from quadsim.params import PRESETS, QuadParams
-from quadsim.plant import QuadPlant
+from quadsim import _flat_names
+from quadsim.physics.mixer import Mixer, MixResult, Saturation
+from quadsim.physics.params import PRESETS, QuadParams
+from quadsim.physics.plant import QuadPlant
+
+_flat_names.install()
 
 __version__ = "0.1.0"
 

@@ -25,7 +25,7 @@ import platform
 import sys
 import time
 
-from quadsim.params import PRESETS, QuadParams
+from quadsim.physics.params import PRESETS, QuadParams
 
 __all__ = ["main"]
 
@@ -33,15 +33,15 @@ log = logging.getLogger("quadsim")
 
 BENCHMARKS = ("physics", "observer", "closed_loop", "batch", "vector_env", "recording", "training")
 #: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
-DELEGATED = {"train": "quadsim.training", "evaluate": "quadsim.evaluation"}
+DELEGATED = {"train": "quadsim.experiments.training", "evaluate": "quadsim.experiments.evaluation"}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from quadsim.metrics import summarize
-    from quadsim.scenario import load_scenario
     from quadsim.simulation import simulate
+    from quadsim.simulation.metrics import summarize
+    from quadsim.simulation.scenario import load_scenario
 
     try:
         scenario = load_scenario(args.scenario)
@@ -61,7 +61,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     written = ["rollout.npz", "rollout.csv", "summary.json"]
     if args.rrd:
-        from quadsim.recording import fault_events, save_rrd
+        from quadsim.simulation.recording import fault_events, save_rrd
 
         onsets, labels = fault_events(scenario.faults)
         save_rrd(rollout, out / "recording.rrd", params=scenario.config.params, onsets=onsets, fault_labels=labels)
@@ -76,7 +76,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from quadsim.faults import available_presets
-    from quadsim.scenario import available_scenarios, load_scenario
+    from quadsim.simulation.scenario import available_scenarios, load_scenario
 
     print("built-in scenarios (quadsim run NAME --out DIR):")
     for name in available_scenarios():
@@ -87,7 +87,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
-    from quadsim.recording import view
+    from quadsim.simulation.recording import view
 
     try:
         view(args.file)
@@ -98,7 +98,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from quadsim.reproduction import ReproductionConfig, default_policy, reproduce
+    from quadsim.experiments.reproduction import ReproductionConfig, default_policy, reproduce
 
     if args.policy == "none":
         policy = None
@@ -122,7 +122,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _sweep_dt(args: argparse.Namespace, params: QuadParams) -> int:
     from pathlib import Path
 
-    from quadsim.validation import STEP_TOLERANCE, cheapest_step, sweep_physics_step, sweep_table
+    from quadsim.physics.validation import STEP_TOLERANCE, cheapest_step, sweep_physics_step, sweep_table
 
     rows = sweep_physics_step(args.cases, seed=args.seed, params=params, progress=not args.quiet)
     best = cheapest_step(rows)
@@ -142,7 +142,7 @@ def _sweep_dt(args: argparse.Namespace, params: QuadParams) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     import mujoco
 
-    from quadsim.validation import run_validation, write_report
+    from quadsim.physics.validation import run_validation, write_report
 
     params = QuadParams.preset(args.preset)
     if args.sweep_dt:
@@ -175,7 +175,7 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
-    from quadsim.model import build_spec
+    from quadsim.physics.model import build_spec
 
     spec = build_spec(QuadParams.preset(args.preset))
     spec.compile()
@@ -186,7 +186,7 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_steps(args: argparse.Namespace) -> int:
-    from quadsim.step_response import DEFAULT_STEPS, step_response
+    from quadsim.experiments.step_response import DEFAULT_STEPS, step_response
 
     params = QuadParams.preset(args.preset)
     print("| axis | step | overshoot | 2 % settling time | steady-state error | saturated periods |")

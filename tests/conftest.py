@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from quadsim.params import QuadParams
+from quadsim.physics.params import QuadParams
 
 import hypothesis_profiles  # noqa: F401  registers and loads the "ci" or "explore" profile
 

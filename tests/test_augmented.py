@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsim.augmented import FaultObservabilityError, augment
+from quadsim.control.augmented import FaultObservabilityError, augment
 from quadsim.faults import Channel, preset
-from quadsim.linear_model import DiscreteLinearModel, linear_model
+from quadsim.physics.linear_model import DiscreteLinearModel, linear_model
 
 from hypothesis_profiles import examples
 

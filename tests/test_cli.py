@@ -66,7 +66,7 @@ def test_batch_and_vector_env_benches_print_one_json_line_each(capsys):
 
 
 def test_validate_sweep_dt_writes_the_table_and_the_cheapest_setting(tmp_path, capsys):
-    from quadsim.validation import cheapest_step, sweep_physics_step
+    from quadsim.physics.validation import cheapest_step, sweep_physics_step
 
     rows = sweep_physics_step(2, settings=(("RK4", 0.001), ("RK4", 0.01), ("Euler", 0.005)), cost_duration=0.5)
     assert [r["meets_tolerance"] for r in rows] == [True, True, False]

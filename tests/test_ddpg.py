@@ -13,10 +13,16 @@ import torch
 from quadsim.agents.ddpg import ALGORITHMS, DDPG, PolicyController, PolicyLoadError, load_policy
 from quadsim.agents.pid import AXES
 from quadsim.envs.quad_fault import QuadFaultEnv
-from quadsim.evaluation import EvalSettings, default_policy_path, run_metrics, score_controller, settling_time
-from quadsim.model import HOVER_HEIGHT
+from quadsim.experiments.evaluation import (
+    EvalSettings,
+    default_policy_path,
+    run_metrics,
+    score_controller,
+    settling_time,
+)
+from quadsim.experiments.training import train
+from quadsim.physics.model import HOVER_HEIGHT
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
-from quadsim.training import train
 
 torch.set_num_threads(1)
 

@@ -12,7 +12,8 @@ import scipy.signal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quadsim.disturbances import (
+from quadsim.physics.params import QuadParams
+from quadsim.simulation.disturbances import (
     DEFAULT_SENSOR_NOISE_STD,
     FT,
     CompositeWind,
@@ -26,7 +27,6 @@ from quadsim.disturbances import (
     wind_force,
     wind_from_config,
 )
-from quadsim.params import QuadParams
 
 from hypothesis_profiles import examples
 

@@ -13,7 +13,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import quadsim  # noqa: F401  registers the env
 from quadsim.envs.quad_fault import QuadFaultEnv
-from quadsim.fault_sampling import FaultDistribution
+from quadsim.faults.sampling import FaultDistribution
 
 
 def make(**kwargs) -> QuadFaultEnv:

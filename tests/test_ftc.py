@@ -16,9 +16,9 @@ from quadsim.agents.ftc import (
     run_linear_loop,
 )
 from quadsim.agents.pi_observer import PIObserverDesign, design_pi_observer
-from quadsim.augmented import augment
+from quadsim.control.augmented import augment
 from quadsim.faults import ChannelGroup, FaultSchedule, FaultSpec, preset
-from quadsim.linear_model import linear_model
+from quadsim.physics.linear_model import linear_model
 
 PLANT = linear_model()
 K, L_NOM = nominal_controller(PLANT)
@@ -99,7 +99,7 @@ def test_compensator_subtracts_on_fault_channels_only() -> None:
 def test_compensator_output_side() -> None:
     import control
 
-    from quadsim.linear_model import DiscreteLinearModel
+    from quadsim.physics.linear_model import DiscreteLinearModel
 
     K0, _, _ = control.dlqr(PLANT.A, PLANT.B, np.eye(8), np.eye(4))
     stable = DiscreteLinearModel(A=PLANT.A - PLANT.B @ K0, B=PLANT.B, C=PLANT.C, dt=PLANT.dt, u_trim=PLANT.u_trim)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from quadsim.linear_model import (
+from quadsim.physics.linear_model import (
     DiscreteLinearModel,
     continuous_matrices,
     discretize,
@@ -14,7 +14,7 @@ from quadsim.linear_model import (
     mujoco_linear_model,
     mujoco_linearisation,
 )
-from quadsim.params import QuadParams
+from quadsim.physics.params import QuadParams
 
 # Tolerance of the MuJoCo comparison, relative to the largest entry of the analytic matrix. The linearisation is
 # exact at hover (the 8 states decouple, gravity terms are second order), so the only error is the centred

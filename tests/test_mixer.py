@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from quadsim.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN, Mixer
+from quadsim.physics.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN, Mixer
 
 from hypothesis_profiles import examples
 

@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN
-from quadsim.model import DRAG_ACTUATORS, DRAG_GROUP, ROTOR_ACTUATORS, build_model, build_spec
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
-from quadsim.reference import body_rate_derivative
+from quadsim.physics.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN
+from quadsim.physics.model import DRAG_ACTUATORS, DRAG_GROUP, ROTOR_ACTUATORS, build_model, build_spec
+from quadsim.physics.params import QuadParams
+from quadsim.physics.plant import QuadPlant
+from quadsim.physics.reference import body_rate_derivative
 
 # Every named object type of a compiled model, with the count field that goes with it.
 NAMED_OBJECTS = {
@@ -41,7 +41,7 @@ def test_compiled_model_agrees_with_params(params):
     model = build_model(params)
     quad, fly = model.body("quad").id, model.body("flywheel").id
     assert model.body_subtreemass[quad] == pytest.approx(params.m, rel=1e-12)
-    # The flywheel's transverse inertia completes the body's; about z it spins freely (see quadsim.model).
+    # The flywheel's transverse inertia completes the body's; about z it spins freely (see quadsim.physics.model).
     inertia = model.body_inertia[quad] + model.body_inertia[fly] * [1, 1, 0]
     np.testing.assert_allclose(inertia, params.inertia, rtol=1e-12)
     assert model.body_inertia[fly][2] == pytest.approx(params.Ir)

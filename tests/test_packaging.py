@@ -47,6 +47,12 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/envs/__init__.py",
         "quadsim/agents/__init__.py",
         "quadsim/benchmarks/__init__.py",
+        "quadsim/physics/batch_plant.py",
+        "quadsim/faults/bank.py",
+        "quadsim/control/augmented.py",
+        "quadsim/simulation/loop.py",
+        "quadsim/experiments/reproduction.py",
+        "quadsim/envs/quad_fault_vector.py",
     ):
         assert required in names, required
     # Nothing installs under generic top-level names.
@@ -54,7 +60,21 @@ def test_wheel_contains_assets_and_subpackages(wheel):
 
 
 def test_installed_package_finds_its_template():
-    from quadsim.model import template_path
+    from quadsim.physics.model import template_path
 
     assert Path(template_path()).is_file()
     assert Path(template_path()).read_text().lstrip().startswith("<!--")
+
+
+def test_the_former_flat_module_names_still_import():
+    """quadsim.params, quadsim.recording, ... are the very modules of the layered layout (quadsim._flat_names)."""
+    import importlib
+
+    from quadsim._flat_names import MOVED
+
+    for old, new in MOVED.items():
+        assert importlib.import_module(old) is importlib.import_module(new), old
+    from quadsim.faults import FaultSchedule, preset  # packages that re-export the former modules' names
+    from quadsim.simulation import SimulationConfig, simulate
+
+    assert callable(simulate) and SimulationConfig().physics_dt == 0.01 and isinstance(preset("paper-1"), FaultSchedule)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from quadsim.params import PRESETS, QuadParams
+from quadsim.physics.params import PRESETS, QuadParams
 
 
 def test_paper_preset_matches_section_vi(params):

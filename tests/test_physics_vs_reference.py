@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from quadsim.validation import ATTITUDE_TOLERANCE, POSITION_TOLERANCE, random_case, run_case, run_validation
+from quadsim.physics.validation import ATTITUDE_TOLERANCE, POSITION_TOLERANCE, random_case, run_case, run_validation
 
 
 def test_twenty_random_cases_agree(params):

@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 
 from quadsim.agents.ftc import LinearLoopResult, nominal_controller, run_linear_loop
 from quadsim.agents.pi_observer import PIObserver, PIObserverDesign, default_poles, design_pi_observer
-from quadsim.augmented import AugmentedSystem, augment
+from quadsim.control.augmented import AugmentedSystem, augment
+from quadsim.control.protocols import Estimator
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec, preset
-from quadsim.linear_model import DiscreteLinearModel, linear_model
-from quadsim.protocols import Estimator
+from quadsim.physics.linear_model import DiscreteLinearModel, linear_model
 
 from hypothesis_profiles import examples
 

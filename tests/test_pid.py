@@ -7,10 +7,10 @@ import pytest
 from scipy.signal import cont2discrete
 
 from quadsim.agents.pid import PID, AttitudeAltitudePID, PIDGains, default_limits, design_pid
-from quadsim.feedback_linearization import channel_damping, generalised_input
-from quadsim.mixer import Mixer
-from quadsim.plant import QuadPlant
-from quadsim.step_response import step_response
+from quadsim.control.feedback_linearization import channel_damping, generalised_input
+from quadsim.experiments.step_response import step_response
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.plant import QuadPlant
 
 
 @pytest.mark.parametrize(("damping", "bandwidth"), [(0.534, 3.0), (41.2, 12.0), (22.7, 8.0), (0.0, 5.0)])
@@ -51,7 +51,7 @@ def test_anti_windup_stops_integrating_at_the_limit():
 
 
 def test_pid_fits_the_controller_protocol(params):
-    from quadsim.protocols import Controller
+    from quadsim.control.protocols import Controller
 
     assert isinstance(AttitudeAltitudePID(params), Controller)
 

@@ -15,9 +15,9 @@ import rerun as rr
 
 from quadsim.benchmarks import recording as bench
 from quadsim.faults import preset
-from quadsim.recording import blueprint, fault_events, log_rollout, save_rrd, view
-from quadsim.rotations import quat_wxyz_to_xyzw
+from quadsim.physics.rotations import quat_wxyz_to_xyzw
 from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.recording import blueprint, fault_events, log_rollout, save_rrd, view
 
 RERUN = Path(sys.executable).with_name("rerun")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim.reference import (
+from quadsim.physics.reference import (
     body_torque,
     euler_accel_lagrange,
     euler_accel_newton_euler,
@@ -13,7 +13,7 @@ from quadsim.reference import (
     inertia_matrix_J,
     newton_euler_rhs,
 )
-from quadsim.rotations import (
+from quadsim.physics.rotations import (
     euler_from_quat,
     euler_rate_matrix,
     euler_rate_matrix_inv,
@@ -22,7 +22,7 @@ from quadsim.rotations import (
     quat_xyzw_to_wxyz,
     rotation_matrix,
 )
-from quadsim.validation import newton_euler_vs_lagrange
+from quadsim.physics.validation import newton_euler_vs_lagrange
 
 
 def _central_difference(fn, h=1e-6):
@@ -114,7 +114,7 @@ def test_rhs_hover_is_equilibrium_and_drag_opposes_velocity(params):
 
 
 def test_wrap_angle_is_congruent_and_in_range():
-    from quadsim.rotations import wrap_angle
+    from quadsim.physics.rotations import wrap_angle
 
     angles = np.linspace(-20, 20, 401)
     wrapped = wrap_angle(angles)

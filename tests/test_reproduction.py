@@ -8,7 +8,7 @@ import json
 import pytest
 
 from quadsim.cli import main
-from quadsim.reproduction import ReproductionConfig, default_policy
+from quadsim.experiments.reproduction import ReproductionConfig, default_policy
 
 SHORT = ["--seeds", "1", "--duration", "12", "--time-shift", "-44", "--step-duration", "4", "--quiet"]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quadsim.cli import main
-from quadsim.scenario import available_scenarios, load_scenario, parse_scenario
+from quadsim.simulation.scenario import available_scenarios, load_scenario, parse_scenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim.augmented import FaultObservabilityError
+from quadsim.control.augmented import FaultObservabilityError
 from quadsim.faults import FaultSchedule, FaultSpec, preset
-from quadsim.metrics import convergence_times, summarize, tracking_rmse
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate, simulate_batch
+from quadsim.simulation.metrics import convergence_times, summarize, tracking_rmse
 
 SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
 
@@ -133,7 +133,7 @@ def test_closed_loop_refuses_to_step_after_termination():
 
 def test_constant_wind_pushes_the_vehicle_downwind_and_the_drag_balances(params):
     """With a steady wind w and attitude held level, the vehicle drifts until zeta_dot = w (drag -A(v - w) = 0)."""
-    from quadsim.disturbances import ConstantWind, wind_force
+    from quadsim.simulation.disturbances import ConstantWind, wind_force
 
     wind = ConstantWind(velocity=(2.0, -1.0, 0.0))
     rollout = simulate(SimulationConfig(duration=30.0, wind=wind, observer=False, ftc=False))
@@ -144,7 +144,7 @@ def test_constant_wind_pushes_the_vehicle_downwind_and_the_drag_balances(params)
 
 
 def test_dryden_turbulence_is_seeded_in_the_loop():
-    from quadsim.disturbances import DrydenConfig, DrydenTurbulence
+    from quadsim.simulation.disturbances import DrydenConfig, DrydenTurbulence
 
     def run(seed):
         wind = DrydenTurbulence(DrydenConfig(wind_speed_6m=5.0, altitude=10.0), dt=0.01)
@@ -187,8 +187,8 @@ def test_a_fall_to_the_floor_terminates_cleanly_at_the_default_step(physics_dt):
 
 def _varied_configs(n: int) -> list[SimulationConfig]:
     """n different vehicles: faults of every group and several kinds, noise, wind, perturbed parameters."""
-    from quadsim.disturbances import DrydenConfig, DrydenTurbulence
-    from quadsim.params import QuadParams
+    from quadsim.physics.params import QuadParams
+    from quadsim.simulation.disturbances import DrydenConfig, DrydenTurbulence
 
     nominal = QuadParams.preset("paper")
     configs = []
@@ -252,7 +252,7 @@ def test_one_vehicles_nan_never_touches_another():
 def test_fly_away_ends_a_run_only_where_asked():
     """A steady 2 m/s wind carries the vehicle 50 m downwind in about 26 s: with fly_away=50 the run ends there as a
     fly-away (the env's rule); without a limit (the default of scenario runs) it flies the whole 30 s."""
-    from quadsim.disturbances import ConstantWind
+    from quadsim.simulation.disturbances import ConstantWind
 
     def run(limit):
         wind = ConstantWind(velocity=(2.0, 0.0, 0.0))

@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import VecEnv
 import quadsim  # noqa: F401  registers the env
 from quadsim.envs.quad_fault_vector import QuadFaultVectorEnv
 from quadsim.envs.sb3_vec_env import QuadFaultVecEnv
-from quadsim.fault_sampling import FaultDistribution
+from quadsim.faults.sampling import FaultDistribution
 
 KWARGS = {
     "faults": FaultDistribution(probability=1.0, onset=(0.2, 0.8)),

@@ -23,7 +23,7 @@ import mujoco.batch
 import numpy as np
 
 from quadsim.faults import preset
-from quadsim.model import build_model
+from quadsim.physics.model import build_model
 from quadsim.simulation import SimulationConfig, simulate_batch
 
 __all__ = ["main", "run"]

@@ -39,7 +39,7 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> di
     simulate(SimulationConfig(duration=0.1, faults=preset("paper-1")))  # observer design cached, imports warm
     periods = round(duration / config.control_dt)
     substeps = round(config.control_dt / config.physics_dt)
-    from quadsim.plant import QuadPlant
+    from quadsim.physics.plant import QuadPlant
 
     plant = QuadPlant(config.params)
     model, data = plant.model, plant.data

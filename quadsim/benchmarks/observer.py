@@ -4,7 +4,7 @@ Three loops, interleaved over several rounds so that machine noise hits them ali
 reported:
 
 ``physics``
-    one control period of :class:`~quadsim.plant.QuadPlant` at the default rates: ``apply_thrusts`` +
+    one control period of :class:`~quadsim.physics.plant.QuadPlant` at the default rates: ``apply_thrusts`` +
     ``step(nstep)`` (RK4 at the default physics step, 10 ms: one ``mj_step``), from a moving state, contacts off.
 ``observer``
     one :meth:`~quadsim.agents.pi_observer.PIObserver.update` per control period, for the paper-1 design (four
@@ -25,11 +25,11 @@ import mujoco
 import numpy as np
 
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer
-from quadsim.augmented import augment
+from quadsim.control.augmented import augment
 from quadsim.faults import preset
-from quadsim.linear_model import linear_model
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
+from quadsim.physics.linear_model import linear_model
+from quadsim.physics.params import QuadParams
+from quadsim.physics.plant import QuadPlant
 
 __all__ = ["main", "run"]
 

@@ -8,7 +8,7 @@ that machine noise hits both sides alike; the median of the rounds is reported:
     one ``mj_step(nstep=N)`` call on each model under constant tilted-hover commands: the cost of the extras
     inside MuJoCo alone.
 ``plant`` (the headline ``ratio``, goal <= 1.3)
-    :class:`~quadsim.plant.QuadPlant` driven at a 10 ms control period (``apply_thrusts`` + ``step(nstep)``,
+    :class:`~quadsim.physics.plant.QuadPlant` driven at a 10 ms control period (``apply_thrusts`` + ``step(nstep)``,
     nstep = 10 ms / physics step) against the bare model driven through the same random commands with a plain
     ``ctrl`` write and ``mj_step(nstep)``: the extras and all of quadsim's Python per control period together.
 
@@ -26,9 +26,9 @@ import time
 import mujoco
 import numpy as np
 
-from quadsim.model import DEFAULT_PHYSICS_DT, build_model
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, build_model
+from quadsim.physics.params import QuadParams
+from quadsim.physics.plant import QuadPlant
 
 __all__ = ["main", "run"]
 

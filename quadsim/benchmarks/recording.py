@@ -1,7 +1,8 @@
 """Recording benchmark: cost of writing a rollout's ``.rrd`` against the cost of simulating it.
 
 One closed-loop flight (default 100 s = 10 000 control periods, paper-1 faults, observer and FTC on) is simulated
-once and timed; :func:`quadsim.recording.save_rrd` then writes it ``rounds`` times into a temp folder and the median
+once and timed; :func:`quadsim.simulation.recording.save_rrd` then writes it ``rounds`` times into a temp folder and
+the median
 is reported, in s and as a ratio to the simulation time of the same run.
 
 With ``frame_periods > 0`` the same signals (pose, outputs, faults, thrusts, saturation) of the first
@@ -24,9 +25,9 @@ import numpy as np
 import rerun as rr
 
 from quadsim.faults import preset
-from quadsim.recording import TIMELINE, fault_events, log_rollout, save_rrd
-from quadsim.rotations import quat_wxyz_to_xyzw
+from quadsim.physics.rotations import quat_wxyz_to_xyzw
 from quadsim.simulation import Rollout, SimulationConfig, simulate
+from quadsim.simulation.recording import TIMELINE, fault_events, log_rollout, save_rrd
 
 __all__ = ["main", "run"]
 
@@ -34,7 +35,7 @@ _OUTPUT_NAMES = ("z", "phi", "theta", "psi")
 
 
 def _log_frames(rec: rr.RecordingStream, rollout: Rollout) -> None:
-    """The time series of :func:`~quadsim.recording.log_rollout`, one ``log`` call per period and entity."""
+    """The time series of :func:`~quadsim.simulation.recording.log_rollout`, one ``log`` call per period and entity."""
     quat = quat_wxyz_to_xyzw(rollout.quat)
     for k, t in enumerate(rollout.t):
         rec.set_time(TIMELINE, duration=float(t))

@@ -1,6 +1,7 @@
 """Training benchmark: env steps and wall time to the yaw spec for DDPG, TD3 and SAC, and what limits the speed.
 
-For each algorithm, :func:`quadsim.training.train` with a config (default ``paper``: the paper's rates, gamma,
+For each algorithm, :func:`quadsim.experiments.training.train` with a config (default ``paper``: the paper's rates,
+gamma,
 batch, reward and 100-s episodes) but stopping at the first in-training evaluation that meets the yaw spec (every
 fixed set-point settles to |e| < 0.01 rad within 5 s and stays), or at ``budget`` env steps; evaluation time is
 not counted. Measured beside it, in the same process and on one torch thread:
@@ -61,7 +62,7 @@ def run(
     import torch
 
     from quadsim.agents.ddpg import load_policy
-    from quadsim.training import CONFIGS, train
+    from quadsim.experiments.training import CONFIGS, train
 
     torch.set_num_threads(1)
     record: dict = {

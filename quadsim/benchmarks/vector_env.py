@@ -18,7 +18,7 @@ import mujoco.batch
 import numpy as np
 
 import quadsim.envs  # noqa: F401  registers QuadFault-v0
-from quadsim.model import build_model
+from quadsim.physics.model import build_model
 
 __all__ = ["main", "run"]
 
@@ -76,7 +76,7 @@ def _rss_kb() -> int:
 def soak(*, env_steps: int = 1_000_000, n: int = 256, episode_steps: int = 150, samples: int = 10) -> dict:
     """``env_steps`` env steps of N envs (episodes of ``episode_steps``, faults drawn per episode, sensor noise):
     resident memory at ``samples`` points; the record says how much it grew after the first sample."""
-    from quadsim.fault_sampling import FaultDistribution
+    from quadsim.faults.sampling import FaultDistribution
 
     env = gym.make_vec(
         "quadsim:QuadFault-v0", num_envs=n, vectorization_mode="vector_entry_point", episode_steps=episode_steps,

@@ -33,7 +33,7 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-from quadsim.params import QuadParams
+from quadsim.physics.params import QuadParams
 
 __all__ = [
     "DEFAULT_SENSOR_NOISE_STD",

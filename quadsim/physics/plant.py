@@ -2,7 +2,7 @@
 
 :class:`QuadPlant` is the only place that knows MuJoCo's state layout (free joint: world-frame linear velocity,
 body-frame angular velocity, quaternion scalar first) and the flywheel that carries the gyroscopic term
-(:mod:`quadsim.model`). Everything it returns is in the paper's frames: position zeta (m, world), Euler angles
+(:mod:`quadsim.physics.model`). Everything it returns is in the paper's frames: position zeta (m, world), Euler angles
 eta (rad, ZYX), world velocity zeta_dot (m/s) and body rates (p, q, r) (rad/s).
 """
 
@@ -13,10 +13,10 @@ import math
 import mujoco
 import numpy as np
 
-from quadsim.mixer import Mixer
-from quadsim.model import DEFAULT_PHYSICS_DT, DRAG_GROUP, ROTOR_ACTUATORS, build_model
-from quadsim.params import QuadParams
-from quadsim.rotations import euler_from_quat, quat_from_euler
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, DRAG_GROUP, ROTOR_ACTUATORS, build_model
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import euler_from_quat, quat_from_euler
 
 __all__ = ["QuadPlant"]
 
@@ -31,7 +31,7 @@ class QuadPlant:
     physics_dt
         Physics step (s).
     **model_kwargs
-        Passed to :func:`quadsim.model.build_model` (``integrator``, ``drag``, ``gyroscopic``).
+        Passed to :func:`quadsim.physics.model.build_model` (``integrator``, ``drag``, ``gyroscopic``).
     """
 
     def __init__(

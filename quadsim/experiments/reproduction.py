@@ -2,7 +2,7 @@
 
 Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
 hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on the attitude at the default levels
-of :data:`quadsim.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: white 3-cm
+of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: white 3-cm
 altitude noise differentiated by the z PID saturates the thrust channel and swamps the thrust-fault estimate
 (paper-1, 20 s: mean |f_hat_T - f_T| 3.9 N with it, 0 without), which the paper's experiments do not show.
 The psi channel is flown by the
@@ -41,10 +41,10 @@ import numpy as np
 
 from quadsim.agents.pid import AXES
 from quadsim.assets import shipped_policy
-from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD
 from quadsim.faults import FaultSchedule, FaultSpec, preset
-from quadsim.metrics import SETTLE, convergence_times, tracking_rmse
 from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
+from quadsim.simulation.metrics import SETTLE, convergence_times, tracking_rmse
 
 __all__ = ["ReproductionConfig", "default_policy", "reproduce"]
 
@@ -170,7 +170,7 @@ def _run(job: dict) -> dict:
         result["step_rmse"] = float(tracking_rmse(rollout)[i])
         result["step_noise"] = float(np.std((rollout.y_true - rollout.reference)[steady, i]))
     if job.get("record"):
-        from quadsim.recording import fault_events, save_rrd
+        from quadsim.simulation.recording import fault_events, save_rrd
 
         onsets_, labels = fault_events(schedule)
         save_rrd(rollout, job["record"], params=config.params, onsets=onsets_, fault_labels=labels)

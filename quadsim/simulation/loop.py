@@ -12,9 +12,10 @@ One control period k, for every vehicle i at once (DESIGN.md, "The data flow")::
     (x_hat, f_hat)_{k+1} = observer.update(u_k, y_f,k)   (PI observer, eq 33)
 
 Every stage works on arrays with a leading vehicle axis (N, ...), in NumPy, with no Python loop over vehicles:
-the plant is one :class:`mujoco.batch.Batch` (:class:`~quadsim.batch_plant.BatchPlant`), the faults one
-:class:`~quadsim.fault_bank.FaultBank`, noise and wind per-vehicle streams drawn in blocks
-(:class:`~quadsim.random_streams.NormalStreams`, :class:`~quadsim.disturbances.WindBatch`), so that vehicle i's
+the plant is one :class:`mujoco.batch.Batch` (:class:`~quadsim.physics.batch_plant.BatchPlant`), the faults one
+:class:`~quadsim.faults.bank.FaultBank`, noise and wind per-vehicle streams drawn in blocks
+(:class:`~quadsim.simulation.random_streams.NormalStreams`, :class:`~quadsim.simulation.disturbances.WindBatch`), so
+that vehicle i's
 numbers do not depend on the others. Vehicles whose observer differs (fault channels, nominal parameters, FTC on
 or off) are estimated by one :class:`~quadsim.agents.pi_observer.PIObserver` per distinct design; everything
 else is per-vehicle arrays. Termination (crash, flip, fly-away, non-finite state) is per vehicle: a terminated
@@ -35,20 +36,21 @@ import numpy as np
 from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer
 from quadsim.agents.pid import AttitudeAltitudePID
-from quadsim.augmented import augment
-from quadsim.batch_plant import BatchPlant
-from quadsim.disturbances import WindBatch, WindModel
-from quadsim.fault_bank import FaultBank
+from quadsim.control.augmented import augment
+from quadsim.control.feedback_linearization import generalised_input
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
-from quadsim.feedback_linearization import generalised_input
-from quadsim.linear_model import linear_model
-from quadsim.mixer import Mixer
-from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
-from quadsim.params import QuadParams, stack_params
-from quadsim.random_streams import NormalStreams
-from quadsim.rotations import euler_from_quat, wrap_angle
+from quadsim.faults.bank import FaultBank
+from quadsim.physics.batch_plant import BatchPlant
+from quadsim.physics.linear_model import linear_model
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
+from quadsim.physics.params import QuadParams, stack_params
+from quadsim.physics.rotations import euler_from_quat, wrap_angle
+from quadsim.simulation.disturbances import WindBatch, WindModel
+from quadsim.simulation.random_streams import NormalStreams
 
 __all__ = [
+    "ALL_CHANNELS",
     "FLY_AWAY",
     "RECORDED",
     "ClosedLoop",
@@ -81,7 +83,8 @@ class SimulationConfig:
     ``params`` are the vehicle parameters the controllers and the observer are designed with; ``plant_params``
     (default: the same) the vehicle MuJoCo flies, so a run can fly parameter uncertainty or parameter faults.
 
-    ``wind`` (a :mod:`quadsim.disturbances` model, sampled once per control period) adds the drag of the air's
+    ``wind`` (a :mod:`quadsim.simulation.disturbances` model, sampled once per control period) adds the drag of the
+    air's
     motion, A w(t) (N, world frame, A of the plant), to the body: the drag is -A (zeta_dot - w).
 
     ``fly_away`` (m, or None: no limit) ends a run that flies farther than that from its start in any world axis.
@@ -89,7 +92,7 @@ class SimulationConfig:
     experiments fly without a limit; ``QuadFault-v0`` ends episodes at :data:`FLY_AWAY` (50 m).
 
     ``observer_channels`` names the fault channels the PI observer estimates (default: every actuator and sensor
-    channel of ``faults``); :func:`quadsim.augmented.augment` raises if they fail the rank conditions, e.g. a
+    channel of ``faults``); :func:`quadsim.control.augmented.augment` raises if they fail the rank conditions, e.g. a
     constant sensor bias on an angle, indistinguishable from a real attitude offset.
     """
 
@@ -248,7 +251,7 @@ class ClosedLoop:
         What each vehicle flies: one :class:`SimulationConfig` (one vehicle) or a sequence (one per vehicle). All
         share ``physics_dt`` and ``control_dt`` (one batch, one clock).
     controller
-        A :class:`~quadsim.protocols.Controller` for all N vehicles (``reset(ids)``,
+        A :class:`~quadsim.control.protocols.Controller` for all N vehicles (``reset(ids)``,
         ``virtual_acceleration(reference, y) -> v`` on (N, 4) arrays; default: the PID of
         :class:`~quadsim.agents.pid.AttitudeAltitudePID` with each vehicle's ``params``); eq (27) turns v into u.
     nthread
@@ -476,7 +479,7 @@ class ClosedLoop:
         }  # fmt: skip
         if self.wind.windy:
             wind = record["wind"] = self.wind.sample()
-            plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.disturbances
+            plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
         else:
             record["wind"] = self._still_air
         # A vehicle whose command went non-finite stops here; the others are stepped.
@@ -547,7 +550,7 @@ def simulate_batch(
     reference
         Set-points: a function t -> (4,) or (N, 4), an (N, 4) or (4,) array, or None (hover at 1 m).
     controller
-        A :class:`~quadsim.protocols.Controller` for all N vehicles (default: PID).
+        A :class:`~quadsim.control.protocols.Controller` for all N vehicles (default: PID).
     record
         The signals of :data:`RECORDED` to keep (default: all); the others are empty arrays in the rollouts. A
         throughput run records ``()`` and still gets the termination and the flown time of each vehicle.

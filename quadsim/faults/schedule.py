@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadsim.fault_bank import FaultBank
-from quadsim.fault_spec import Channel, ChannelGroup, FaultKind, FaultSpec
+from quadsim.faults.bank import FaultBank
+from quadsim.faults.spec import Channel, ChannelGroup, FaultKind, FaultSpec
 
 __all__ = [
     "Channel",
@@ -195,7 +195,7 @@ def paper_3(*, time_shift: float = 0.0) -> FaultSchedule:
     This choice puts every fault on a different axis, which the observer's rank condition requires (an actuator
     and a sensor fault on one axis are not jointly estimable from that axis' single output). Even so, on the
     8-state sub-model the two sensor faults fail the rank condition (every output is an integrated state; see
-    :mod:`quadsim.augmented`): only the actuator part of this scenario can be estimated and compensated.
+    :mod:`quadsim.control.augmented`): only the actuator part of this scenario can be estimated and compensated.
     """
     faults = [
         FaultSpec(target=Channel.T, onset=50.0 + time_shift, alpha=1.0, beta=5.0),

@@ -40,12 +40,12 @@ import numpy as np
 
 from quadsim.agents.pid import AXES, AttitudeAltitudePID
 from quadsim.assets import shipped_policy
-from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD
 from quadsim.envs.quad_fault import DEFAULT_SETPOINT_RANGE
-from quadsim.model import HOVER_HEIGHT
-from quadsim.params import QuadParams
-from quadsim.rotations import wrap_angle
+from quadsim.physics.model import HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
 
 __all__ = ["EvalSettings", "default_policy_path", "evaluate", "main", "run_metrics", "score_controller"]
 
@@ -172,7 +172,7 @@ def evaluate(
     setpoints
         Step responses per seed and axis.
     noise_levels
-        False: no sensor noise; True: :data:`quadsim.disturbances.DEFAULT_SENSOR_NOISE_STD`.
+        False: no sensor noise; True: :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`.
 
     Returns
     -------

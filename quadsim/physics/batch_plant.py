@@ -3,11 +3,13 @@
 :class:`BatchPlant` is what the closed loop steps (:class:`quadsim.simulation.ClosedLoop`): every vehicle is one
 simulation of the batch, stepped on MuJoCo's C++ thread pool with the GIL released, with live (N, ...) views of
 its state (``qpos``, ``qvel``, ``ctrl``, ``xfrc_applied``). It knows the same state layout as
-:class:`~quadsim.plant.QuadPlant` (free joint ``root`` first: world-frame linear velocity, body-frame angular
-velocity, quaternion scalar first; the ``flywheel`` hinge that carries the gyroscopic term, :mod:`quadsim.model`).
+:class:`~quadsim.physics.plant.QuadPlant` (free joint ``root`` first: world-frame linear velocity, body-frame angular
+velocity, quaternion scalar first; the ``flywheel`` hinge that carries the gyroscopic term,
+:mod:`quadsim.physics.model`).
 
-Per-vehicle physical parameters: vehicles whose :class:`~quadsim.params.QuadParams` differ run on their own
-compiled model (``Batch.set_models``), each built by :func:`quadsim.model.build_model` from the same template, so
+Per-vehicle physical parameters: vehicles whose :class:`~quadsim.physics.params.QuadParams` differ run on their own
+compiled model (``Batch.set_models``), each built by :func:`quadsim.physics.model.build_model` from the same
+template, so
 every value and every constant MuJoCo derives from them (body masses and inertias, rotor gears and limits, drag
 coefficients, arm length, gravity) comes from the one builder; one model is compiled per distinct parameter set.
 (``Batch.expand`` would copy a chosen subset of model fields per simulation instead; the builder writes more of them
@@ -25,9 +27,9 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from quadsim.model import DEFAULT_PHYSICS_DT, ROTOR_ACTUATORS, build_model
-from quadsim.params import QuadParams, stack_params
-from quadsim.rotations import euler_from_quat, quat_from_euler
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, ROTOR_ACTUATORS, build_model
+from quadsim.physics.params import QuadParams, stack_params
+from quadsim.physics.rotations import euler_from_quat, quat_from_euler
 
 __all__ = ["BatchPlant"]
 
@@ -42,7 +44,7 @@ class BatchPlant:
     Parameters
     ----------
     params
-        One :class:`~quadsim.params.QuadParams` for every vehicle, or one per vehicle.
+        One :class:`~quadsim.physics.params.QuadParams` for every vehicle, or one per vehicle.
     n
         Number of vehicles (default: ``len(params)``, or 1 with a single QuadParams).
     physics_dt
@@ -50,7 +52,7 @@ class BatchPlant:
     nthread
         Threads of the batch (0: all CPUs).
     **model_kwargs
-        Passed to :func:`quadsim.model.build_model` (``integrator``, ``drag``, ``gyroscopic``).
+        Passed to :func:`quadsim.physics.model.build_model` (``integrator``, ``drag``, ``gyroscopic``).
     """
 
     def __init__(

@@ -13,7 +13,7 @@ with rotor thrust ``f_i = k w_i^2`` (N). Eq (26) is the inverse of this map, wri
 The gyroscopic term of eq (12) uses Omega_Gamma = w1 - w2 + w3 - w4 = sum(spin_i * w_i).
 
 All functions accept arrays with any leading batch shape (..., 4). A mixer of N vehicles with their own parameters
-(a :class:`~quadsim.params.ParamsStack`) maps (N, 4) arrays with each vehicle's matrices.
+(a :class:`~quadsim.physics.params.ParamsStack`) maps (N, 4) arrays with each vehicle's matrices.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.params import ParamsStack, QuadParams
+from quadsim.physics.params import ParamsStack, QuadParams
 
 __all__ = ["ROTOR_DIRECTIONS", "ROTOR_SPIN", "MixResult", "Mixer", "Saturation"]
 

@@ -2,7 +2,8 @@
 
 Each case starts from a random attitude (|phi|, |theta| <= 0.5 rad, any psi), body rates and velocity, and flies
 piecewise-constant random rotor thrusts near hover (each rotor within +-5 % of m g / 4, a new draw every 50 ms)
-for 3 s. The same commands drive :class:`~quadsim.plant.QuadPlant` and :func:`quadsim.reference.simulate_reference`;
+for 3 s. The same commands drive :class:`~quadsim.physics.plant.QuadPlant` and
+:func:`quadsim.physics.reference.simulate_reference`;
 position and attitude (geodesic angle between the two attitudes) are compared every 10 ms.
 
 ``quadsim validate --out DIR`` runs it and writes ``validation.png``, ``summary.json`` and ``summary.md``; the
@@ -17,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
-from quadsim.reference import euler_accel_lagrange, euler_accel_newton_euler, simulate_reference
-from quadsim.rotations import attitude_error, quat_from_euler
+from quadsim.physics.params import QuadParams
+from quadsim.physics.plant import QuadPlant
+from quadsim.physics.reference import euler_accel_lagrange, euler_accel_newton_euler, simulate_reference
+from quadsim.physics.rotations import attitude_error, quat_from_euler
 
 __all__ = [
     "CaseResult",
@@ -111,7 +112,7 @@ def run_case(
 ) -> CaseResult:
     """Fly one case in MuJoCo and in the reference model and compare them every ``sample_dt`` seconds.
 
-    ``reference`` is the (t, x) of :func:`quadsim.reference.simulate_reference` for this case when already
+    ``reference`` is the (t, x) of :func:`quadsim.physics.reference.simulate_reference` for this case when already
     computed (the expensive part; :func:`sweep_physics_step` reuses it across steps and integrators).
     """
     samples = round(case.segment_duration / sample_dt)
@@ -170,7 +171,7 @@ def sweep_physics_step(
     """Error against the reference equations and cost of each (integrator, physics step) setting.
 
     Every setting flies the same ``cases`` validation cases (:func:`random_case`; the reference is integrated
-    once per case). Cost: wall time of :class:`~quadsim.plant.QuadPlant` stepping ``cost_duration`` simulated
+    once per case). Cost: wall time of :class:`~quadsim.physics.plant.QuadPlant` stepping ``cost_duration`` simulated
     seconds at hover (one ``step(nstep)`` call per 10-ms period, the loop's pattern), as microseconds per
     simulated second and as a ratio to RK4 at 1 ms measured in the same run. A setting ``meets`` the
     :data:`STEP_TOLERANCE` when both worst errors stay within it.
@@ -323,7 +324,7 @@ def write_report(
         axes[0, 0].plot(first.t, first.reference_state[:, i], "--", label=f"{label} reference")
     axes[0, 0].set(title=f"Case seed {first.case.seed}: position", xlabel="time (s)", ylabel="position (m)")
     axes[0, 0].legend(fontsize=7, ncol=2)
-    from quadsim.rotations import euler_from_quat
+    from quadsim.physics.rotations import euler_from_quat
 
     eta_mj = np.unwrap(euler_from_quat(first.mujoco_quat), axis=0)
     for i, label in enumerate(("phi", "theta", "psi")):

@@ -34,7 +34,8 @@ Configs (:data:`CONFIGS`)
 Evaluation during training
 --------------------------
 Every ``eval_every`` env steps the deterministic policy flies the fixed set-points ``eval_setpoints`` from hover
-for ``eval_duration`` s through :func:`quadsim.evaluation.score_controller` (the code ``quadsim evaluate`` uses,
+for ``eval_duration`` s through :func:`quadsim.experiments.evaluation.score_controller` (the code ``quadsim
+evaluate`` uses,
 no noise, no fault). The spec is met when every run settles to |e| < 0.01 within 5 s and stays there. The best
 evaluated model is kept (``best_model.zip``: most runs settled, then the lowest worst steady-state error);
 ``stop_on_spec`` ends the run at the first evaluation meeting the spec.
@@ -184,7 +185,7 @@ def make_env(*, axis: str, config: TrainConfig):
 def evaluate_in_training(model: Any, *, axis: str, config: TrainConfig) -> dict[str, Any]:
     """Fly ``config.eval_setpoints`` with the deterministic policy (no noise, no fault): spec met, RMSE."""
     from quadsim.agents.ddpg import PolicyController
-    from quadsim.evaluation import EvalSettings, score_controller
+    from quadsim.experiments.evaluation import EvalSettings, score_controller
 
     settings = EvalSettings(duration=config.eval_duration)
     runs = score_controller(

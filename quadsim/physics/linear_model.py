@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 from scipy.signal import cont2discrete
 
-from quadsim.mixer import Mixer
-from quadsim.params import QuadParams
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.params import QuadParams
 
 __all__ = [
     "INPUT_NAMES",
@@ -148,7 +148,7 @@ def mujoco_linearisation(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Continuous (A, B, C) of the sub-model from MuJoCo's ``mjd_transitionFD`` at the ``hover`` keyframe.
 
-    ``mjd_transitionFD`` does not support the RK4 integrator of :class:`~quadsim.plant.QuadPlant`, so the
+    ``mjd_transitionFD`` does not support the RK4 integrator of :class:`~quadsim.physics.plant.QuadPlant`, so the
     linearisation runs on the same compiled model switched to MuJoCo's semi-implicit ``Euler`` integrator (no joint
     damping, so nothing is treated implicitly). For one semi-implicit Euler step ``v+ = v + h a(q, v, f)``,
     ``q+ = q (+) h K v+`` the velocity rows of the discrete Jacobians give the continuous ones *exactly* (up to the
@@ -174,7 +174,7 @@ def mujoco_linearisation(
     A, B, C
         Continuous matrices with the layout of :func:`continuous_matrices`.
     """
-    from quadsim.plant import QuadPlant  # local import: the plant pulls in the MJCF builder
+    from quadsim.physics.plant import QuadPlant  # local import: the plant pulls in the MJCF builder
 
     params = params or QuadParams.preset("paper")
     plant = QuadPlant(params, physics_dt=physics_dt)

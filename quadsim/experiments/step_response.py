@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.agents.pid import AXES, AttitudeAltitudePID
-from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
-from quadsim.params import QuadParams
-from quadsim.plant import QuadPlant
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
+from quadsim.physics.plant import QuadPlant
 
 __all__ = ["DEFAULT_STEPS", "StepMetrics", "step_response"]
 

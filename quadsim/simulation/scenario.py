@@ -12,7 +12,7 @@ Layout (every table and key optional; unknown keys are errors)::
 
     [timing]
     duration = 100.0                 # s
-    physics_dt = 0.01                # s (default: quadsim.model.DEFAULT_PHYSICS_DT)
+    physics_dt = 0.01                # s (default: quadsim.physics.model.DEFAULT_PHYSICS_DT)
     control_dt = 0.01                # s
 
     [reference]                      # constant set-point [z (m), phi, theta, psi (rad)] ...
@@ -26,7 +26,7 @@ Layout (every table and key optional; unknown keys are errors)::
     time_shift = 0.0                 # s added to the preset's onsets
 
     [disturbances]
-    wind = { kind = "constant", velocity = [1.0, 0.0, 0.0] }   # quadsim.disturbances.wind_from_config
+    wind = { kind = "constant", velocity = [1.0, 0.0, 0.0] }   # quadsim.simulation.disturbances.wind_from_config
     sensor_noise_std = "default"     # or [z, phi, theta, psi] (m, rad); default none
 
     [controller]                     # per axis: "pid" (default), or on one axis a trained policy:
@@ -52,11 +52,11 @@ from typing import Any
 import numpy as np
 
 from quadsim.agents.pid import AXES
-from quadsim.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.faults import FaultSchedule, FaultSpec, available_presets, preset
-from quadsim.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
-from quadsim.params import QuadParams
-from quadsim.simulation import SimulationConfig
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
+from quadsim.simulation.loop import SimulationConfig
 
 __all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
 
@@ -192,7 +192,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
             raise ValueError(f"controller.{axis}: a policy already drives {policy_axis}; one policy axis at most")
         target = controller[len("ddpg:") :]
         if target == "shipped":
-            from quadsim.reproduction import default_policy
+            from quadsim.experiments.reproduction import default_policy
 
             shipped = default_policy()
             if shipped is None:

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec
+from quadsim.faults.schedule import FaultSchedule
+from quadsim.faults.spec import Channel, ChannelGroup, FaultSpec
 
 __all__ = ["PAPER_BETA", "FaultDistribution"]
 

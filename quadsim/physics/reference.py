@@ -31,9 +31,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from quadsim.mixer import Mixer
-from quadsim.params import QuadParams
-from quadsim.rotations import euler_rate_matrix, euler_rate_matrix_inv, rotation_matrix
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import euler_rate_matrix, euler_rate_matrix_inv, rotation_matrix
 
 __all__ = [
     "body_rate_derivative",

@@ -37,10 +37,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quadsim.faults import FaultSchedule
-from quadsim.mixer import ROTOR_DIRECTIONS
-from quadsim.params import QuadParams
-from quadsim.rotations import quat_wxyz_to_xyzw
-from quadsim.simulation import Rollout
+from quadsim.physics.mixer import ROTOR_DIRECTIONS
+from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import quat_wxyz_to_xyzw
+from quadsim.simulation.loop import Rollout
 
 __all__ = ["TIMELINE", "blueprint", "fault_events", "log_rollout", "save_rrd", "view"]
 
@@ -275,7 +275,9 @@ def view(path: str | Path) -> subprocess.Popen:
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"no Rerun recording at {path}: write one first (quadsim.recording.save_rrd)")
+        raise FileNotFoundError(
+            f"no Rerun recording at {path}: write one first (quadsim.simulation.recording.save_rrd)"
+        )
     exe = Path(sys.executable).with_name("rerun")
     cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
     return subprocess.Popen([*cmd, str(path)])

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadsim.params import QuadParams
+from quadsim.physics.params import QuadParams
 
 __all__ = ["MIN_TILT_COSINE", "channel_damping", "generalised_input"]
 
@@ -27,7 +27,7 @@ MIN_TILT_COSINE = 0.1
 
 def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     """u = [T (N), tau_phi, tau_theta, tau_psi (N m)] from virtual accelerations ``v`` (..., 4) at attitude ``eta``
-    (..., 3 or more; rad): one vehicle, or N with a :class:`~quadsim.params.ParamsStack` of their parameters."""
+    (..., 3 or more; rad): one vehicle, or N with a :class:`~quadsim.physics.params.ParamsStack` of their parameters."""
     v = np.asarray(v, dtype=float)
     eta = np.asarray(eta, dtype=float)
     tilt = np.maximum(np.cos(eta[..., 0]) * np.cos(eta[..., 1]), MIN_TILT_COSINE)

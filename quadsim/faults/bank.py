@@ -29,10 +29,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadsim.fault_spec import ChannelGroup, FaultKind
+from quadsim.faults.spec import ChannelGroup, FaultKind
 
 if TYPE_CHECKING:  # annotations only: quadsim.faults builds its schedules on this module
-    from quadsim.faults import FaultSchedule
+    from quadsim.faults.schedule import FaultSchedule
 
 __all__ = ["FaultBank"]
 

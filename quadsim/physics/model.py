@@ -1,4 +1,4 @@
-"""The MuJoCo model: the MJCF template of ``assets/`` filled from :class:`~quadsim.params.QuadParams`.
+"""The MuJoCo model: the MJCF template of ``assets/`` filled from :class:`~quadsim.physics.params.QuadParams`.
 
 The template (``quadsim/assets/quadcopter.xml``) holds names, structure and looks; this module writes every physical
 value into it with :class:`mujoco.MjSpec`, so the dataclass stays the single source of truth.
@@ -17,7 +17,7 @@ What the compiled model contains
   carries the rotors' net angular momentum h = I_r Omega_Gamma e3. Its hinge is frictionless, so its absolute
   spin (and h) is conserved and it exerts no yaw torque; the body's own inertia is reduced by the flywheel's
   transverse part, diag(Ixx - I_r/2, Iyy - I_r/2, Izz), so the total is exactly the paper's. Then
-  d/dt(I omega) + omega x (I omega + h) = tau, which is eq (11)-(12). :class:`~quadsim.plant.QuadPlant` sets h
+  d/dt(I omega) + omega x (I omega + h) = tau, which is eq (11)-(12). :class:`~quadsim.physics.plant.QuadPlant` sets h
   whenever the rotor thrusts change (the paper's ideal motors, eq 7 with w_dot = 0); with ``motor_tau > 0`` the
   thrusts change within a control period and it resets h after every physics step (a Python loop: slower).
 * ``imu`` site with ``gyro``, ``accelerometer``, ``orientation`` (framequat), ``position`` and ``velocimeter``.
@@ -35,8 +35,8 @@ from importlib import resources
 import mujoco
 import numpy as np
 
-from quadsim.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN
-from quadsim.params import QuadParams
+from quadsim.physics.mixer import ROTOR_DIRECTIONS, ROTOR_SPIN
+from quadsim.physics.params import QuadParams
 
 __all__ = [
     "DEFAULT_PHYSICS_DT",

@@ -1,7 +1,7 @@
 """What a fault is: its target channel, its kind and its parameters (:class:`FaultSpec`), validated.
 
 The formulas of each kind are in :mod:`quadsim.faults` (module docstring) and implemented once, in
-:class:`quadsim.fault_bank.FaultBank`; :class:`quadsim.faults.FaultSchedule` groups specs into one vehicle's
+:class:`quadsim.faults.bank.FaultBank`; :class:`quadsim.faults.FaultSchedule` groups specs into one vehicle's
 scenario. Everything here is re-exported by :mod:`quadsim.faults`.
 """
 

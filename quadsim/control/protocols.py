@@ -35,7 +35,7 @@ class Controller(Protocol):
     """A controller of the four channels [z, phi, theta, psi], called once per control period.
 
     It returns virtual accelerations v (m/s^2 for z, rad/s^2 for the angles); the loop turns them into
-    u = [T, tau] with eq (27) (:func:`quadsim.feedback_linearization.generalised_input`), so a PID, a learned
+    u = [T, tau] with eq (27) (:func:`quadsim.control.feedback_linearization.generalised_input`), so a PID, a learned
     policy on one axis, or a mix of them all plug in the same way (:class:`quadsim.simulation.ClosedLoop`).
     """
 

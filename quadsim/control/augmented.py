@@ -37,7 +37,7 @@ import control
 import numpy as np
 
 from quadsim.faults import Channel, ChannelGroup
-from quadsim.linear_model import DiscreteLinearModel
+from quadsim.physics.linear_model import DiscreteLinearModel
 
 __all__ = ["AugmentedSystem", "FaultObservabilityError", "augment", "check_fault_estimability"]
 
