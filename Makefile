@@ -32,6 +32,8 @@ bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics
 	$(BIN)/quadsim bench observer
 	$(BIN)/quadsim bench closed_loop
+	$(BIN)/quadsim bench batch
+	$(BIN)/quadsim bench vector_env
 	$(BIN)/quadsim bench recording
 
 lint: $(BIN)/.installed

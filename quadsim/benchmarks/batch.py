@@ -17,13 +17,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
-import mujoco.batch
-import numpy as np
-
+from quadsim.benchmarks.bare import bare_batch, interleaved_medians
 from quadsim.faults import preset
-from quadsim.physics.model import build_model
 from quadsim.simulation import SimulationConfig, simulate_batch
 
 __all__ = ["main", "run"]
@@ -38,31 +34,14 @@ def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), duration: float = 20.0, ro
             SimulationConfig(duration=duration, faults=preset("paper-1", time_shift=-45.0), seed=i) for i in range(n)
         ]
         first = configs[0]
-        model = build_model(first.params, timestep=first.physics_dt)
-        batch = mujoco.batch.Batch(model, n, nthread=nthread, persistent=True)
-        ctrl = batch.bind("ctrl")
         periods = round(duration / first.control_dt)
-        substeps = round(first.control_dt / first.physics_dt)
-        hover = first.params.hover_thrust / 4
-
-        def physics(batch=batch, ctrl=ctrl, periods=periods, substeps=substeps, hover=hover):
-            batch.reset(keyframe=0)
-            batch.bind("qvel")[:, :6] = (0.5, -0.3, 0.2, 0.4, -0.6, 0.3)
-            for k in range(periods):
-                ctrl[:, :4] = hover * (1.0 + 0.01 * (k % 3 - 1))
-                batch.step(nstep=substeps)
+        physics = bare_batch(first.params, n, physics_dt=first.physics_dt, periods=periods, nthread=nthread)
 
         def loop(configs=configs):
             out = simulate_batch(configs, record=(), nthread=nthread)
             assert all(r.terminated is None for r in out), [r.terminated for r in out]
 
-        samples: dict[str, list[float]] = {"loop": [], "physics": []}
-        for _ in range(rounds):
-            for name, fn in (("physics", physics), ("loop", loop)):
-                start = time.perf_counter()
-                fn()
-                samples[name].append(time.perf_counter() - start)
-        med = {k: float(np.median(v)) for k, v in samples.items()}
+        med = interleaved_medians({"physics": physics, "loop": loop}, rounds)
         rows.append({
             "n": n,
             "loop_s": round(med["loop"], 4),

@@ -14,11 +14,10 @@ import json
 import time
 
 import gymnasium as gym
-import mujoco.batch
 import numpy as np
 
 import quadsim.envs  # noqa: F401  registers QuadFault-v0
-from quadsim.physics.model import build_model
+from quadsim.benchmarks.bare import bare_batch, interleaved_medians
 
 __all__ = ["main", "run"]
 
@@ -31,31 +30,16 @@ def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 200, rounds: 
         task = env.unwrapped.task
         rng = np.random.default_rng(0)
         actions = rng.uniform(-1, 1, (steps, n, 1)).astype(np.float32)
-        model = build_model(task.params, timestep=task.loop.plant.physics_dt)
-        batch = mujoco.batch.Batch(model, n, persistent=True)
-        ctrl = batch.bind("ctrl")
-        periods = steps * task.control_periods
-        substeps = round(task.loop.control_dt / task.loop.plant.physics_dt)
-        hover = task.params.hover_thrust / 4
-
-        def physics(batch=batch, ctrl=ctrl, periods=periods, substeps=substeps, hover=hover):
-            batch.reset(keyframe=0)
-            for k in range(periods):
-                ctrl[:, :4] = hover * (1.0 + 0.01 * (k % 3 - 1))
-                batch.step(nstep=substeps)
+        physics = bare_batch(
+            task.params, n, physics_dt=task.loop.plant.physics_dt, periods=steps * task.control_periods
+        )
 
         def env_loop(env=env, actions=actions):
             env.reset(seed=0)
             for a in actions:
                 env.step(a)
 
-        samples: dict[str, list[float]] = {"env": [], "physics": []}
-        for _ in range(rounds):
-            for name, fn in (("physics", physics), ("env", env_loop)):
-                start = time.perf_counter()
-                fn()
-                samples[name].append(time.perf_counter() - start)
-        med = {k: float(np.median(v)) for k, v in samples.items()}
+        med = interleaved_medians({"physics": physics, "env": env_loop}, rounds)
         simulated = steps * task.agent_dt
         rows.append({
             "n": n,
