@@ -59,6 +59,8 @@ OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
 
 FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution
+#: The loop signals a step of the task reads.
+_KEEP = ("y_control", "f_actuator", "f_sensor", "f_hat", "saturation")
 
 
 def parse_faults(faults: FaultsArg) -> FaultSchedule | FaultDistribution | None:
@@ -243,18 +245,23 @@ class AxisTask:
         override = {self.axis_index: clipped * self.action_scale}
         reference = self.reference()
         saturated = np.zeros(self.n, dtype=np.int64)
-        y_c = f_a = f_s = f_hat = None
+        frozen: dict[str, np.ndarray] = {}  # rows of the envs that stopped before the agent step's last period
         for _ in range(self.control_periods):
             flying = loop.active
-            record = loop.step(reference, override=override)
-            if y_c is None:
-                y_c, f_a, f_s, f_hat = (record[k].copy() for k in ("y_control", "f_actuator", "f_sensor", "f_hat"))
-            else:  # keep each env's last flown period
-                for dst, key in ((y_c, "y_control"), (f_a, "f_actuator"), (f_s, "f_sensor"), (f_hat, "f_hat")):
-                    dst[flying] = record[key][flying]
+            record = loop.step(reference, override=override, keep=_KEEP)
             saturated += flying & np.any(record["saturation"] != 0, axis=1)
-            if not loop.active.any():
-                break
+            if not loop.all_active:  # rare: keep each stopped env's last flown period
+                stopped = flying & ~loop.active
+                for key in _KEEP:
+                    frozen.setdefault(key, record[key].copy())[stopped] = record[key][stopped]
+                if not loop.active.any():
+                    break
+        last = {key: record[key] for key in _KEEP}
+        if frozen:
+            gone = ~loop.active
+            for key in _KEEP:
+                last[key] = np.where(gone.reshape(-1, *([1] * (record[key].ndim - 1))), frozen[key], record[key])
+        y_c, f_a, f_s, f_hat = last["y_control"], last["f_actuator"], last["f_sensor"], last["f_hat"]
         termination = loop.terminated.copy()
         done = ~np.equal(termination, None)
         self.steps += 1

@@ -116,3 +116,38 @@ def test_sb3_vec_env_matches_the_gymnasium_vector_env_and_trains():
     model = DDPG("MlpPolicy", QuadFaultVecEnv(8, reward="dense", episode_steps=20), learning_starts=40, seed=0)
     model.learn(200)
     assert model.num_timesteps >= 200
+
+
+def test_an_env_that_crashes_mid_step_reports_its_last_flown_period():
+    """Thrust faults drawn per episode (half the envs lose 90-95 % of their thrust early): the envs that crash in
+    the middle of an agent step report the observation, termination and faults of their last flown period,
+    exactly as the single env with the same seed, while the others fly on."""
+    kwargs = {
+        "faults": FaultDistribution(channels=("T",), probability=0.5, max_faults=1, alpha=(0.05, 0.1),
+                                    beta_fraction=0.0, onset=(0.05, 0.35)),
+        "observer": False, "ftc": False, "episode_steps": 12,
+    }  # fmt: skip
+    n, seed = 6, 3
+    vec = make_vec(n, **kwargs)
+    vec.reset(seed=seed)
+    singles = [gym.make("quadsim:QuadFault-v0", **kwargs) for _ in range(n)]
+    for k, env in enumerate(singles):
+        env.reset(seed=seed + k)
+    alive = np.ones(n, dtype=bool)
+    crashed = 0
+    for _ in range(kwargs["episode_steps"]):
+        obs_v, _, term_v, trunc_v, info_v = vec.step(np.zeros((n, 1), dtype=np.float32))
+        for k in np.nonzero(alive)[0]:
+            obs_s, _, term_s, trunc_s, info_s = singles[k].step(np.zeros(1, dtype=np.float32))
+            assert term_v[k] == term_s and trunc_v[k] == trunc_s
+            if trunc_s:
+                np.testing.assert_array_equal(info_v["final_obs"][k], obs_s)
+            elif term_s:
+                alive[k] = False
+                crashed += 1
+                np.testing.assert_array_equal(info_v["final_obs"][k], obs_s)
+                assert info_v["final_info"]["termination"][k] == info_s["termination"]
+                np.testing.assert_array_equal(info_v["final_info"]["f_actuator"][k], info_s["f_actuator"])
+            else:
+                np.testing.assert_array_equal(obs_v[k], obs_s)
+    assert 0 < crashed < n  # some crashed, some flew on

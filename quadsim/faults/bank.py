@@ -201,6 +201,11 @@ class FaultBank:
         out[self._vehicle[sel], self._channel[sel]] = True
         return out
 
+    def idle(self, group: ChannelGroup, t_max: float) -> bool:
+        """Whether no fault of ``group`` can act yet at any vehicle's time (all times <= ``t_max`` s): then
+        :meth:`apply` would return the signal unchanged and zero faults."""
+        return not self._layers[_GROUP[group]] or t_max < self._earliest[_GROUP[group]]
+
     def apply(
         self, group: ChannelGroup, t: np.ndarray | float, signal: np.ndarray, rows: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:

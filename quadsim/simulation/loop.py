@@ -297,6 +297,7 @@ class ClosedLoop:
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
         self._start = np.array([0.0, 0.0, HOVER_HEIGHT])
         self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
+        self._limited = bool(np.isfinite(self._fly_away).any())
 
         groups: dict[tuple, list[int]] = {}
         self.channels: list[tuple[Channel, ...]] = []
@@ -322,6 +323,9 @@ class ClosedLoop:
         self.terminated = np.full(n, None, dtype=object)
         self._flying = np.ones(n, dtype=bool)
         self._still_air = np.zeros((n, 3))
+        self._no_fault = np.zeros((n, 4))
+        self._no_fault.flags.writeable = False
+        self._still_air.flags.writeable = False
         self.f_hat = np.zeros((n, len(ALL_CHANNELS)))
         self._psi = np.zeros(n)
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -382,6 +386,11 @@ class ClosedLoop:
         """(N,) bool: the vehicles still flying."""
         return self._flying.copy()
 
+    @property
+    def all_active(self) -> bool:
+        """Whether every vehicle is still flying."""
+        return bool(self._flying.all())
+
     def stop(self, mask: np.ndarray, reason: str) -> None:
         """Terminate the still-flying vehicles of the (N,) bool ``mask`` with ``reason``."""
         hit = mask & self._flying
@@ -410,7 +419,10 @@ class ClosedLoop:
         if rows is None:
             self._psi = y[:, 3].copy()
             noisy = y + self._noise_std * self._noise.draw() if self._noisy else y
-            return (y, *self.faults.apply(ChannelGroup.SENSOR, self.t, noisy))
+            t = self.t
+            if self.faults.idle(ChannelGroup.SENSOR, float(t.max())):
+                return y, noisy.copy() if noisy is y else noisy, np.zeros_like(y)
+            return (y, *self.faults.apply(ChannelGroup.SENSOR, t, noisy))
         self._psi[rows] = y[rows, 3]
         noisy = y.copy()
         if self._noisy:
@@ -434,19 +446,27 @@ class ClosedLoop:
                 y_c[g.rows] = g.compensator.output(y_f[g.rows], f_hat)
         return y_c
 
-    def step(self, reference: np.ndarray, *, override: dict[int, np.ndarray | float] | None = None) -> dict:
+    def step(
+        self,
+        reference: np.ndarray,
+        *,
+        override: dict[int, np.ndarray | float] | None = None,
+        keep: Sequence[str] | None = None,
+    ) -> dict:
         """One control period with set-points ``reference`` ((N, 4) or (4,) for all); returns what was measured
         and applied, one (N, ...) array per signal of :data:`RECORDED`.
 
         ``override`` replaces the controller's virtual acceleration of some channels ({index: v}, index 0-3 of
         [z, phi, theta, psi]; v (N,) or one number; m/s^2 or rad/s^2): the hook through which an agent drives an
-        axis. Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
+        axis. ``keep`` names the signals of :data:`RECORDED` to return (default: all; ``()`` for none, the
+        cheapest). Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
         vehicle has terminated raises RuntimeError.
         """
         active = self._flying
         if not active.any():
             raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
         n, t, plant = self.n, self.t, self.plant
+        t_max = float(t.max())
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
@@ -462,26 +482,24 @@ class ClosedLoop:
                 u = u.copy() if u is u_cmd else u
                 f_hat = self.f_hat[:, g.columns] if g.all_rows else self.f_hat[g.rows][:, g.columns]
                 u[g.rows] = g.compensator.input(u_cmd[g.rows], f_hat)
-        u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u)
+        if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
+            u_f, f_a = u, self._no_fault
+        else:
+            u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u)
         requested = self.mixer.thrusts(u_f)
         lo, hi = plant.thrust_min, plant.thrust_max  # the rotors of the flown vehicle saturate
         clipped = np.minimum(np.maximum(requested, lo), hi)
-        faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped)
-        # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
-        thrusts = np.minimum(np.maximum(faulty, lo), hi)
-        qpos, qvel = plant.qpos, plant.qvel
-        record = {
-            "t": t, "position": qpos[:, 0:3].copy(), "quat": qpos[:, 3:7].copy(), "euler": y[:, 1:],
-            "velocity": qvel[:, 0:3].copy(), "body_rates": qvel[:, 3:6].copy(), "reference": r, "y_true": y,
-            "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts,
-            "saturation": (requested - clipped) + (faulty - thrusts), "f_hat": self.f_hat.copy(),
-            "f_actuator": f_a, "f_sensor": f_s,
-        }  # fmt: skip
-        if self.wind.windy:
-            wind = record["wind"] = self.wind.sample()
-            plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
+        if self.faults.idle(ChannelGroup.ROTOR, t_max):
+            faulty = thrusts = clipped
         else:
-            record["wind"] = self._still_air
+            faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped)
+            # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
+            thrusts = np.minimum(np.maximum(faulty, lo), hi)
+        wind = self.wind.sample() if self.wind.windy else self._still_air
+        if self.wind.windy:
+            plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
+        at = locals()
+        record = {key: self._signal(key, at) for key in (RECORDED if keep is None else keep)}
         # A vehicle whose command went non-finite stops here; the others are stepped.
         finite = np.isfinite(thrusts.sum(axis=1))
         if not finite.all():
@@ -504,14 +522,39 @@ class ClosedLoop:
         self._terminate(step)
         return record
 
+    def _signal(self, key: str, at: dict) -> np.ndarray:
+        """Signal ``key`` of :data:`RECORDED` from the locals ``at`` of :meth:`step` (state copied before the step)."""
+        qpos, qvel = self.plant.qpos, self.plant.qvel
+        if key == "position":
+            return qpos[:, 0:3].copy()
+        if key == "quat":
+            return qpos[:, 3:7].copy()
+        if key == "velocity":
+            return qvel[:, 0:3].copy()
+        if key == "body_rates":
+            return qvel[:, 3:6].copy()
+        if key == "euler":
+            return at["y"][:, 1:]
+        if key == "saturation":
+            return (at["requested"] - at["clipped"]) + (at["faulty"] - at["thrusts"])
+        if key == "f_hat":
+            return self.f_hat.copy()
+        names = {"reference": "r", "y_true": "y", "y_meas": "y_f", "y_control": "y_c", "u_applied": "u_f",
+                 "f_actuator": "f_a", "f_sensor": "f_s"}  # fmt: skip
+        return at[names.get(key, key)]
+
     def _terminate(self, stepped: np.ndarray) -> None:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         qpos, qvel = self.plant.qpos, self.plant.qvel
         non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1)) | self.plant.failed()
         crash = qpos[:, 2] <= CRASH_HEIGHT
         flip = qpos[:, 4] ** 2 + qpos[:, 5] ** 2 >= 0.5  # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z)
-        away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
-        if not (non_finite | crash | flip | away).any():
+        if self._limited:
+            away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
+            bad = non_finite | crash | flip | away
+        else:
+            away, bad = None, non_finite | crash | flip
+        if not bad.any():
             return
         for mask, reason in (
             (non_finite, "non-finite state"),
@@ -519,7 +562,7 @@ class ClosedLoop:
             (flip, "flip: body z points down"),
         ):
             self.stop(stepped & mask, reason)
-        for limit in np.unique(self._fly_away[away & stepped]):
+        for limit in np.unique(self._fly_away[away & stepped]) if away is not None else ():
             self.stop(stepped & away & (self._fly_away == limit), f"fly-away: more than {limit:g} m from the start")
 
 
@@ -574,24 +617,24 @@ def simulate_batch(
     periods = np.array([round(c.duration / loop.control_dt) for c in loop.configs])
     horizon_len = int(periods.max())
     store: dict[str, np.ndarray] = {}
-    flown = np.zeros(loop.n, dtype=np.int64)
+    ends = set(periods.tolist())
     horizon = range(horizon_len)
     if progress:
         from tqdm import tqdm
 
         horizon = tqdm(horizon, desc="simulating", unit=" sim-s", unit_scale=loop.control_dt, mininterval=0.5)
     for k in horizon:
-        flying = loop.active & (k < periods)
-        if not flying.any():
+        if k in ends:
+            loop.stop(periods <= k, _DONE)  # flew its whole duration: stop stepping it
+        if not loop.active.any():
             break
-        loop.stop(~flying, _DONE)  # flew its whole duration: stop stepping it
-        rec = loop.step(ref_of(k * loop.control_dt))
+        rec = loop.step(ref_of(k * loop.control_dt), keep=keep)
         for key in keep:
             value = rec[key].reshape(loop.n, -1)
             if key not in store:  # (K, N, width): memory 8 bytes x K x N x width per recorded signal
                 store[key] = np.zeros((horizon_len, loop.n, value.shape[1]))
             store[key][k] = value
-        flown[flying] += 1
+    flown = loop.k.copy()  # each vehicle's periods: it is stepped from k = 0 until it stops
     reasons = [None if r is _DONE else r for r in loop.terminated.tolist()]
     out = []
     for i, config in enumerate(loop.configs):
