@@ -66,6 +66,8 @@ Reference = Callable[[float], np.ndarray]
 FLY_AWAY = 50.0
 #: Height (m) at or below which the vehicle has hit the floor.
 CRASH_HEIGHT = 0.05
+#: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
+_WIND_STREAM = 1
 #: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
 _DONE = "flew its duration"
 
@@ -341,7 +343,9 @@ class ClosedLoop:
     ) -> None:
         """Vehicles ``ids`` (default: all) back to the hover keyframe at t = 0.
 
-        ``seeds`` (one per vehicle; default: each config's) seed their sensor noise, fault and wind streams.
+        ``seeds`` (one per vehicle; default: each config's) seed their sensor noise (``default_rng(seed)``), fault
+        (``SeedSequence(seed).spawn``, as :meth:`FaultSchedule.reset`) and wind (``SeedSequence([seed, 1])``)
+        streams: three independent streams.
         ``faults`` (one schedule per vehicle) replaces their fault schedules for the next run. The observers'
         channels (:attr:`channels`) are fixed at construction: faults on other channels are injected but neither
         estimated nor compensated.
@@ -362,7 +366,8 @@ class ClosedLoop:
         self.controller.reset(ids if len(ids) < self.n else None)
         if self._noisy:
             self._noise.reset(ids, seeds)
-        self.wind.reset(ids, seeds)
+        # the wind from a stream of its own: default_rng(seed) is the sensor noise's
+        self.wind.reset(ids, [np.random.SeedSequence([seed, _WIND_STREAM]) for seed in seeds])
         x0 = np.r_[HOVER_HEIGHT, np.zeros(7)]
         for g in self._groups:
             mine = np.nonzero(np.isin(g.rows, ids))[0]
