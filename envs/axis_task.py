@@ -113,8 +113,11 @@ class AxisTask:
             raise ValueError(f"QuadFaultEnv: episode_steps must be an integer >= 1, got {episode_steps!r}")
         if not (isinstance(n, int) and n >= 1):
             raise ValueError(f"QuadFaultEnv: num_envs must be an integer >= 1, got {n!r}")
+        for name, value in (("agent_dt", agent_dt), ("control_dt", control_dt), ("physics_dt", physics_dt)):
+            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+                raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0 s, got {value!r}")
         ratio = agent_dt / control_dt
-        if not (agent_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+        if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
                 f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
             )
@@ -206,7 +209,10 @@ class AxisTask:
             rng = self.rngs[i]
             opts = opts or {}
             if "setpoint" in opts:
-                self.setpoint[i] = float(opts["setpoint"])
+                value = float(opts["setpoint"])
+                if not np.isfinite(value):
+                    raise ValueError(f"QuadFaultEnv.reset: options['setpoint'] must be a finite number, got {value!r}")
+                self.setpoint[i] = value
             else:
                 self.setpoint[i] = float(rng.uniform(*self.setpoint_range))
             source = self.fault_source
@@ -249,7 +255,8 @@ class AxisTask:
         for _ in range(self.control_periods):
             flying = loop.active
             record = loop.step(reference, override=override, keep=_KEEP)
-            saturated += flying & np.any(record["saturation"] != 0, axis=1)
+            sat = record["saturation"]
+            saturated += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
             if not loop.all_active:  # rare: keep each stopped env's last flown period
                 stopped = flying & ~loop.active
                 for key in _KEEP:
@@ -275,6 +282,7 @@ class AxisTask:
         bound = float(self.observation_space.high[1])
         obs = np.where(finite[:, None], self._observe(y_obs, np.clip(e, -bound, bound)), self.last_obs)
         termination[~finite & ~done] = "non-finite state"
+        loop.stop(~finite & ~done, "non-finite state")
         self.last_obs = obs.astype(np.float32)
         in_tolerance = finite & (np.abs(np.where(finite, e, np.inf)) < self.tolerance)
         if self.reward_mode == "paper":

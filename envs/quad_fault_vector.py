@@ -13,7 +13,9 @@ Gymnasium 1.x semantics:
 * **Autoreset**: ``metadata["autoreset_mode"] = AutoresetMode.SAME_STEP``. The step in which env i terminates or
   truncates returns its *reset* observation, the episode's last observation in ``info["final_obs"][i]`` and that
   step's info in ``info["final_info"]`` (masks ``_final_obs`` and ``_final_info``), and the reward and flags of
-  the finished episode. ``reset(options={"reset_mask": mask})`` resets only the masked envs.
+  the finished episode; at the top level of ``info`` that env has its reset info (``setpoint``, ``faults`` of the
+  new episode) and the step's keys are masked out, as in Gymnasium's ``SyncVectorEnv``.
+  ``reset(options={"reset_mask": mask})`` resets only the masked envs.
 * **info**: every key of the single env's info as an array over the envs with its ``_key`` mask (nested dicts
   likewise), e.g. ``info["termination"]`` (object array: None or the reason) and ``info["reward_terms"]["tracking"]``.
 * **render()**: ``rgb_array`` frames of env 0.
@@ -104,8 +106,8 @@ class QuadFaultVectorEnv(VectorEnv):
         for i, s in enumerate(env_seeds(seed, self.num_envs)):
             if mask[i] and s is not None:  # seed None: the env's generator goes on
                 self.task.rngs[i] = seeding.np_random(s)[0]
-        if seed is not None:
-            self._np_random, _ = seeding.np_random(env_seeds(seed, 1)[0])
+        if isinstance(seed, int | np.integer):
+            self._np_random, _ = seeding.np_random(int(seed))
         self.task.reset(ids, [options] * len(ids))
         all_obs = self.task.last_obs.copy()
         info = {
@@ -117,8 +119,10 @@ class QuadFaultVectorEnv(VectorEnv):
     def step(self, actions):
         task = self.task
         obs, reward, terminated, truncated, info = task.step(task.check_actions(actions))
-        infos = vector_info(info, np.ones(self.num_envs, dtype=bool))
         done = terminated | truncated
+        # As Gymnasium's SyncVectorEnv in SAME_STEP mode: an env that was reset reports its reset info at the top
+        # level (set-point, faults of the new episode) and the finished step's info in final_info.
+        infos = vector_info(info, ~done)
         if done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.nonzero(done)[0].tolist():
@@ -129,7 +133,8 @@ class QuadFaultVectorEnv(VectorEnv):
             new_obs, _ = task.reset(ids, [None] * len(ids))
             obs = obs.copy()
             obs[ids] = new_obs
-            infos["setpoint"] = task.setpoint.copy()
+            infos["setpoint"], infos["_setpoint"] = task.setpoint.copy(), np.ones(self.num_envs, dtype=bool)
+            infos["faults"], infos["_faults"] = np.array(task.fault_names, dtype=object), done
         return obs, reward, terminated, truncated, infos
 
     def render(self):

@@ -135,6 +135,7 @@ def test_out_of_range_action_is_clipped_and_reported():
         ({"axis": "yaw"}, "axis must be one of"),
         ({"reward": "sparse"}, "reward must be one of"),
         ({"agent_dt": 0.015}, "must be a positive multiple of control_dt"),
+        ({"control_dt": 0.0}, r"control_dt must be a finite number > 0 s"),
         ({"faults": 3}, "faults must be None, a preset name"),
         ({"faults": "paper-9"}, "allowed"),
         ({"setpoint_range": (1.0, 0.0)}, "setpoint_range must be finite"),

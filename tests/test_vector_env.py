@@ -151,3 +151,25 @@ def test_an_env_that_crashes_mid_step_reports_its_last_flown_period():
             else:
                 np.testing.assert_array_equal(obs_v[k], obs_s)
     assert 0 < crashed < n  # some crashed, some flew on
+
+
+def test_seed_lists_reset_info_of_autoreset_envs_and_shared_wind_models():
+    vec = make_vec(3, faults=FaultDistribution(probability=1.0, onset=(0.0, 0.1)), episode_steps=2)
+    obs, _ = vec.reset(seed=[5, None, 7])  # a seed per env (None: that env's generator goes on)
+    single = gym.make("quadsim:QuadFault-v0", faults=FaultDistribution(probability=1.0, onset=(0.0, 0.1)))
+    np.testing.assert_array_equal(obs[2], single.reset(seed=7)[0])
+    vec.step(np.zeros((3, 1), dtype=np.float32))
+    _, _, _, truncated, info = vec.step(np.zeros((3, 1), dtype=np.float32))
+    assert truncated.all()
+    # as SyncVectorEnv (SAME_STEP): the reset info at the top level, the finished step's in final_info
+    assert not info["_error"].any() and info["final_info"]["_error"].all()
+    assert info["_faults"].all() and all(name == "random" for name in info["faults"])
+    assert not np.array_equal(info["setpoint"], info["final_info"]["setpoint"])
+    from quadsim.disturbances import ConstantWind
+    from quadsim.simulation import SimulationConfig, simulate_batch
+
+    wind = ConstantWind(velocity=(1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match=r"configs\[1\]\.wind is the same object as configs\[0\]\.wind"):
+        simulate_batch([SimulationConfig(duration=0.1, wind=wind), SimulationConfig(duration=0.1, wind=wind)])
+    with pytest.raises(ValueError, match=r"options\['setpoint'\] must be a finite number"):
+        single.reset(options={"setpoint": float("nan")})

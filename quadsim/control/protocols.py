@@ -39,10 +39,12 @@ class Controller(Protocol):
     policy on one axis, or a mix of them all plug in the same way (:class:`quadsim.simulation.ClosedLoop`).
     """
 
-    def reset(self) -> None:
-        """Clear internal state (integrators, filters, held actions) at the start of a run."""
+    def reset(self, ids: np.ndarray | None = None) -> None:
+        """Clear internal state (integrators, filters, held actions) at the start of a run: of every vehicle
+        (``ids`` None; the loop then calls ``reset()`` with no argument), or of the vehicles ``ids``."""
         ...
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """v (4,) for the set-point ``reference`` and the measurement ``y`` the controllers see (m, rad)."""
+        """v (N, 4) for the set-points ``reference`` and the measurements ``y`` (N, 4) the controllers see (m, rad),
+        one row per vehicle of the loop."""
         ...

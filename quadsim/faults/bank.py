@@ -29,14 +29,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from quadsim.faults.spec import ChannelGroup, FaultKind
+from quadsim.faults.spec import _TIME_TOL, ChannelGroup, FaultKind
 
 if TYPE_CHECKING:  # annotations only: quadsim.faults builds its schedules on this module
     from quadsim.faults.schedule import FaultSchedule
 
 __all__ = ["FaultBank"]
 
-_TIME_TOL = 1e-9
 _KIND = {kind: code for code, kind in enumerate(FaultKind)}
 _GROUP = {group: code for code, group in enumerate(ChannelGroup)}
 _NOISE_BLOCK = 256
@@ -89,7 +88,6 @@ class FaultBank:
         # the specs and seeds only: a schedule that owns a bank must not be referenced back (no cycle)
         self._specs = [tuple(s.faults) for s in schedules]
         self._seeds = [s.seed for s in schedules]
-        self.names = [s.name for s in schedules]
         self.n = len(self._specs)
         self._build()
         self.reset()
@@ -125,7 +123,6 @@ class FaultBank:
             g: float(self._params[self._group == g, _Col.ONSET].min(initial=math.inf)) - _TIME_TOL
             for g in _GROUP.values()
         }
-        self._noise = np.nonzero(self._kind == _KIND[FaultKind.NOISE])[0]
         self._held = np.full(len(rows), math.nan)
         self._generators: list[np.random.Generator | None] = [None] * len(rows)
         self._noise_buffer: dict[int, np.ndarray] = {}  # noise faults' blocks of draws, by entry
@@ -166,7 +163,7 @@ class FaultBank:
         old_vehicle, old_held = self._vehicle, self._held
         old_generators, old_buffer, old_pos = self._generators, self._noise_buffer, self._noise_pos
         for v, schedule in zip(vehicles, schedules, strict=True):
-            self._specs[v], self._seeds[v], self.names[v] = tuple(schedule.faults), schedule.seed, schedule.name
+            self._specs[v], self._seeds[v] = tuple(schedule.faults), schedule.seed
         self._build()
         kept_old = np.nonzero(~np.isin(old_vehicle, vehicles))[0]
         kept_new = np.nonzero(~np.isin(self._vehicle, vehicles))[0]  # the same faults, in the same order
@@ -194,13 +191,6 @@ class FaultBank:
                     self._noise_pos[e] = _NOISE_BLOCK
 
     # ------------------------------------------------------------------ injection
-    def channels(self, group: ChannelGroup) -> np.ndarray:
-        """(N, 4) bool: which channels of ``group`` carry a fault, per vehicle."""
-        out = np.zeros((self.n, 4), dtype=bool)
-        sel = self._group == _GROUP[group]
-        out[self._vehicle[sel], self._channel[sel]] = True
-        return out
-
     def idle(self, group: ChannelGroup, t_max: float) -> bool:
         """Whether no fault of ``group`` can act yet at any vehicle's time (all times <= ``t_max`` s): then
         :meth:`apply` would return the signal unchanged and zero faults."""

@@ -167,11 +167,14 @@ class BatchPlant:
         rad/s body): (3,) for all of them or (len(ids), 3) each."""
         sel = np.arange(self.n) if ids is None else np.asarray(ids, dtype=int)
         values = {"position": position, "euler": euler, "velocity": velocity, "body_rates": body_rates}
-        for name, value in values.items():
-            value = np.broadcast_to(np.asarray(value, dtype=float), (len(sel), 3)) if np.ndim(value) < 3 else None
-            if value is None or not np.all(np.isfinite(value)):
-                raise ValueError(f"{name} must be 3 finite numbers or one row of them per vehicle, got {value!r}")
-            values[name] = value
+        for name, given in values.items():
+            value = np.asarray(given, dtype=float)
+            if value.shape not in ((3,), (len(sel), 3)) or not np.all(np.isfinite(value)):
+                raise ValueError(
+                    f"BatchPlant.set_state: {name} must be 3 finite numbers or ({len(sel)}, 3) of them (a row per "
+                    f"vehicle), got shape {value.shape}: {given!r}"
+                )
+            values[name] = np.broadcast_to(value, (len(sel), 3))
         self.qpos[sel, 0:3] = values["position"]
         self.qpos[sel, 3:7] = quat_from_euler(values["euler"])
         self.qvel[sel, 0:3] = values["velocity"]

@@ -175,8 +175,9 @@ class ParamsStack:
         return len(self.items)
 
     def __getattr__(self, name: str) -> np.ndarray:
-        if name.startswith("_") or (not hasattr(QuadParams, name) and name not in QuadParams.__dataclass_fields__):
-            raise AttributeError(name)
+        known = name in QuadParams.__dataclass_fields__ or isinstance(getattr(QuadParams, name, None), property)
+        if not known:
+            raise AttributeError(f"ParamsStack has no field or property {name!r} of QuadParams")
         values = np.array([getattr(p, name) for p in self.items], dtype=float)
         values.flags.writeable = False
         self.__dict__[name] = values  # found by plain attribute lookup from now on

@@ -676,13 +676,13 @@ class DrydenTurbulence:
         if off.any():
             t = float(times[np.argmax(off)])
             raise ValueError(
-                f"DrydenTurbulence.velocity: t = {t!r} s is not on the sample grid k * dt (dt = {self.dt} s, k >= 0)"
+                f"DrydenTurbulence.velocities: t = {t!r} s is not on the sample grid k * dt (dt = {self.dt} s, k >= 0)"
             )
         previous = np.concatenate([[self._k], ks[:-1]])
         if np.any(ks < previous):
             i = int(np.argmax(ks < previous))
             raise ValueError(
-                f"DrydenTurbulence.velocity: t must be non-decreasing, got t = {float(times[i])!r} s after "
+                f"DrydenTurbulence.velocities: t must be non-decreasing, got t = {float(times[i])!r} s after "
                 f"{previous[i] * self.dt} s"
             )
         out = np.empty((len(ks), 3))

@@ -295,6 +295,13 @@ class ClosedLoop:
         self._noise_std = np.array([c.sensor_noise_std for c in configs], dtype=float)
         self._noisy = bool(self._noise_std.any())
         self._noise = NormalStreams(n, 4)
+        owners: dict[int, int] = {}
+        for i, c in enumerate(configs):
+            if c.wind is not None and owners.setdefault(id(c.wind), i) != i:
+                raise ValueError(
+                    f"ClosedLoop: configs[{i}].wind is the same object as configs[{owners[id(c.wind)]}].wind; each "
+                    "vehicle needs its own wind model (its own random stream and time): make one per config"
+                )
         self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
         self._start = np.array([0.0, 0.0, HOVER_HEIGHT])
@@ -343,7 +350,8 @@ class ClosedLoop:
     ) -> None:
         """Vehicles ``ids`` (default: all) back to the hover keyframe at t = 0.
 
-        ``seeds`` (one per vehicle; default: each config's) seed their sensor noise (``default_rng(seed)``), fault
+        ``seeds`` (one per vehicle; default: the seeds of their previous reset, at first each config's) seed their
+        sensor noise (``default_rng(seed)``), fault
         (``SeedSequence(seed).spawn``, as :meth:`FaultSchedule.reset`) and wind (``SeedSequence([seed, 1])``)
         streams: three independent streams.
         ``faults`` (one schedule per vehicle) replaces their fault schedules for the next run. The observers'
@@ -363,7 +371,10 @@ class ClosedLoop:
         else:
             self.faults.set_schedules(ids, faults, seeds)
         self.plant.reset(ids)
-        self.controller.reset(ids if len(ids) < self.n else None)
+        if len(ids) < self.n:
+            self.controller.reset(ids)
+        else:
+            self.controller.reset()  # every vehicle: the Controller protocol's plain reset()
         if self._noisy:
             self._noise.reset(ids, seeds)
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
@@ -607,11 +618,11 @@ def simulate_batch(
     progress
         A tqdm progress bar over the control periods.
     """
-    loop = ClosedLoop(configs, controller=controller, nthread=nthread)
     keep = RECORDED if record is None else tuple(record)
     unknown = sorted(set(keep) - set(RECORDED))
     if unknown:
         raise ValueError(f"simulate_batch: record names unknown signals {unknown}; allowed: {list(RECORDED)}")
+    loop = ClosedLoop(configs, controller=controller, nthread=nthread)
     if reference is None:
         reference = constant_reference()
     if callable(reference):
@@ -640,7 +651,7 @@ def simulate_batch(
                 store[key] = np.zeros((horizon_len, loop.n, value.shape[1]))
             store[key][k] = value
     flown = loop.k.copy()  # each vehicle's periods: it is stepped from k = 0 until it stops
-    reasons = [None if r is _DONE else r for r in loop.terminated.tolist()]
+    reasons = [None if r == _DONE else r for r in loop.terminated.tolist()]
     out = []
     for i, config in enumerate(loop.configs):
         arrays = {key: store[key][: flown[i], i] if key in store else np.zeros((0, 1)) for key in RECORDED}

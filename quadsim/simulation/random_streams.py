@@ -1,9 +1,10 @@
 """Per-vehicle random streams drawn in blocks: random numbers that do not depend on what else is in a batch.
 
-Every row (a vehicle's sensor noise, one noise fault) has its own seeded :class:`numpy.random.Generator`; rows
+Every row (a vehicle's sensor noise) has its own seeded :class:`numpy.random.Generator`; rows
 draw a block of ``block`` periods at a time, so a vehicle's k-th draw is the same whether it flies alone or as
 vehicle i of a batch of any size, and the Python work (one generator call per row) happens once per block, not
-once per control period.
+once per control period. (Noise faults draw the same way, from the blocks of
+:class:`quadsim.faults.bank.FaultBank`.)
 """
 
 from __future__ import annotations
