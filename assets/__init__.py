@@ -1,4 +1,5 @@
-"""MJCF assets of quadsim (installed as ``quadsim.assets``): ``quadcopter.xml``, filled by :mod:`quadsim.physics.model`."""
+"""MJCF assets of quadsim (installed as ``quadsim.assets``): ``quadcopter.xml``, filled by
+:mod:`quadsim.physics.model`."""
 
 from importlib import resources as _resources
 from pathlib import Path as _Path
