@@ -27,6 +27,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from quadsim.physics.mixer import ROTOR_SPIN
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, ROTOR_ACTUATORS, build_model
 from quadsim.physics.params import QuadParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, quat_from_euler
@@ -210,12 +211,11 @@ class BatchPlant:
         """Give each flywheel the rotors' net angular momentum h = I_r Omega_Gamma (about body z).
 
         The flywheel's absolute spin rate is r + its hinge rate; it must equal
-        Omega_Gamma = sum(spin_i w_i) = (sqrt f1 - sqrt f2 + sqrt f3 - sqrt f4) / sqrt(k) (mixer.ROTOR_SPIN).
+        Omega_Gamma = sum(spin_i w_i) = sum(spin_i sqrt f_i) / sqrt(k), the spins of :data:`mixer.ROTOR_SPIN`.
         """
         if self._flywheel_dof is None:
             return
-        root = np.sqrt(thrusts)
-        omega_gamma = (root[:, 0] - root[:, 1] + root[:, 2] - root[:, 3]) * self._inv_sqrt_k[sel]
+        omega_gamma = np.einsum("ni,i->n", np.sqrt(thrusts), ROTOR_SPIN) * self._inv_sqrt_k[sel]
         self.qvel[sel, self._flywheel_dof] = omega_gamma - self.qvel[sel, 5]
 
     def step(self, nstep: int = 1, ids: np.ndarray | None = None) -> None:

@@ -147,6 +147,11 @@ RECORDED = (
 ALL_CHANNELS = (
     Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI, Channel.Z, Channel.PHI, Channel.THETA, Channel.PSI
 )  # fmt: skip
+#: Where the state signals of RECORDED are: (BatchPlant array, columns).
+_STATE_SIGNALS = {
+    "position": ("qpos", slice(0, 3)), "quat": ("qpos", slice(3, 7)),
+    "velocity": ("qvel", slice(0, 3)), "body_rates": ("qvel", slice(3, 6)),
+}  # fmt: skip
 _U = ("T", "tau_phi", "tau_theta", "tau_psi")
 _Y = ("z", "phi", "theta", "psi")
 _ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
@@ -514,8 +519,20 @@ class ClosedLoop:
         wind = self.wind.sample() if self.wind.windy else self._still_air
         if self.wind.windy:
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
-        at = locals()
-        record = {key: self._signal(key, at) for key in (RECORDED if keep is None else keep)}
+        signals = {
+            "t": t, "euler": y[:, 1:], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd,
+            "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s, "wind": wind,
+        }  # fmt: skip
+        record = {}
+        for key in RECORDED if keep is None else keep:  # copies only for what is asked for
+            if key in signals:
+                record[key] = signals[key]
+            elif key == "saturation":
+                record[key] = (requested - clipped) + (faulty - thrusts)
+            elif key == "f_hat":
+                record[key] = self.f_hat.copy()
+            else:  # the state before this period's physics: position, quat, velocity, body_rates
+                record[key] = self._state_signal(key)
         # A vehicle whose command went non-finite stops here; the others are stepped.
         finite = np.isfinite(thrusts.sum(axis=1))
         if not finite.all():
@@ -538,26 +555,10 @@ class ClosedLoop:
         self._terminate(step)
         return record
 
-    def _signal(self, key: str, at: dict) -> np.ndarray:
-        """Signal ``key`` of :data:`RECORDED` from the locals ``at`` of :meth:`step` (state copied before the step)."""
-        qpos, qvel = self.plant.qpos, self.plant.qvel
-        if key == "position":
-            return qpos[:, 0:3].copy()
-        if key == "quat":
-            return qpos[:, 3:7].copy()
-        if key == "velocity":
-            return qvel[:, 0:3].copy()
-        if key == "body_rates":
-            return qvel[:, 3:6].copy()
-        if key == "euler":
-            return at["y"][:, 1:]
-        if key == "saturation":
-            return (at["requested"] - at["clipped"]) + (at["faulty"] - at["thrusts"])
-        if key == "f_hat":
-            return self.f_hat.copy()
-        names = {"reference": "r", "y_true": "y", "y_meas": "y_f", "y_control": "y_c", "u_applied": "u_f",
-                 "f_actuator": "f_a", "f_sensor": "f_s"}  # fmt: skip
-        return at[names.get(key, key)]
+    def _state_signal(self, key: str) -> np.ndarray:
+        """A copy of the state signal ``key`` of :data:`RECORDED` (position, quat, velocity, body_rates), (N, ...)."""
+        array, columns = _STATE_SIGNALS[key]
+        return getattr(self.plant, array)[:, columns].copy()
 
     def _terminate(self, stepped: np.ndarray) -> None:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
