@@ -18,6 +18,7 @@ from quadsim.faults import (
     available_presets,
     preset,
 )
+from quadsim.simulation import SimulationConfig, simulate
 
 from hypothesis_profiles import examples
 
@@ -45,6 +46,8 @@ SIGNAL = np.array([4.6, 0.01, -0.02, 0.003])
         ({"target": "T", "kind": "rotor_off"}, "kind"),
         ({"target": "rotor2", "kind": "bias_gain"}, "kind"),
         ({"target": "T", "alpha": "0.5"}, "alpha"),
+        ({"target": "T", "kind": "delay", "delay": -0.01}, "delay"),
+        ({"target": "T", "kind": "delay", "delay": math.inf}, "delay"),
     ],
 )
 def test_invalid_spec_names_the_field(kwargs: dict, field: str) -> None:
@@ -148,6 +151,38 @@ def test_rotor_faults_act_on_thrusts() -> None:
     np.testing.assert_allclose(df, out - f)
     # rotor faults do not touch u or y
     np.testing.assert_array_equal(sched.apply_actuator(2.5, SIGNAL)[1], np.zeros(4))
+
+
+def test_delay_carries_the_value_of_delay_seconds_earlier() -> None:
+    """s_f(t) = s(t - d), with the history recorded from onset - d: the first delayed value is s(onset - d)."""
+    dt, d = 0.01, 0.05
+    sched = FaultSchedule([FaultSpec(target="theta", kind="delay", onset=1.0, end=2.0, delay=d)])
+    t = np.arange(300) * dt
+    s = np.sin(3.0 * t)
+    out = np.array([sched.apply_sensor(tk, np.array([0.0, 0.0, sk, 0.0]))[0][2] for tk, sk in zip(t, s, strict=True)])
+    on = (t >= 1.0 - 1e-9) & (t < 2.0 - 1e-9)
+    np.testing.assert_array_equal(out[~on], s[~on])
+    np.testing.assert_array_equal(out[on], s[np.nonzero(on)[0] - 5])
+    sched.reset()  # forgets the history: restarted after the onset, it holds its first value until it has d of it
+    first = sched.apply_sensor(1.5, np.array([0.0, 0.0, 0.7, 0.0]))[0][2]
+    later = sched.apply_sensor(1.51, np.array([0.0, 0.0, 0.9, 0.0]))[0][2]
+    assert first == 0.7 and later == 0.7
+
+
+def test_delay_on_rotors_and_through_the_loop() -> None:
+    """A delayed actuator channel in the closed loop: u_applied[k] = u[k - d / dt] from the onset on."""
+    sched = FaultSchedule([FaultSpec(target="tau_phi", kind="delay", onset=0.5, delay=0.03)])
+    ro = simulate(
+        SimulationConfig(duration=1.5, faults=sched, observer=False, ftc=False),
+        lambda t: np.array([1.0, 0.1 * np.sin(4.0 * t), 0.0, 0.0]),
+    )
+    k0 = 50
+    assert np.ptp(ro.u[k0:, 1]) > 1e-3  # a varying command, so that the check below can fail
+    np.testing.assert_array_equal(ro.u_applied[k0:, 1], ro.u[k0 - 3 : -3, 1])
+    np.testing.assert_array_equal(ro.u_applied[:k0, 1], ro.u[:k0, 1])
+    rotor = FaultSchedule([FaultSpec(target="rotor2", kind="delay", onset=0.0, delay=0.02)])
+    f = [rotor.apply_rotor(0.01 * k, np.full(4, float(k)))[0][1] for k in range(5)]
+    assert f == [0.0, 0.0, 0.0, 1.0, 2.0]
 
 
 def test_faults_on_one_channel_compose_in_order() -> None:

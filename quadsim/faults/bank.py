@@ -11,6 +11,7 @@ them to (N, 4) signals at per-vehicle times. It is the one implementation of the
 ``noise``                                             s_f = s + sigma n, n ~ N(0, 1) from the fault's own stream
 ``loss_of_effectiveness``                             s_f = effectiveness s
 ``rotor_off``                                         s_f = 0
+``delay``                                             s_f(t) = s(t - delay), from the channel's own history
 
 Several faults on one channel of one vehicle compose in list order: the bank applies them layer by layer (layer l
 = the l-th fault on that channel), each layer vectorised over every vehicle.
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -54,6 +56,7 @@ class _Col(enum.IntEnum):
     PERIOD = 7
     DUTY = 8
     EFFECTIVENESS = 9
+    DELAY = 10
 
 
 @dataclass(frozen=True)
@@ -73,6 +76,8 @@ class _Layer:
     stuck: np.ndarray | None
     drift: np.ndarray | None
     noise: np.ndarray | None
+    delay: np.ndarray | None
+    record: np.ndarray  # start of the history a delay fault needs: onset - delay - tolerance (onset for the others)
 
 
 class FaultBank:
@@ -101,7 +106,7 @@ class FaultBank:
                 end = math.inf if spec.end is None else spec.end
                 rows.append(
                     (spec.onset, end, spec.alpha, spec.beta, value, spec.rate, spec.sigma, spec.period, spec.duty,
-                     spec.effectiveness)
+                     spec.effectiveness, spec.delay)
                 )  # fmt: skip
                 owner.append((v, _GROUP[spec.target.group], spec.target.index, _KIND[spec.kind]))
                 local.append(j)
@@ -119,14 +124,16 @@ class FaultBank:
         for g in _GROUP.values():
             idxs = [np.nonzero((self._group == g) & (layer == lv))[0] for lv in range(int(layer.max(initial=-1)) + 1)]
             self._layers[g] = [self._layer(idx) for idx in idxs if idx.size]
-        self._earliest = {
-            g: float(self._params[self._group == g, _Col.ONSET].min(initial=math.inf)) - _TIME_TOL
-            for g in _GROUP.values()
-        }
+        # a delay fault needs the channel's history from onset - delay on
+        first = self._params[:, _Col.ONSET] - np.where(
+            self._kind == _KIND[FaultKind.DELAY], self._params[:, _Col.DELAY], 0
+        )
+        self._earliest = {g: float(first[self._group == g].min(initial=math.inf)) - _TIME_TOL for g in _GROUP.values()}
         self._held = np.full(len(rows), math.nan)
         self._generators: list[np.random.Generator | None] = [None] * len(rows)
         self._noise_buffer: dict[int, np.ndarray] = {}  # noise faults' blocks of draws, by entry
         self._noise_pos = np.full(len(rows), _NOISE_BLOCK)
+        self._history: dict[int, deque] = {}  # delay faults' (t, s) pairs, by entry
 
     def _layer(self, idx: np.ndarray) -> _Layer:
         """The precomputed columns of one layer: s_f = gain s + bias, plus the kinds that need more."""
@@ -151,7 +158,8 @@ class FaultBank:
             idx=idx, vehicle=self._vehicle[idx], channel=self._channel[idx], onset=P[:, _Col.ONSET],
             start=P[:, _Col.ONSET] - _TIME_TOL, stop=P[:, _Col.END] - _TIME_TOL, gain=gain, bias=bias,
             params=P, intermittent=mask(FaultKind.INTERMITTENT), stuck=mask(FaultKind.STUCK),
-            drift=mask(FaultKind.DRIFT), noise=mask(FaultKind.NOISE),
+            drift=mask(FaultKind.DRIFT), noise=mask(FaultKind.NOISE), delay=mask(FaultKind.DELAY),
+            record=P[:, _Col.ONSET] - np.where(kind == _KIND[FaultKind.DELAY], P[:, _Col.DELAY], 0.0) - _TIME_TOL,
         )  # fmt: skip
 
     def set_schedules(
@@ -162,6 +170,7 @@ class FaultBank:
         vehicles = [int(v) for v in vehicles]
         old_vehicle, old_held = self._vehicle, self._held
         old_generators, old_buffer, old_pos = self._generators, self._noise_buffer, self._noise_pos
+        old_history = self._history
         for v, schedule in zip(vehicles, schedules, strict=True):
             self._specs[v], self._seeds[v] = tuple(schedule.faults), schedule.seed
         self._build()
@@ -173,17 +182,22 @@ class FaultBank:
             self._generators[new] = old_generators[old]
             if old in old_buffer:
                 self._noise_buffer[new] = old_buffer[old]
+            if old in old_history:
+                self._history[new] = old_history[old]
         self.reset(vehicles, seeds)
 
     def reset(self, ids: Sequence[int] | np.ndarray | None = None, seeds: Sequence[int | None] | None = None) -> None:
-        """Restart the fault state of vehicles ``ids`` (default: all): forget held ``stuck`` values, restart the
-        noise streams from ``seeds`` (one per vehicle; default: each schedule's seed, which they then keep)."""
+        """Restart the fault state of vehicles ``ids`` (default: all): forget held ``stuck`` values and ``delay``
+        histories, restart the noise streams from ``seeds`` (one per vehicle; default: each schedule's seed, which
+        they then keep)."""
         vehicles = list(range(self.n)) if ids is None else np.asarray(ids, dtype=int).tolist()
         seeds = [self._seeds[v] for v in vehicles] if seeds is None else list(seeds)
         for v, seed in zip(vehicles, seeds, strict=True):
             self._seeds[v] = seed
             entries = np.nonzero(self._vehicle == v)[0]
             self._held[entries] = math.nan
+            for e in entries.tolist():
+                self._history.pop(e, None)
             children = np.random.SeedSequence(seed).spawn(len(entries))
             for e in entries.tolist():
                 if self._kind[e] == _KIND[FaultKind.NOISE]:
@@ -229,9 +243,14 @@ class FaultBank:
                 P = L.params
                 phase = ((te - L.onset + _TIME_TOL) % P[:, _Col.PERIOD]) / P[:, _Col.PERIOD]
                 active &= ~L.intermittent | (phase < P[:, _Col.DUTY])
+            cur = out[L.vehicle, L.channel]
+            if L.delay is not None:  # the history runs from before the onset: record before skipping
+                recording = L.delay & (te >= L.record) & (te < L.stop)
+                if rows is not None:
+                    recording &= rows[L.vehicle]
+                delayed = self._delayed(L, te, cur, recording) if recording.any() else cur
             if not active.any():
                 continue
-            cur = out[L.vehicle, L.channel]
             new = L.gain * cur + L.bias
             if L.drift is not None:
                 new = np.where(L.drift, new + L.params[:, _Col.RATE] * (te - L.onset), new)
@@ -249,8 +268,26 @@ class FaultBank:
                     held[capture] = cur[capture]
                     self._held[L.idx] = held
                 new = np.where(L.stuck, np.where(np.isnan(value), held, value), new)
+            if L.delay is not None:
+                new = np.where(L.delay, delayed, new)
             out[L.vehicle, L.channel] = np.where(active, new, cur)
         return out, out - s
+
+    def _delayed(self, L: _Layer, t: np.ndarray | float, cur: np.ndarray, recording: np.ndarray) -> np.ndarray:
+        """Push (t, s) into the history of each recording delay fault of layer ``L`` and return s(t - delay): the
+        newest stored value at or before t - delay (the oldest stored, before the history reaches back that far)."""
+        out = cur.copy()
+        times = np.broadcast_to(t, cur.shape)
+        for j in np.nonzero(recording)[0].tolist():
+            e = int(L.idx[j])
+            history = self._history.setdefault(e, deque())
+            now = float(times[j])
+            history.append((now, float(cur[j])))
+            back = now - L.params[j, _Col.DELAY] + _TIME_TOL
+            while len(history) > 1 and history[1][0] <= back:
+                history.popleft()
+            out[j] = history[0][1]
+        return out
 
     def _draw_noise(self, entries: np.ndarray) -> np.ndarray:
         """The next standard normal of each noise fault in ``entries`` (its own stream, drawn in blocks)."""

@@ -21,6 +21,9 @@ Kinds (``s`` nominal signal, ``t0`` onset):
 ``intermittent``    bias_gain during the first ``duty`` fraction of every ``period`` after onset, nominal otherwise
 ``loss_of_effectiveness``  (rotor only) s_f = effectiveness s, effectiveness in [0, 1]
 ``rotor_off``       (rotor only) s_f = 0
+``delay``           s_f(t) = s(t - delay): the channel's own value ``delay`` seconds earlier (a latency), on every
+                    group; the bank keeps the channel's history from ``onset - delay`` on (from t = 0 if that is
+                    earlier, holding the first value)
 
 Several faults on one channel compose in list order (each acts on the output of the previous one). Two faults of
 the same kind on the same channel with overlapping active intervals are ambiguous and rejected. A fault is active

@@ -92,6 +92,7 @@ class FaultKind(enum.Enum):
     INTERMITTENT = "intermittent"
     LOSS_OF_EFFECTIVENESS = "loss_of_effectiveness"
     ROTOR_OFF = "rotor_off"
+    DELAY = "delay"
 
 
 _ROTOR_KINDS = {FaultKind.LOSS_OF_EFFECTIVENESS, FaultKind.ROTOR_OFF}
@@ -137,6 +138,8 @@ class FaultSpec:
         ``intermittent`` period (s, > 0) and the active fraction of each period, in (0, 1].
     effectiveness
         ``loss_of_effectiveness`` factor in [0, 1] (1 = healthy rotor).
+    delay
+        ``delay`` latency (s), finite and >= 0: the channel carries its own value of ``delay`` seconds earlier.
     """
 
     target: Channel | str
@@ -151,6 +154,7 @@ class FaultSpec:
     period: float = 1.0
     duty: float = 0.5
     effectiveness: float = 1.0
+    delay: float = 0.0
 
     def __post_init__(self) -> None:
         target = Channel.parse(self.target)
@@ -179,13 +183,14 @@ class FaultSpec:
         object.__setattr__(self, "period", _finite("period", self.period, lo=0.0, lo_open=True))
         object.__setattr__(self, "duty", _finite("duty", self.duty, lo=0.0, lo_open=True, hi=1.0))
         object.__setattr__(self, "effectiveness", _finite("effectiveness", self.effectiveness, lo=0.0, hi=1.0))
+        object.__setattr__(self, "delay", _finite("delay", self.delay, lo=0.0, hi=60.0))
         is_rotor = target.group is ChannelGroup.ROTOR
         if kind in _ROTOR_KINDS and not is_rotor:
             raise ValueError(
                 f"FaultSpec.kind {kind.value!r} needs a rotor target (rotor1..rotor4), got target {target.value!r}"
             )
-        if is_rotor and kind not in _ROTOR_KINDS | {FaultKind.STUCK}:
-            allowed = sorted(k.value for k in _ROTOR_KINDS | {FaultKind.STUCK})
+        if is_rotor and kind not in _ROTOR_KINDS | {FaultKind.STUCK, FaultKind.DELAY}:
+            allowed = sorted(k.value for k in _ROTOR_KINDS | {FaultKind.STUCK, FaultKind.DELAY})
             raise ValueError(
                 f"FaultSpec.kind for rotor target {target.value!r} must be one of {allowed}, got {kind.value!r}"
             )
