@@ -1,4 +1,5 @@
-"""Numbers of a rollout: tracking RMSE around the faults, fault-estimation error and convergence time.
+"""Numbers of a rollout: tracking RMSE around the faults, fault-estimation error and convergence time, and the
+per-run metrics of fault campaigns (outcome, peak deviation, recovery time, detection delay).
 
 All functions take a :class:`~quadsim.simulation.Rollout` and the fault schedule that produced it.
 """
@@ -10,7 +11,16 @@ import numpy as np
 from quadsim.agents.pid import AXES
 from quadsim.faults import FaultSchedule
 
-__all__ = ["convergence_times", "summarize", "tracking_rmse"]
+__all__ = [
+    "convergence_times",
+    "detection_delay",
+    "estimation_rmse",
+    "outcome",
+    "peak_deviation",
+    "recovery_time",
+    "summarize",
+    "tracking_rmse",
+]
 
 #: Time after the last onset before "after the faults" is measured (s).
 SETTLE = 5.0
@@ -91,3 +101,56 @@ def summarize(rollout, schedule: FaultSchedule) -> dict:
         "estimation": estimation,
         "saturated_periods": int(np.count_nonzero(np.any(rollout.saturation != 0, axis=1))),
     }
+
+
+def outcome(terminated: str | None) -> str:
+    """The outcome of a run from its termination reason: ``survived`` (None), ``crash``, ``flip``, ``fly_away`` or
+    ``non_finite`` (:meth:`quadsim.simulation.ClosedLoop.step`'s reasons)."""
+    if terminated is None:
+        return "survived"
+    for prefix, name in (("crash", "crash"), ("flip", "flip"), ("fly-away", "fly_away"), ("non-finite", "non_finite")):
+        if terminated.startswith(prefix):
+            return name
+    raise ValueError(f"outcome: unknown termination reason {terminated!r}")
+
+
+def peak_deviation(rollout, t0: float = 0.0) -> np.ndarray:
+    """max |y_true - reference| over t >= t0 per output [z (m), phi, theta, psi (rad)]; NaN if empty."""
+    window = rollout.t >= t0
+    if not window.any():
+        return np.full(4, np.nan)
+    return np.max(np.abs(rollout.y_true[window] - rollout.reference[window]), axis=0)
+
+
+def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...]) -> float:
+    """Time (s) from t0 until every output is back within ``band`` of its set-point [z (m), angles (rad)] and stays
+    there to the end of the rollout: 0 if it never left, NaN if it is outside at the end (not recovered)."""
+    window = rollout.t >= t0
+    if not window.any():
+        return float("nan")
+    outside = np.flatnonzero(np.any(np.abs(rollout.y_true[window] - rollout.reference[window]) > band, axis=1))
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == window.sum() - 1:
+        return float("nan")
+    t = rollout.t[window]
+    return float(t[outside[-1] + 1] - t0)
+
+
+def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarray) -> float:
+    """Time (s) from t0 until the estimate of any of f_hat's ``columns`` first leaves its threshold band,
+    |f_hat| > threshold (channel units); NaN if it never does."""
+    window = rollout.t >= t0
+    if not window.any() or not columns:
+        return float("nan")
+    out = np.any(np.abs(rollout.f_hat[window][:, columns]) > thresholds, axis=1)
+    first = np.flatnonzero(out)
+    return float(rollout.t[window][first[0]] - t0) if first.size else float("nan")
+
+
+def estimation_rmse(rollout, column: int, t0: float, t1: float = np.inf) -> float:
+    """RMS of f_hat - f_true on f_hat's ``column`` over t0 <= t < t1 (channel units); NaN if the window is empty."""
+    window = (rollout.t >= t0) & (rollout.t < t1)
+    if not window.any():
+        return float("nan")
+    return float(np.sqrt(np.mean((rollout.f_hat[window, column] - rollout.f_true[window, column]) ** 2)))

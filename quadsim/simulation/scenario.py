@@ -57,6 +57,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.simulation.loop import SimulationConfig
+from quadsim.simulation.schema import check_keys, prefixed
 
 __all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
 
@@ -108,38 +109,14 @@ class Scenario:
         return lambda t: values[int(np.searchsorted(times, t + 1e-12, side="right")) - 1]
 
 
-def _check_keys(table: Mapping[str, Any], schema: Mapping[str, Any], path: str) -> None:
-    if not isinstance(table, Mapping):
-        raise ValueError(f"{path or 'scenario'}: expected a table, got {type(table).__name__}")
-    for key, value in table.items():
-        where = f"{path}.{key}" if path else key
-        if key not in schema:
-            raise ValueError(f"{where}: unknown key; allowed: {sorted(schema)}")
-        kind = schema[key]
-        if isinstance(kind, dict):
-            _check_keys(value, kind, where)
-        elif kind is float:
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"{where}: expected a number, got {value!r}")
-        elif (kind is not object and not isinstance(value, kind)) or (kind is int and isinstance(value, bool)):
-            raise ValueError(f"{where}: expected {kind.__name__}, got {value!r}")
-
-
-def _prefixed(path: str, fn: Callable[[], Any]) -> Any:
-    try:
-        return fn()
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
-
-
 def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed.
 
     ``base_dir`` resolves relative policy paths of ``[controller]`` (the scenario file's folder).
     """
-    _check_keys(data, _SCHEMA, "")
+    check_keys(data, _SCHEMA, "")
     vehicle = data.get("vehicle", {})
-    params = _prefixed(
+    params = prefixed(
         "vehicle", lambda: QuadParams.preset(vehicle.get("preset", "paper"), **vehicle.get("overrides", {}))
     )
     timing = data.get("timing", {})
@@ -172,7 +149,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
                 raise ValueError(f"{where}: {exc}") from None
             except ValueError as exc:
                 raise ValueError(f"{where}: {exc}") from None
-        schedule = _prefixed("faults.list", lambda: FaultSchedule(specs, name=name))
+        schedule = prefixed("faults.list", lambda: FaultSchedule(specs, name=name))
 
     disturbances = data.get("disturbances", {})
     wind = wind_from_config(disturbances.get("wind"), dt=control_dt)
@@ -206,7 +183,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
 
     observer = data.get("observer", {})
     channels = observer.get("channels")
-    config = _prefixed(
+    config = prefixed(
         "scenario",
         lambda: SimulationConfig(
             params=params,
@@ -230,7 +207,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
         where = f"reference.steps[{i}]"
         if not isinstance(step, Mapping) or "t" not in step:
             raise ValueError(f"{where}: expected a table with t (s) and some of {list(AXES)}")
-        _check_keys(step, {"t": float, **dict.fromkeys(AXES, float)}, where)
+        check_keys(step, {"t": float, **dict.fromkeys(AXES, float)}, where)
         if step["t"] <= steps[-1][0]:
             raise ValueError(f"{where}.t: times must increase (after {steps[-1][0]:g} s), got {step['t']!r}")
         value = steps[-1][1].copy()

@@ -1,0 +1,226 @@
+"""Running a campaign: its runs in chunks (one batched closed loop each), on a backend, resumable.
+
+Chunks are fixed by the spec: runs in order, cut into groups of at most ``chunk_size`` that share a controller.
+A chunk flies as one :func:`~quadsim.simulation.simulate_batch` (one ``mujoco.batch``); its rows are written as
+one file when it finishes (:mod:`quadsim.campaigns.results`), so a campaign stopped at any point (even by SIGKILL)
+resumes with ``resume=True`` from its finished chunks and gives the same table as an uninterrupted run: every
+vehicle's numbers depend on its own parameters and seed only, not on the chunk, worker or backend.
+
+A run that raises becomes a row with outcome ``error`` and the exception: a chunk whose batch raises is flown
+again run by run, so that the error lands on the run that caused it.
+
+Backends:
+
+``local``   worker processes (``fork``), each flying whole chunks with ``nthread`` physics threads; ``workers=1``
+            flies in this process with every core's thread. The default, ``workers=None``, is one process per
+            core: on this 2-core machine two single-threaded processes beat one process with two physics threads,
+            since the loop's NumPy stages between the physics steps run serially
+            (``quadsim bench campaign`` measures both).
+``ray``     each chunk a Ray task (:mod:`quadsim.campaigns.ray_backend`): a local Ray instance, or a cluster's
+            (``address``).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import time
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pyarrow as pa
+
+from quadsim.campaigns import results
+from quadsim.campaigns.scoring import RECORD, error_row, score
+from quadsim.campaigns.spec import CampaignSpec, Run
+from quadsim.simulation.loop import constant_reference, simulate_batch
+
+__all__ = ["BACKENDS", "CampaignResult", "Chunk", "chunks_of", "run_campaign", "run_chunk"]
+
+log = logging.getLogger(__name__)
+
+BACKENDS = ("local", "ray")
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Runs flown together: consecutive runs of one controller."""
+
+    index: int
+    runs: tuple[Run, ...]
+
+    @property
+    def run_ids(self) -> list[str]:
+        return [r.run_id for r in self.runs]
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What :func:`run_campaign` did: the table, and the runs and chunks flown by this call (not resumed ones)."""
+
+    table: pa.Table
+    flown_runs: int
+    flown_chunks: int
+    resumed_chunks: int
+    wall_time_s: float
+    simulated_s: float
+
+
+def chunks_of(spec: CampaignSpec) -> list[Chunk]:
+    """The spec's runs cut into chunks (module docstring)."""
+    chunks: list[Chunk] = []
+    current: list[Run] = []
+    for run in spec.runs:
+        if current and (len(current) == spec.chunk_size or run.controller != current[0].controller):
+            chunks.append(Chunk(len(chunks), tuple(current)))
+            current = []
+        current.append(run)
+    chunks.append(Chunk(len(chunks), tuple(current)))
+    return chunks
+
+
+def _fly(spec: CampaignSpec, runs: Sequence[Run], nthread: int) -> list[dict[str, Any]]:
+    configs = [spec.config(r) for r in runs]
+    controller = spec.controller(runs[0].controller).build(spec.params, spec.control_dt, len(runs))
+    rollouts = simulate_batch(
+        configs, constant_reference(*spec.reference), controller=controller, record=RECORD, nthread=nthread
+    )
+    return [score(spec, run, rollout) for run, rollout in zip(runs, rollouts, strict=True)]
+
+
+def run_chunk(spec: CampaignSpec, runs: Sequence[Run], nthread: int = 1) -> list[dict[str, Any]]:
+    """The rows of ``runs`` (one controller) flown in one batch; a run that raises becomes an error row."""
+    try:
+        return _fly(spec, runs, nthread)
+    except Exception as exc:  # find the run that raised: fly them one at a time
+        if len(runs) == 1:
+            log.warning("run %s raised %s: %s", runs[0].run_id, type(exc).__name__, exc)
+            return [error_row(runs[0], exc)]
+        log.info("chunk of %d runs raised %s; flying its runs one at a time", len(runs), type(exc).__name__)
+        return [row for run in runs for row in run_chunk(spec, [run], nthread)]
+
+
+# ---------------------------------------------------------------------- local backend
+_WORKER: tuple[CampaignSpec, list[Chunk]] | None = None  # a local worker's spec and chunks
+
+
+def _init_worker(spec: CampaignSpec) -> None:
+    global _WORKER
+    _WORKER = (spec, chunks_of(spec))
+
+
+def _worker_chunk(index: int, nthread: int) -> list[dict[str, Any]]:
+    spec, chunks = _WORKER
+    return run_chunk(spec, chunks[index].runs, nthread)
+
+
+def _local(
+    spec: CampaignSpec, pending: Sequence[Chunk], workers: int, nthread: int
+) -> Iterator[tuple[Chunk, list[dict[str, Any]]]]:
+    if workers == 1 or len(pending) == 1:
+        for chunk in pending:
+            yield chunk, run_chunk(spec, chunk.runs, nthread)
+        return
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(spec,)) as pool:
+        futures = {pool.submit(_worker_chunk, chunk.index, nthread): chunk for chunk in pending}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+
+def _default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    out: str | Path,
+    *,
+    spec_text: str | None = None,
+    backend: str = "local",
+    workers: int | None = None,
+    nthread: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    progress: bool = True,
+) -> CampaignResult:
+    """Fly every run of ``spec`` into the folder ``out`` and return the result table.
+
+    Parameters
+    ----------
+    spec_text
+        The campaign file's text, copied to ``out/spec.toml``.
+    backend
+        ``local`` or ``ray`` (module docstring).
+    workers
+        Local worker processes (default: one per core); for Ray, the CPUs of the local instance it starts.
+    nthread
+        Physics threads per chunk (default: the cores divided among the workers).
+    address
+        Ray: the cluster to join (``ray start --head`` prints it; ``auto`` finds a local one); None starts a
+        local instance.
+    resume
+        Keep the finished chunks of an earlier run of the same spec in ``out`` and fly the rest. Without it, a
+        folder that already holds a campaign is an error (nothing is overwritten).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"run_campaign: backend must be one of {list(BACKENDS)}, got {backend!r}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"run_campaign: workers must be >= 1, got {workers}")
+    out = Path(out)
+    chunks = chunks_of(spec)
+    expected = {c.index: c.run_ids for c in chunks}
+    if (out / "campaign.json").exists():
+        manifest = results.read_manifest(out)
+        if not resume:
+            raise results.CampaignFileError(
+                f"{out} already holds campaign {manifest.get('name')!r}; pass --resume to finish it, or another --out"
+            )
+        if manifest["digest"] != spec.digest:
+            raise results.CampaignFileError(
+                f"{out / 'campaign.json'}: holds another campaign ({manifest.get('name')!r}, digest "
+                f"{manifest['digest'][:12]}) than this spec ({spec.name!r}, {spec.digest[:12]}); use another --out"
+            )
+        done = results.finished_chunks(out, expected)
+    else:
+        results.write_manifest(out, spec, spec_text)
+        done = {}
+    pending = [c for c in chunks if c.index not in done]
+    workers = workers or _default_workers()
+    cores = os.cpu_count() or 1
+    nthread = nthread or max(1, cores // min(workers, max(1, len(pending))))
+    columns = results.columns_of(spec)
+    start = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(spec.runs), initial=sum(len(expected[i]) for i in done), unit="run", desc=spec.name)
+    simulated = 0.0
+    try:
+        if backend == "ray":
+            from quadsim.campaigns.ray_backend import execute
+
+            stream = execute(spec, pending, address=address, num_cpus=workers, nthread=nthread)
+        else:
+            stream = _local(spec, pending, workers, nthread)
+        for chunk, rows in stream:
+            results.write_chunk(out, chunk.index, rows, columns)
+            done[chunk.index] = None  # read back below, in order
+            simulated += sum(r["flown_s"] for r in rows)
+            if bar is not None:
+                bar.update(len(rows))
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - start
+    tables = results.finished_chunks(out, expected)
+    table = results.write_results(out, (tables[c.index] for c in chunks))
+    return CampaignResult(
+        table=table, flown_runs=sum(len(c.runs) for c in pending), flown_chunks=len(pending),
+        resumed_chunks=len(chunks) - len(pending), wall_time_s=wall, simulated_s=simulated,
+    )  # fmt: skip

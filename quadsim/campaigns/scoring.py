@@ -1,0 +1,89 @@
+"""One row of a campaign's result table per run: its parameters, its outcome and its metrics.
+
+Columns after the run's parameters (:meth:`quadsim.campaigns.spec.Run.parameters`); t0 is the fault's onset (0 for a
+healthy flight), windows end with the flight:
+
+``outcome``               survived, crash, flip, fly_away, non_finite, or error (the run raised: see ``error``)
+``error``                 the exception of a run that raised ("" otherwise)
+``flown_s``               simulated time flown (s)
+``rmse_before_{axis}``    RMS of y_true - r over [0, t0), per output (m, rad); NaN for t0 = 0
+``rmse_after_{axis}``     RMS of y_true - r over [t0, end), per output
+``rmse_after_attitude``   sqrt(rmse_after_phi^2 + rmse_after_theta^2 + rmse_after_psi^2) (rad)
+``peak_{axis}``           max |y_true - r| over [t0, end) (m, rad)
+``recovery_time_s``       from t0 until every output is back in the recovery band and stays (0: never left it;
+                          NaN: outside at the end, or the run did not survive)
+``detection_delay_s``     from t0 until |f_hat| of the faulty channel (any estimated channel for a fault the
+                          observer does not estimate, e.g. a rotor's) first exceeds its threshold; NaN: never, or
+                          no observer. On a healthy flight it is the time of a false alarm
+``estimation_rmse``       RMS of f_hat - f_true of the faulty channel over [t0 + settle, fault end); NaN where the
+                          observer does not estimate that channel
+``saturated_periods``     control periods with a rotor thrust clipped at its limits
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from quadsim.agents.pid import AXES
+from quadsim.campaigns.spec import CampaignSpec, Run
+from quadsim.simulation import metrics
+
+__all__ = ["METRIC_COLUMNS", "RECORD", "error_row", "score"]
+
+#: The signals a campaign run records (simulate_batch's ``record``).
+RECORD = ("t", "reference", "y_true", "saturation", "f_hat", "f_actuator", "f_sensor")
+METRIC_COLUMNS = (
+    "outcome", "error", "flown_s", *(f"rmse_before_{a}" for a in AXES), *(f"rmse_after_{a}" for a in AXES),
+    "rmse_after_attitude", *(f"peak_{a}" for a in AXES), "recovery_time_s", "detection_delay_s", "estimation_rmse",
+    "saturated_periods",
+)  # fmt: skip
+
+
+def error_row(run: Run, exc: BaseException) -> dict[str, Any]:
+    """The row of a run that raised: its parameters, outcome ``error``, the exception, NaN metrics."""
+    row: dict[str, Any] = run.parameters()
+    row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
+    row.update(outcome="error", error=f"{type(exc).__name__}: {exc}", flown_s=0.0, saturated_periods=0)
+    return row
+
+
+def score(spec: CampaignSpec, run: Run, rollout) -> dict[str, Any]:
+    """The row of ``run`` flown as ``rollout`` (recorded with :data:`RECORD`)."""
+    row: dict[str, Any] = run.parameters()
+    fault = dict(run.fault)
+    t0 = float(fault.get("onset", 0.0)) if fault else 0.0
+    dt = spec.control_dt
+    row["outcome"] = metrics.outcome(rollout.terminated)
+    row["error"] = ""
+    row["flown_s"] = float(len(rollout.t) * dt)
+    before = metrics.tracking_rmse(rollout, 0.0, t0)
+    after = metrics.tracking_rmse(rollout, t0)
+    peak = metrics.peak_deviation(rollout, t0)
+    for j, axis in enumerate(AXES):
+        row[f"rmse_before_{axis}"] = float(before[j])
+        row[f"rmse_after_{axis}"] = float(after[j])
+        row[f"peak_{axis}"] = float(peak[j])
+    row["rmse_after_attitude"] = float(np.sqrt(np.sum(after[1:] ** 2)))
+    survived = row["outcome"] == "survived"
+    row["recovery_time_s"] = metrics.recovery_time(rollout, t0, np.array(spec.metrics.band)) if survived else math.nan
+    observed = spec.controller(run.controller).observer
+    channels = list(rollout.channels) if observed else []
+    target = fault.get("target")
+    thresholds = dict(spec.metrics.detection)
+    if target in channels:
+        watched = [channels.index(target)]
+    else:
+        watched = list(range(len(channels)))
+    row["detection_delay_s"] = metrics.detection_delay(
+        rollout, t0, watched, np.array([thresholds[channels[c]] for c in watched])
+    )
+    if target in channels:
+        end = t0 + fault["duration"] if math.isfinite(fault.get("duration", math.inf)) else math.inf
+        row["estimation_rmse"] = metrics.estimation_rmse(rollout, channels.index(target), t0 + spec.metrics.settle, end)
+    else:
+        row["estimation_rmse"] = math.nan
+    row["saturated_periods"] = int(np.count_nonzero(np.any(rollout.saturation != 0, axis=1)))
+    return row

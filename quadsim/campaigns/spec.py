@@ -1,0 +1,501 @@
+"""Campaign files (TOML): axes over faults, vehicles, wind, noise, controllers and seeds, expanded to runs.
+
+Layout (unknown keys are errors, which name their key path)::
+
+    name = "rotor-loss"              # required
+    version = "1"
+    description = "..."
+    controllers = ["pid", "pid+ftc", "ddpg:shipped+ftc", "mypkg.ctrl:make"]   # see ControllerSpec
+    chunk_size = 64                  # runs per batch (one mujoco.batch each)
+
+    [flight]
+    duration = 20.0                  # s
+    control_dt = 0.01                # s
+    physics_dt = 0.01                # s
+    fly_away = 50.0                  # m from the start, or 0 for no limit
+    preset = "paper"                 # the nominal vehicle (QuadParams.preset), overrides = { ... }
+    reference = { z = 1.0, psi = 0.0 }
+
+    [sampling]
+    method = "latin_hypercube"       # or "uniform": how {low, high} ranges are drawn
+    seed = 0
+
+    [metrics]
+    band = { z = 0.1, phi = 0.05, theta = 0.05, psi = 0.05 }   # recovery band (m, rad)
+    detection = { T = 0.2, tau_phi = 0.03, ... }               # detection thresholds on |f_hat| (channel units)
+    settle = 2.0                     # s after the onset before the fault-estimation error is measured
+
+    [axes]                           # crossed with everything below
+    seed = [0, 1, 2]
+    "vehicle.mass" = { low = -0.1, high = 0.1 }   # a range: sampled, `samples` points
+    samples = 8
+
+    [[faults]]                       # one block per fault family; its lists are crossed, its ranges sampled
+    name = "rotor-loss"
+    kind = "loss_of_effectiveness"   # any quadsim.faults.FaultKind, or "none" (a healthy flight)
+    target = ["rotor1", "rotor2", "rotor3", "rotor4"]
+    magnitude = [0.1, 0.5, 0.9]      # the kind's main parameter (MAGNITUDE_OF), or the one `magnitude_is` names
+    onset = [5.0, 10.0]              # s
+    duration = 5.0                   # s the fault lasts (omitted: to the end of the flight)
+    alpha = 1.0                      # any other FaultSpec field, a number, a list or a range
+
+Axes of ``[axes]`` (fractions are relative perturbations of the flown vehicle, +-50 % at most; the controllers
+and the observer keep the nominal design): ``seed``, ``duration`` (s), ``vehicle.mass``, ``vehicle.inertia``
+(Ixx, Iyy, Izz), ``vehicle.drag`` (Ax, Ay, Az, Ar), ``vehicle.k`` (lift constant), ``wind.speed`` (m/s, constant,
+horizontal), ``wind.direction`` (deg from +x), ``wind.turbulence`` (Dryden W20 at 6 m, m/s),
+``noise.scale`` (times :data:`~quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`).
+
+Expansion: for each controller, for each fault case (blocks in order, each the grid of its lists times its sampled
+points), for each point of ``[axes]``: one :class:`Run`, whose id is the hash of its parameters, so that the same
+file always gives the same runs, in the same order. Two identical runs are an error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadsim.campaigns.controllers import ControllerSpec, parse_controller
+from quadsim.faults import Channel, FaultKind, FaultSchedule, FaultSpec
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
+from quadsim.simulation.loop import FLY_AWAY, SimulationConfig
+from quadsim.simulation.schema import check_keys, prefixed
+
+__all__ = [
+    "AXES",
+    "MAGNITUDE_OF",
+    "CampaignSpec",
+    "MetricSettings",
+    "Run",
+    "available_campaigns",
+    "load_campaign",
+    "parse_campaign",
+]
+
+#: The axes of ``[axes]``: name -> (column of the result table, default, allowed range (lo, hi), unit).
+AXES: dict[str, tuple[str, float, tuple[float, float], str]] = {
+    "seed": ("seed", 0, (0, 2**31 - 1), ""),
+    "duration": ("duration", math.nan, (0.01, 3600.0), "s"),
+    "vehicle.mass": ("vehicle_mass", 0.0, (-0.5, 0.5), "fraction"),
+    "vehicle.inertia": ("vehicle_inertia", 0.0, (-0.5, 0.5), "fraction"),
+    "vehicle.drag": ("vehicle_drag", 0.0, (-0.5, 0.5), "fraction"),
+    "vehicle.k": ("vehicle_k", 0.0, (-0.5, 0.5), "fraction"),
+    "wind.speed": ("wind_speed", 0.0, (0.0, 30.0), "m/s"),
+    "wind.direction": ("wind_direction", 0.0, (-360.0, 360.0), "deg"),
+    "wind.turbulence": ("wind_turbulence", 0.0, (0.0, 30.0), "m/s"),
+    "noise.scale": ("noise_scale", 0.0, (0.0, 100.0), "x default"),
+}
+#: The FaultSpec field a block's ``magnitude`` sets by default, per kind ("loss": effectiveness = 1 - magnitude).
+MAGNITUDE_OF = {
+    "bias_gain": "beta", "intermittent": "beta", "stuck": "value", "drift": "rate", "noise": "sigma",
+    "loss_of_effectiveness": "loss", "rotor_off": None, "delay": "delay", "none": None,
+}  # fmt: skip
+_FAULT_PARAMS = ("alpha", "beta", "value", "rate", "sigma", "period", "duty", "effectiveness", "delay")
+_VALUE = object  # a number, a list of numbers or a {low, high} range: checked by _values
+_SCHEMA: dict[str, Any] = {
+    "name": str,
+    "version": str,
+    "description": str,
+    "controllers": list,
+    "chunk_size": int,
+    "flight": {
+        "duration": float, "control_dt": float, "physics_dt": float, "fly_away": float, "preset": str,
+        "overrides": dict, "reference": {"z": float, "phi": float, "theta": float, "psi": float},
+    },
+    "sampling": {"method": str, "seed": int},
+    "metrics": {"band": {"z": float, "phi": float, "theta": float, "psi": float}, "detection": dict, "settle": float},
+    "axes": {**dict.fromkeys(AXES, _VALUE), "samples": int},
+    "faults": list,
+}  # fmt: skip
+_BLOCK_SCHEMA: dict[str, Any] = {
+    "name": str, "kind": str, "target": object, "magnitude": _VALUE, "magnitude_is": str, "onset": _VALUE,
+    "duration": _VALUE, "samples": int, **dict.fromkeys(_FAULT_PARAMS, _VALUE),
+}  # fmt: skip
+_METHODS = ("latin_hypercube", "uniform")
+#: Default detection thresholds on |f_hat| (N, N m, m, rad): a tenth of the paper's biases on the actuators.
+DEFAULT_DETECTION = {
+    "T": 0.2, "tau_phi": 0.03, "tau_theta": 0.015, "tau_psi": 0.01, "z": 0.02, "phi": 0.01, "theta": 0.01,
+    "psi": 0.01,
+}  # fmt: skip
+DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
+
+
+@dataclass(frozen=True)
+class MetricSettings:
+    """How runs are scored (:mod:`quadsim.campaigns.scoring`): recovery band per output [z (m), angles (rad)],
+    detection thresholds on |f_hat| per fault channel, and the settling allowance (s) before the fault-estimation
+    error is measured."""
+
+    band: tuple[float, float, float, float] = tuple(DEFAULT_BAND.values())
+    detection: tuple[tuple[str, float], ...] = tuple(DEFAULT_DETECTION.items())
+    settle: float = 2.0
+
+
+@dataclass(frozen=True)
+class Run:
+    """One flight of a campaign: its parameters (:meth:`parameters`, the result table's leading columns)."""
+
+    index: int
+    run_id: str
+    controller: str
+    family: str
+    fault: tuple[tuple[str, Any], ...]  # FaultSpec fields (empty: healthy), plus "magnitude"
+    axes: tuple[tuple[str, float], ...]  # column -> value, every axis of AXES
+
+    def parameters(self) -> dict[str, Any]:
+        """Every parameter as a flat column: run_id, index, controller, fault_* and the axes' columns."""
+        fault = dict(self.fault)
+        out: dict[str, Any] = {"run_id": self.run_id, "index": self.index, "controller": self.controller,
+                               "fault_family": self.family}  # fmt: skip
+        out["fault_kind"] = fault.get("kind", "none")
+        out["fault_target"] = fault.get("target", "")
+        for key in ("magnitude", "onset", "duration", *_FAULT_PARAMS):
+            out[f"fault_{key}"] = float(fault.get(key, math.nan))
+        out.update(self.axes)
+        return out
+
+    def fault_schedule(self) -> FaultSchedule:
+        """The run's faults (empty for a healthy flight), seeded with the run's seed."""
+        fault = dict(self.fault)
+        seed = int(dict(self.axes)["seed"])
+        if not fault:
+            return FaultSchedule((), seed=seed, name="none")
+        fields = {k: v for k, v in fault.items() if k not in ("magnitude", "duration")}
+        if math.isfinite(fault.get("duration", math.inf)):
+            fields["end"] = fault["onset"] + fault["duration"]
+        return FaultSchedule([FaultSpec(**fields)], seed=seed, name=self.family)
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A parsed campaign file: settings, controllers and the expanded :attr:`runs` (module docstring)."""
+
+    name: str
+    version: str
+    description: str
+    controllers: tuple[ControllerSpec, ...]
+    chunk_size: int
+    params: QuadParams
+    duration: float
+    control_dt: float
+    physics_dt: float
+    fly_away: float | None
+    reference: tuple[float, float, float, float]
+    metrics: MetricSettings
+    runs: tuple[Run, ...]
+    digest: str  # sha256 of the canonical parsed document: two files that expand alike have the same digest
+    source: dict = field(compare=False, repr=False)
+
+    def controller(self, name: str) -> ControllerSpec:
+        """The controller called ``name``."""
+        return next(c for c in self.controllers if c.name == name)
+
+    def config(self, run: Run) -> SimulationConfig:
+        """The :class:`SimulationConfig` of ``run``: nominal design, perturbed plant, its faults, wind and noise."""
+        a = dict(run.axes)
+        p = self.params
+        plant = p.replace(
+            m=p.m * (1 + a["vehicle_mass"]),
+            Ixx=p.Ixx * (1 + a["vehicle_inertia"]), Iyy=p.Iyy * (1 + a["vehicle_inertia"]),
+            Izz=p.Izz * (1 + a["vehicle_inertia"]),
+            Ax=p.Ax * (1 + a["vehicle_drag"]), Ay=p.Ay * (1 + a["vehicle_drag"]), Az=p.Az * (1 + a["vehicle_drag"]),
+            Ar=p.Ar * (1 + a["vehicle_drag"]), k=p.k * (1 + a["vehicle_k"]),
+        )  # fmt: skip
+        winds = []
+        if a["wind_speed"] > 0:
+            heading = math.radians(a["wind_direction"])
+            speed = a["wind_speed"]
+            winds.append({"kind": "constant", "velocity": [speed * math.cos(heading), speed * math.sin(heading), 0]})
+        if a["wind_turbulence"] > 0:
+            winds.append({"kind": "dryden", "wind_speed_6m": a["wind_turbulence"], "altitude": HOVER_HEIGHT})
+        controller = self.controller(run.controller)
+        duration = self.duration if math.isnan(a["duration"]) else a["duration"]
+        return SimulationConfig(
+            params=p, plant_params=plant if plant != p else None, duration=duration, physics_dt=self.physics_dt,
+            control_dt=self.control_dt, faults=run.fault_schedule(), observer=controller.observer,
+            ftc=controller.ftc, observer_channels=controller.observer_channels if controller.observer else None,
+            wind=wind_from_config(winds, dt=self.control_dt) if winds else None,
+            sensor_noise_std=tuple(a["noise_scale"] * s for s in DEFAULT_SENSOR_NOISE_STD),
+            seed=int(a["seed"]), fly_away=self.fly_away,
+        )  # fmt: skip
+
+
+# ---------------------------------------------------------------------- parsing
+def _number(where: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{where}: expected a finite number, got {value!r}")
+    if not lo <= value <= hi:
+        raise ValueError(f"{where}: must lie in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+def _values(where: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> list[float] | tuple[float, float]:
+    """A number or a list of numbers (a list: grid values) or a {low, high} table (a tuple: a sampled range)."""
+    if isinstance(value, Mapping):
+        check_keys(value, {"low": float, "high": float}, where)
+        if set(value) != {"low", "high"}:
+            raise ValueError(f"{where}: a range needs both low and high, got {sorted(value)}")
+        low, high = _number(f"{where}.low", value["low"], lo, hi), _number(f"{where}.high", value["high"], lo, hi)
+        if low > high:
+            raise ValueError(f"{where}: low ({low:g}) must not exceed high ({high:g})")
+        return (low, high)
+    items = value if isinstance(value, list) else [value]
+    if not items:
+        raise ValueError(f"{where}: expected a number, a non-empty list of numbers or {{low, high}}, got []")
+    return [_number(f"{where}[{i}]" if isinstance(value, list) else where, v, lo, hi) for i, v in enumerate(items)]
+
+
+def _points(
+    table: Mapping[str, list[float] | tuple[float, float]],
+    samples: int | None,
+    method: str,
+    seed: list[int],
+    where: str,
+) -> list[dict[str, float]]:
+    """Grid of the lists times ``samples`` points of the ranges (Latin hypercube or uniform, seeded)."""
+    grid = {k: v for k, v in table.items() if isinstance(v, list)}
+    ranges = {k: v for k, v in table.items() if isinstance(v, tuple)}
+    if ranges and not samples:
+        raise ValueError(f"{where}.samples: ranges {sorted(ranges)} need samples = N (>= 1) points")
+    if samples and not ranges:
+        raise ValueError(f"{where}.samples: given, but no axis is a {{low, high}} range")
+    sampled: list[dict[str, float]] = [{}]
+    if ranges:
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        if method == "latin_hypercube":
+            from scipy.stats import qmc
+
+            unit = qmc.LatinHypercube(d=len(ranges), rng=rng).random(samples)
+        else:
+            unit = rng.random((samples, len(ranges)))
+        lows = np.array([lo for lo, _ in ranges.values()])
+        highs = np.array([hi for _, hi in ranges.values()])
+        values = lows + unit * (highs - lows)
+        sampled = [dict(zip(ranges, row.tolist(), strict=True)) for row in values]
+    keys = list(grid)
+    return [
+        {**dict(zip(keys, combo, strict=True)), **point}
+        for combo in itertools.product(*(grid[k] for k in keys))
+        for point in sampled
+    ]
+
+
+def _fault_cases(block: Mapping[str, Any], where: str, method: str, seed: int, position: int) -> list[tuple]:
+    """(family, fault fields) of every case of one [[faults]] block."""
+    check_keys(block, _BLOCK_SCHEMA, where)
+    kind = block.get("kind")
+    kinds = ["none", *(k.value for k in FaultKind)]
+    if kind not in kinds:
+        raise ValueError(
+            f"{where}.kind: {'required' if kind is None else f'unknown fault kind {kind!r}'}; allowed: {kinds}"
+        )
+    family = block.get("name", kind)
+    if kind == "none":
+        extra = sorted(set(block) - {"name", "kind"})
+        if extra:
+            raise ValueError(f"{where}: a healthy block (kind = 'none') takes only name, got {extra}")
+        return [(family, ())]
+    targets = block.get("target")
+    targets = targets if isinstance(targets, list) else [targets]
+    if targets == [None] or not all(isinstance(t, str) for t in targets) or not targets:
+        allowed = [c.value for c in Channel]
+        raise ValueError(f"{where}.target: required, a channel name or a list of them; allowed: {allowed}")
+    for i, t in enumerate(targets):
+        prefixed(f"{where}.target[{i}]", lambda t=t: Channel.parse(t))
+    magnitude_is = block.get("magnitude_is", MAGNITUDE_OF[kind])
+    allowed = (*_FAULT_PARAMS, "loss")
+    if magnitude_is is not None and magnitude_is not in allowed:
+        raise ValueError(f"{where}.magnitude_is: unknown parameter {magnitude_is!r}; allowed: {list(allowed)}")
+    if "magnitude" in block and magnitude_is is None:
+        raise ValueError(f"{where}.magnitude: kind {kind!r} has no magnitude; set magnitude_is to a parameter")
+    if "magnitude" in block and magnitude_is in block:
+        raise ValueError(f"{where}: give magnitude or {magnitude_is}, not both (magnitude sets {magnitude_is})")
+    axes: dict[str, Any] = {"target": targets}
+    for key in ("magnitude", "onset", "duration", *_FAULT_PARAMS):
+        if key in block:
+            lo = 0.0 if key in ("onset", "duration", "sigma", "delay", "effectiveness", "period") else -math.inf
+            axes[key] = _values(f"{where}.{key}", block[key], lo=lo)
+    axes.setdefault("onset", [0.0])
+    points = _points(_without(axes, "target"), block.get("samples"), method, [seed, 1, position], where)
+    cases = []
+    for target in targets:
+        for point in points:
+            fault = {"target": target, "kind": kind, **point}
+            magnitude = point.get("magnitude")
+            if magnitude is not None:
+                fault.pop("magnitude")
+                if magnitude_is == "loss":
+                    fault["effectiveness"] = 1.0 - magnitude
+                else:
+                    fault[magnitude_is] = magnitude
+            elif magnitude_is == "loss":
+                magnitude = 1.0 - point.get("effectiveness", 1.0)
+            elif magnitude_is is not None:
+                magnitude = point.get(magnitude_is, math.nan)
+            else:
+                magnitude = 1.0  # rotor_off: all or nothing
+            fault["magnitude"] = magnitude
+            fields = {k: v for k, v in fault.items() if k not in ("magnitude", "duration")}
+            prefixed(where, lambda fields=fields: FaultSpec(**fields))  # every case is a valid fault
+            cases.append((family, tuple(sorted(fault.items()))))
+    return cases
+
+
+def _without(table: Mapping[str, Any], key: str) -> dict[str, Any]:
+    return {k: v for k, v in table.items() if k != key}
+
+
+def _run_id(parameters: Mapping[str, Any]) -> str:
+    text = json.dumps({k: v for k, v in parameters.items() if k not in ("run_id", "index")}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = None) -> CampaignSpec:
+    """Build a :class:`CampaignSpec` from a parsed TOML mapping; errors name the key path and what is allowed.
+
+    ``base_dir`` resolves relative policy paths of ``controllers`` (the campaign file's folder).
+    """
+    check_keys(data, _SCHEMA, "", what="campaign")
+    if "name" not in data:
+        raise ValueError("name: required (the campaign's name)")
+    flight = data.get("flight", {})
+    params = prefixed("flight", lambda: QuadParams.preset(flight.get("preset", "paper"), **flight.get("overrides", {})))
+    duration = _number("flight.duration", flight.get("duration", 20.0), 0.01, 3600.0)
+    control_dt = _number("flight.control_dt", flight.get("control_dt", 0.01), 1e-4, 1.0)
+    physics_dt = _number("flight.physics_dt", flight.get("physics_dt", DEFAULT_PHYSICS_DT), 1e-5, control_dt)
+    fly_away = _number("flight.fly_away", flight.get("fly_away", FLY_AWAY), 0.0, 1e6) or None
+    ref = flight.get("reference", {})
+    reference = tuple(float(ref.get(a, HOVER_HEIGHT if a == "z" else 0.0)) for a in ("z", "phi", "theta", "psi"))
+
+    names = data.get("controllers", ["pid+ftc"])
+    if not names:
+        raise ValueError("controllers: expected a non-empty list")
+    controllers = tuple(
+        prefixed(f"controllers[{i}]", lambda c=c: parse_controller(c, base_dir=base_dir)) for i, c in enumerate(names)
+    )
+    seen: dict[str, int] = {}
+    for i, c in enumerate(controllers):
+        if seen.setdefault(c.name, i) != i:
+            raise ValueError(f"controllers[{i}]: name {c.name!r} is already controllers[{seen[c.name]}]'s")
+
+    sampling = data.get("sampling", {})
+    method = sampling.get("method", "latin_hypercube")
+    if method not in _METHODS:
+        raise ValueError(f"sampling.method: unknown method {method!r}; allowed: {list(_METHODS)}")
+    seed = int(sampling.get("seed", 0))
+
+    metrics_table = data.get("metrics", {})
+    band_table = metrics_table.get("band", {})
+    band = tuple(_number(f"metrics.band.{k}", band_table.get(k, v), 1e-9) for k, v in DEFAULT_BAND.items())
+    detection_table = metrics_table.get("detection", {})
+    for key in detection_table:
+        if key not in DEFAULT_DETECTION:
+            raise ValueError(f"metrics.detection.{key}: unknown channel; allowed: {list(DEFAULT_DETECTION)}")
+    detection = tuple(
+        (k, _number(f"metrics.detection.{k}", detection_table.get(k, v), 1e-12)) for k, v in DEFAULT_DETECTION.items()
+    )
+    settle = _number("metrics.settle", metrics_table.get("settle", 2.0), 0.0)
+
+    axes_table = data.get("axes", {})
+    axis_values = {}
+    for name, value in axes_table.items():
+        if name != "samples":
+            _, _, (lo, hi), _ = AXES[name]
+            axis_values[name] = _values(f"axes.{name}", value, lo, hi)
+    samples = axes_table.get("samples")
+    if "seed" in axis_values:
+        if isinstance(axis_values["seed"], tuple) or any(s != int(s) for s in axis_values["seed"]):
+            raise ValueError("axes.seed: expected whole numbers (a list), not a range")
+    points = _points(axis_values, samples, method, [seed, 0], "axes")
+
+    blocks = data.get("faults", [{"kind": "none"}])
+    if not blocks:
+        raise ValueError("faults: expected a non-empty list of [[faults]] blocks")
+    cases = []
+    for i, block in enumerate(blocks):
+        cases += _fault_cases(block, f"faults[{i}]", method, seed, i)
+
+    runs: list[Run] = []
+    where_of: dict[str, int] = {}
+    for controller in controllers:
+        for family, fault in cases:
+            for point in points:
+                axes = tuple(
+                    (column, float(point.get(name, default))) for name, (column, default, _, _) in AXES.items()
+                )
+                partial = Run(index=len(runs), run_id="", controller=controller.name, family=family, fault=fault,
+                              axes=axes)  # fmt: skip
+                run_id = _run_id(partial.parameters())
+                if run_id in where_of:
+                    raise ValueError(
+                        f"runs {where_of[run_id]} and {len(runs)} are identical ({partial.parameters()}): a block or "
+                        "an axis repeats a value"
+                    )
+                where_of[run_id] = len(runs)
+                runs.append(Run(index=len(runs), run_id=run_id, controller=controller.name, family=family,
+                                fault=fault, axes=axes))  # fmt: skip
+    if not runs:
+        raise ValueError("the campaign expands to no run")
+    for run in runs:
+        dur = dict(run.axes)["duration"]
+        if not math.isnan(dur) and dur < control_dt:
+            raise ValueError(f"axes.duration: {dur:g} s is shorter than one control period")
+    chunk_size = int(data.get("chunk_size", 64))
+    if not 1 <= chunk_size <= 4096:
+        raise ValueError(f"chunk_size: must lie in [1, 4096], got {chunk_size}")
+    canonical = json.dumps(
+        {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers]}, sort_keys=True
+    )
+    return CampaignSpec(
+        name=data["name"], version=data.get("version", "1"), description=data.get("description", ""),
+        controllers=controllers, chunk_size=chunk_size, params=params, duration=duration, control_dt=control_dt,
+        physics_dt=physics_dt, fly_away=fly_away, reference=reference,
+        metrics=MetricSettings(band=band, detection=detection, settle=settle), runs=tuple(runs),
+        digest=hashlib.sha256(canonical.encode()).hexdigest(), source=dict(data),
+    )  # fmt: skip
+
+
+def _canonical(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        return [_canonical(v) for v in value]
+    return value
+
+
+def load_campaign(source: str | Path) -> CampaignSpec:
+    """A campaign from a TOML file, or a shipped one by name (:func:`available_campaigns`)."""
+    path = Path(source)
+    if not path.suffix and str(source) in available_campaigns():
+        text = resources.files("quadsim.assets").joinpath("campaigns", f"{source}.toml").read_text()
+        return parse_campaign(tomllib.loads(text))
+    if not path.is_file():
+        raise FileNotFoundError(f"no campaign file {path} (shipped campaigns: {', '.join(available_campaigns())})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return parse_campaign(data, base_dir=path.parent)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def available_campaigns() -> tuple[str, ...]:
+    """Names of the campaigns shipped in ``quadsim/assets/campaigns`` (the benchmark's among them)."""
+    folder = resources.files("quadsim.assets").joinpath("campaigns")
+    if not folder.is_dir():
+        return ()
+    return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
