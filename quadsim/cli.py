@@ -8,11 +8,13 @@ Subcommands
 ``quadsim reproduce --out DIR``  the paper's experiments (Figs 4-5) as figures, numbers and recordings (main job)
 ``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0 (``quadsim train --help``)
 ``quadsim evaluate ...``         score PID and a policy on each axis (``quadsim evaluate --help``)
+``quadsim campaign SPEC --out DIR``  a fault campaign (``quadsim campaign report DIR`` writes its report)
+``quadsim benchmark --out DIR``  the fault-tolerance benchmark quadsim-ftc-v1 (``--quick``: a subset)
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
 ``quadsim steps``                PID step responses on the MuJoCo plant
-``quadsim bench NAME``           benchmarks: physics, observer, closed_loop, recording, training (one JSON line each)
+``quadsim bench NAME``           speed benchmarks of the engine (one JSON line each)
 """
 
 from __future__ import annotations
@@ -31,9 +33,14 @@ __all__ = ["main"]
 
 log = logging.getLogger("quadsim")
 
-BENCHMARKS = ("physics", "observer", "closed_loop", "batch", "vector_env", "recording", "training")
+BENCHMARKS = ("physics", "observer", "closed_loop", "batch", "vector_env", "recording", "training", "campaign")
 #: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
-DELEGATED = {"train": "quadsim.experiments.training", "evaluate": "quadsim.experiments.evaluation"}
+DELEGATED = {
+    "train": "quadsim.experiments.training",
+    "evaluate": "quadsim.experiments.evaluation",
+    "campaign": "quadsim.campaigns.command",
+    "benchmark": "quadsim.campaigns.benchmark",
+}
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -18,6 +18,7 @@ run, whatever fault it flies, so that the observer is not told where the fault i
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -69,9 +70,8 @@ class ControllerSpec:
         if self.kind == "policy":
             from quadsim.agents.ddpg import PolicyController
 
-            return PolicyController.from_path(
-                self.policy, axis=self.axis, params=params, control_dt=control_dt, algo=self.algo
-            )
+            model = _load_model(self.policy, self.algo)
+            return PolicyController(model, axis=self.axis, params=params, control_dt=control_dt)
         module_name, _, attr = self.factory.partition(":")
         try:
             factory = getattr(importlib.import_module(module_name), attr)
@@ -84,6 +84,14 @@ class ControllerSpec:
                 "Controller protocol (reset(ids=None), virtual_acceleration(reference, y))"
             )
         return controller
+
+
+@functools.lru_cache(maxsize=8)
+def _load_model(path: str, algo: str):
+    """A policy loaded once per process (its ``predict`` keeps no state: the chunks of a worker share it)."""
+    from quadsim.agents.ddpg import load_policy
+
+    return load_policy(path, algo=algo)
 
 
 def _shipped(algo: str) -> str:

@@ -42,17 +42,24 @@ __all__ = [
 
 _STRINGS = {"run_id", "controller", "fault_family", "fault_kind", "fault_target", "outcome", "error"}
 _INTS = {"index", "seed", "saturated_periods"}
+_BOOLS = {"observer", "ftc"}
 
 
 class CampaignFileError(ValueError):
     """A campaign folder or one of its files is not what it should be (the message names the file)."""
 
 
+def _type(column: str) -> pa.DataType:
+    if column in _STRINGS:
+        return pa.string()
+    if column in _INTS:
+        return pa.int64()
+    return pa.bool_() if column in _BOOLS else pa.float64()
+
+
 def row_schema(columns: Sequence[str]) -> pa.Schema:
-    """The Arrow schema of rows with these columns: strings, int64 counts and seeds, float64 otherwise."""
-    return pa.schema(
-        [(c, pa.string() if c in _STRINGS else pa.int64() if c in _INTS else pa.float64()) for c in columns]
-    )
+    """The Arrow schema of rows with these columns: strings, int64 counts and seeds, bool flags, float64 otherwise."""
+    return pa.schema([(c, _type(c)) for c in columns])
 
 
 def _atomic(path: Path, write) -> None:

@@ -69,8 +69,7 @@ def score(spec: CampaignSpec, run: Run, rollout) -> dict[str, Any]:
     row["rmse_after_attitude"] = float(np.sqrt(np.sum(after[1:] ** 2)))
     survived = row["outcome"] == "survived"
     row["recovery_time_s"] = metrics.recovery_time(rollout, t0, np.array(spec.metrics.band)) if survived else math.nan
-    observed = spec.controller(run.controller).observer
-    channels = list(rollout.channels) if observed else []
+    channels = list(rollout.channels) if run.observer else []
     target = fault.get("target")
     thresholds = dict(spec.metrics.detection)
     if target in channels:

@@ -43,7 +43,9 @@ Axes of ``[axes]`` (fractions are relative perturbations of the flown vehicle, +
 and the observer keep the nominal design): ``seed``, ``duration`` (s), ``vehicle.mass``, ``vehicle.inertia``
 (Ixx, Iyy, Izz), ``vehicle.drag`` (Ax, Ay, Az, Ar), ``vehicle.k`` (lift constant), ``wind.speed`` (m/s, constant,
 horizontal), ``wind.direction`` (deg from +x), ``wind.turbulence`` (Dryden W20 at 6 m, m/s),
-``noise.scale`` (times :data:`~quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`).
+``noise.attitude`` (sensor noise on phi, theta, psi, times their
+:data:`~quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`), ``noise.z`` (altitude sensor noise, m; default 0:
+the z PID differentiates its measurement, and the default 3 cm saturates the thrust, REPRODUCTION.md).
 
 Expansion: for each controller, for each fault case (blocks in order, each the grid of its lists times its sampled
 points), for each point of ``[axes]``: one :class:`Run`, whose id is the hash of its parameters, so that the same
@@ -95,7 +97,8 @@ AXES: dict[str, tuple[str, float, tuple[float, float], str]] = {
     "wind.speed": ("wind_speed", 0.0, (0.0, 30.0), "m/s"),
     "wind.direction": ("wind_direction", 0.0, (-360.0, 360.0), "deg"),
     "wind.turbulence": ("wind_turbulence", 0.0, (0.0, 30.0), "m/s"),
-    "noise.scale": ("noise_scale", 0.0, (0.0, 100.0), "x default"),
+    "noise.attitude": ("noise_attitude", 0.0, (0.0, 100.0), "x default"),
+    "noise.z": ("noise_z", 0.0, (0.0, 10.0), "m"),
 }
 #: The FaultSpec field a block's ``magnitude`` sets by default, per kind ("loss": effectiveness = 1 - magnitude).
 MAGNITUDE_OF = {
@@ -150,6 +153,8 @@ class Run:
     index: int
     run_id: str
     controller: str
+    observer: bool  # whether the controller runs the PI observer, and FTC
+    ftc: bool
     family: str
     fault: tuple[tuple[str, Any], ...]  # FaultSpec fields (empty: healthy), plus "magnitude"
     axes: tuple[tuple[str, float], ...]  # column -> value, every axis of AXES
@@ -158,7 +163,7 @@ class Run:
         """Every parameter as a flat column: run_id, index, controller, fault_* and the axes' columns."""
         fault = dict(self.fault)
         out: dict[str, Any] = {"run_id": self.run_id, "index": self.index, "controller": self.controller,
-                               "fault_family": self.family}  # fmt: skip
+                               "observer": self.observer, "ftc": self.ftc, "fault_family": self.family}  # fmt: skip
         out["fault_kind"] = fault.get("kind", "none")
         out["fault_target"] = fault.get("target", "")
         for key in ("magnitude", "onset", "duration", *_FAULT_PARAMS):
@@ -227,7 +232,7 @@ class CampaignSpec:
             control_dt=self.control_dt, faults=run.fault_schedule(), observer=controller.observer,
             ftc=controller.ftc, observer_channels=controller.observer_channels if controller.observer else None,
             wind=wind_from_config(winds, dt=self.control_dt) if winds else None,
-            sensor_noise_std=tuple(a["noise_scale"] * s for s in DEFAULT_SENSOR_NOISE_STD),
+            sensor_noise_std=(a["noise_z"], *(a["noise_attitude"] * s for s in DEFAULT_SENSOR_NOISE_STD[1:])),
             seed=int(a["seed"]), fly_away=self.fly_away,
         )  # fmt: skip
 
@@ -435,8 +440,9 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
                 axes = tuple(
                     (column, float(point.get(name, default))) for name, (column, default, _, _) in AXES.items()
                 )
-                partial = Run(index=len(runs), run_id="", controller=controller.name, family=family, fault=fault,
-                              axes=axes)  # fmt: skip
+                common = {"controller": controller.name, "observer": controller.observer, "ftc": controller.ftc,
+                          "family": family, "fault": fault, "axes": axes}  # fmt: skip
+                partial = Run(index=len(runs), run_id="", **common)
                 run_id = _run_id(partial.parameters())
                 if run_id in where_of:
                     raise ValueError(
@@ -444,8 +450,7 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
                         "an axis repeats a value"
                     )
                 where_of[run_id] = len(runs)
-                runs.append(Run(index=len(runs), run_id=run_id, controller=controller.name, family=family,
-                                fault=fault, axes=axes))  # fmt: skip
+                runs.append(Run(index=len(runs), run_id=run_id, **common))
     if not runs:
         raise ValueError("the campaign expands to no run")
     for run in runs:

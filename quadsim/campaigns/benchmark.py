@@ -1,0 +1,146 @@
+"""``quadsim benchmark``: the fixed, versioned fault-tolerance benchmark (BENCHMARK.md), and its leaderboard.
+
+The benchmark is a campaign shipped in the package, ``quadsim/assets/campaigns/quadsim-ftc-v1.toml``: its faults,
+axes, metrics and baseline controllers are fixed by its version. ``--quick`` flies a subset of it, the same file
+reduced by :func:`quick_variant` (one seed, the first onset, the middle magnitude of every family; every family,
+channel and controller), named ``quadsim-ftc-v1-quick``.
+
+::
+
+    quadsim benchmark --out DIR [--quick] [--controller [NAME=]package.module:factory ...] [--no-baselines]
+                      [--leaderboard BENCHMARK.md] [the options of quadsim campaign: --resume, --backend, ...]
+
+It writes the campaign folder (results, report, figures; :mod:`quadsim.campaigns.report`) and ``leaderboard.md``
+(one row per controller over every faulty run, ranked by survival rate, then median post-fault attitude RMSE), and
+with ``--leaderboard FILE`` puts that table, the command and the version that made it between the markers
+``<!-- leaderboard:start -->`` and ``<!-- leaderboard:end -->`` of FILE.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import tomllib
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BENCHMARK", "leaderboard", "main", "quick_variant"]
+
+BENCHMARK = "quadsim-ftc-v1"
+START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
+_LEADERBOARD_COLUMNS = (
+    "rank", "controller", "runs", "survival_rate", "median_rmse_after_attitude", "median_rmse_after_z",
+    "median_recovery_time_s", "median_detection_delay_s",
+)  # fmt: skip
+
+
+def benchmark_text() -> str:
+    """The text of the shipped benchmark file."""
+    return resources.files("quadsim.assets").joinpath("campaigns", f"{BENCHMARK}.toml").read_text()
+
+
+def quick_variant(data: dict[str, Any]) -> dict[str, Any]:
+    """The ``--quick`` subset of a benchmark document: one seed, the first onset and the middle magnitude of every
+    fault family (every family, channel and controller kept)."""
+    data = {**data, "name": f"{data['name']}-quick", "axes": dict(data.get("axes", {}))}
+    seeds = data["axes"].get("seed", [0])
+    data["axes"]["seed"] = seeds[:1] if isinstance(seeds, list) else seeds
+    blocks = []
+    for block in data.get("faults", []):
+        block = dict(block)
+        for key in ("onset", "magnitude"):
+            value = block.get(key)
+            if isinstance(value, list) and value:
+                block[key] = [value[0]] if key == "onset" else [value[(len(value) - 1) // 2]]
+        blocks.append(block)
+    data["faults"] = blocks
+    return data
+
+
+def leaderboard(table) -> list[dict[str, Any]]:
+    """One row per controller over the faulty runs, ranked by survival rate (higher first), then by median
+    post-fault attitude RMSE (lower first)."""
+    import pyarrow.compute as pc
+
+    from quadsim.campaigns.report import score_table
+
+    faulty = table.filter(pc.not_equal(table.column("fault_kind"), "none"))
+    rows = [r for r in score_table(faulty) if r["fault_family"] == "all"]
+
+    def key(r: dict[str, Any]) -> tuple[float, float]:
+        rmse = r["median_rmse_after_attitude"]
+        return (-r["survival_rate"], rmse if not math.isnan(rmse) else math.inf)
+
+    rows.sort(key=key)
+    return [{"rank": i + 1, **r} for i, r in enumerate(rows)]
+
+
+def _update_doc(path: Path, block: str) -> None:
+    text = path.read_text() if path.is_file() else ""
+    if START in text and END in text:
+        head, rest = text.split(START, 1)
+        _, tail = rest.split(END, 1)
+        text = f"{head}{START}\n{block}\n{END}{tail}"
+    else:
+        text = f"{text.rstrip()}\n\n{START}\n{block}\n{END}\n" if text else f"{START}\n{block}\n{END}\n"
+    path.write_text(text)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from importlib.metadata import version
+
+    from quadsim.campaigns.command import run, run_parser
+    from quadsim.campaigns.report import markdown_table, write_report
+    from quadsim.campaigns.spec import parse_campaign
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    p = run_parser("quadsim benchmark")
+    p.add_argument("--quick", action="store_true", help="the quick subset (one seed, one onset, one magnitude)")
+    p.add_argument(
+        "--controller", action="append", default=[], metavar="[NAME=]MODULE:FACTORY",
+        help="score your own controller (repeatable); a campaign controller entry, e.g. mypkg.ctrl:make+ftc",
+    )  # fmt: skip
+    p.add_argument("--no-baselines", action="store_true", help="fly only the --controller entries")
+    p.add_argument("--leaderboard", type=Path, help="also write the leaderboard into this Markdown file (markers)")
+    args = p.parse_args(argv)
+    data = tomllib.loads(benchmark_text())
+    if args.quick:
+        data = quick_variant(data)
+    extra = []
+    for entry in args.controller:
+        name, sep, target = entry.partition("=")
+        if sep:  # NAME=MODULE:FACTORY[+observer|+ftc]
+            base, _, suffix = target.partition("+")
+            extra.append({"name": name, "controller": base, "observer": bool(suffix), "ftc": suffix == "ftc"})
+        else:
+            extra.append(entry)
+    if args.no_baselines and not extra:
+        print("error: --no-baselines needs at least one --controller", file=sys.stderr)
+        return 2
+    data["controllers"] = ([] if args.no_baselines else list(data["controllers"])) + extra
+    try:
+        spec = parse_campaign(data)
+        result = run(spec, args, None)
+        write_report(args.out)
+    except (ValueError, FileNotFoundError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    rows = leaderboard(result.table)
+    command = "quadsim benchmark " + " ".join(shlex.quote(a) for a in argv)
+    block = "\n".join(
+        [
+            f"`{spec.name}` (version {spec.version}, spec digest `{spec.digest[:16]}`), quadsim {version('quadsim')}: "
+            f"{len(result.table)} runs, made by `{command}`.",
+            "",
+            markdown_table(rows, _LEADERBOARD_COLUMNS),
+        ]
+    )
+    out = Path(args.out)
+    (out / "leaderboard.md").write_text(f"# Leaderboard of {spec.name}\n\n{block}\n")
+    if args.leaderboard is not None:
+        _update_doc(args.leaderboard, block)
+    print(block)
+    return 0
