@@ -1,0 +1,342 @@
+"""Fault campaigns: spec validation and expansion, scoring, the runner (resume after SIGKILL, error rows, workers,
+Ray), the report and the benchmark."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from quadsim.campaigns import load_campaign, load_results, parse_campaign, run_campaign
+from quadsim.campaigns.benchmark import benchmark_text, leaderboard, quick_variant
+from quadsim.campaigns.benchmark import main as benchmark_main
+from quadsim.campaigns.command import main as campaign_main
+from quadsim.campaigns.report import score_table, write_report
+from quadsim.campaigns.results import CampaignFileError
+from quadsim.campaigns.runner import chunks_of
+from quadsim.faults import FaultKind
+
+SMALL = """
+name = "small"
+controllers = ["pid", "pid+ftc"]
+chunk_size = 4
+
+[flight]
+duration = 4.0
+
+[axes]
+seed = [0, 1]
+
+[[faults]]
+kind = "none"
+
+[[faults]]
+name = "rotor-loss"
+kind = "loss_of_effectiveness"
+target = ["rotor1", "rotor2"]
+magnitude = [0.2, 0.95]
+onset = 1.0
+
+[[faults]]
+name = "thrust-bias"
+kind = "bias_gain"
+target = "T"
+magnitude = 2.0
+onset = 1.0
+"""
+
+
+def same_table(a, b) -> bool:
+    """Tables equal column by column, bit for bit (NaN equal to NaN, which pyarrow's equals does not allow)."""
+    if a.schema != b.schema or a.num_rows != b.num_rows:
+        return False
+    for name in a.column_names:
+        x, y = a.column(name).to_numpy(zero_copy_only=False), b.column(name).to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            if not np.array_equal(x, y, equal_nan=True):
+                return False
+        elif x.tolist() != y.tolist():
+            return False
+    return True
+
+
+def small(**changes) -> dict:
+    data = tomllib.loads(SMALL)
+    data.update(changes)
+    return data
+
+
+# ---------------------------------------------------------------------- spec
+@pytest.mark.parametrize(
+    ("change", "path"),
+    [
+        ({"colour": 1}, "colour: unknown key"),
+        ({"flight": {"duration": -1.0}}, "flight.duration"),
+        ({"flight": {"wind": 1}}, "flight.wind: unknown key"),
+        ({"controllers": ["pid", "pidd"]}, "controllers[1]"),
+        ({"controllers": ["pid", "pid"]}, "controllers[1]: name 'pid'"),
+        ({"controllers": ["pid+fast"]}, "controllers[0]: unknown suffix"),
+        ({"controllers": ["ddpg:missing.zip"]}, "controllers[0]: no policy file"),
+        ({"axes": {"vehicle.mass": [0.9]}}, "axes.vehicle.mass[0]: must lie in [-0.5, 0.5]"),
+        ({"axes": {"wind.speed": {"low": 0.0, "high": 2.0}}}, "axes.samples: ranges"),
+        ({"axes": {"seed": [0], "samples": 3}}, "axes.samples: given, but no axis"),
+        ({"axes": {"seed": {"low": 0, "high": 3}, "samples": 2}}, "axes.seed"),
+        ({"axes": {"noise.attitude": {"low": 2.0, "high": 1.0}, "samples": 2}}, "axes.noise.attitude: low"),
+        ({"faults": [{"kind": "explode", "target": "T"}]}, "faults[0].kind: unknown fault kind"),
+        ({"faults": [{"target": "T"}]}, "faults[0].kind: required"),
+        ({"faults": [{"kind": "bias_gain"}]}, "faults[0].target: required"),
+        ({"faults": [{"kind": "bias_gain", "target": ["T", "thrust"]}]}, "faults[0].target[1]"),
+        ({"faults": [{"kind": "rotor_off", "target": "rotor1", "magnitude": 1.0}]}, "faults[0].magnitude"),
+        ({"faults": [{"kind": "bias_gain", "target": "rotor1"}]}, "faults[0]: FaultSpec.kind"),
+        ({"faults": [{"kind": "noise", "target": "z", "magnitude": -0.1}]}, "faults[0]: FaultSpec.sigma"),
+        ({"faults": [{"kind": "delay", "target": "z", "onset": [1.0, 1.0]}]}, "are identical"),
+        ({"faults": [{"kind": "none", "target": "z"}]}, "faults[0]: a healthy block"),
+        ({"faults": [{"kind": "bias_gain", "target": "T", "magnitude": 1, "beta": 2}]}, "give magnitude or beta"),
+        ({"chunk_size": 0}, "chunk_size"),
+        ({"sampling": {"method": "sobol"}}, "sampling.method"),
+        ({"metrics": {"detection": {"rotor1": 0.1}}}, "metrics.detection.rotor1"),
+    ],
+)
+def test_bad_spec_names_the_key_path(change: dict, path: str) -> None:
+    with pytest.raises(ValueError) as info:
+        parse_campaign(small(**change))
+    assert path in str(info.value)
+
+
+def test_expansion_counts_order_and_stable_ids() -> None:
+    spec = parse_campaign(small())
+    # 2 controllers x (1 healthy + 2 rotors x 2 magnitudes + 1 bias) x 2 seeds
+    assert len(spec.runs) == 2 * 6 * 2
+    assert [r.index for r in spec.runs] == list(range(24))
+    again = parse_campaign(small())
+    assert [r.run_id for r in again.runs] == [r.run_id for r in spec.runs]
+    assert again.digest == spec.digest
+    assert len({r.run_id for r in spec.runs}) == 24
+    first = spec.runs[2].parameters()
+    assert (first["controller"], first["fault_kind"], first["fault_target"]) == (
+        "pid",
+        "loss_of_effectiveness",
+        "rotor1",
+    )
+    assert first["fault_effectiveness"] == pytest.approx(0.8) and first["fault_magnitude"] == 0.2
+    changed = parse_campaign(small(flight={"duration": 5.0}))
+    assert changed.digest != spec.digest
+
+
+def test_sampled_axes_are_seeded_latin_hypercube_within_range() -> None:
+    axes = {"seed": [0], "vehicle.mass": {"low": -0.2, "high": 0.1}, "wind.speed": {"low": 0, "high": 4}, "samples": 8}
+    spec = parse_campaign(small(axes=axes, faults=[{"kind": "none"}], controllers=["pid"]))
+    mass = np.array([dict(r.axes)["vehicle_mass"] for r in spec.runs])
+    assert len(spec.runs) == 8 and mass.min() >= -0.2 and mass.max() <= 0.1
+    # Latin hypercube: one sample in each of the 8 equal strata
+    assert sorted(np.floor((mass + 0.2) / 0.3 * 8).astype(int).tolist()) == list(range(8))
+    same = parse_campaign(small(axes=axes, faults=[{"kind": "none"}], controllers=["pid"]))
+    assert [r.run_id for r in same.runs] == [r.run_id for r in spec.runs]
+    other = parse_campaign(small(axes=axes, faults=[{"kind": "none"}], controllers=["pid"], sampling={"seed": 1}))
+    assert [r.run_id for r in other.runs] != [r.run_id for r in spec.runs]
+
+
+def test_run_config_perturbs_the_plant_not_the_design() -> None:
+    axes = {"vehicle.mass": [0.1], "vehicle.inertia": [-0.2], "noise.attitude": [2.0], "wind.speed": [3.0]}
+    spec = parse_campaign(small(axes=axes, faults=[{"kind": "none"}], controllers=["pid+ftc"]))
+    config = spec.config(spec.runs[0])
+    assert config.params == spec.params
+    assert config.plant.m == pytest.approx(1.1 * spec.params.m)
+    assert config.plant.Izz == pytest.approx(0.8 * spec.params.Izz)
+    assert config.sensor_noise_std == pytest.approx((0.0, 0.006, 0.006, 0.016))
+    assert config.wind is not None and config.observer and config.ftc
+    assert config.observer_channels == ("T", "tau_phi", "tau_theta", "tau_psi")
+
+
+def test_every_fault_kind_can_be_a_campaign_block() -> None:
+    targets = {"loss_of_effectiveness": "rotor1", "rotor_off": "rotor2"}
+    blocks = [{"kind": k.value, "target": targets.get(k.value, "tau_phi"), "onset": 1.0} for k in FaultKind]
+    spec = parse_campaign(small(faults=blocks, controllers=["pid"], axes={"seed": [0]}))
+    assert {r.parameters()["fault_kind"] for r in spec.runs} == {k.value for k in FaultKind}
+
+
+# ---------------------------------------------------------------------- running
+@pytest.fixture(scope="module")
+def small_result(tmp_path_factory) -> tuple[Path, object]:
+    out = tmp_path_factory.mktemp("campaign") / "small"
+    return out, run_campaign(parse_campaign(small()), out, workers=1, progress=False)
+
+
+def test_campaign_table_outcomes_and_metrics(small_result) -> None:
+    out, result = small_result
+    rows = result.table.to_pylist()
+    assert len(rows) == 24 and [r["index"] for r in rows] == list(range(24))
+    assert (out / "results.csv").is_file() and same_table(pq.read_table(out / "results.parquet"), result.table)
+    by = {(r["controller"], r["fault_family"], r["fault_target"], r["fault_magnitude"], r["seed"]): r for r in rows}
+    for controller in ("pid", "pid+ftc"):
+        healthy = next(r for r in rows if r["controller"] == controller and r["fault_kind"] == "none")
+        assert healthy["outcome"] == "survived" and healthy["recovery_time_s"] == 0.0
+        lost = by[(controller, "rotor-loss", "rotor1", 0.95, 0)]
+        assert lost["outcome"] in ("crash", "flip") and math.isnan(lost["recovery_time_s"])
+        assert by[(controller, "rotor-loss", "rotor1", 0.2, 0)]["outcome"] == "survived"
+    with_ftc = by[("pid+ftc", "thrust-bias", "T", 2.0, 0)]
+    without = by[("pid", "thrust-bias", "T", 2.0, 0)]
+    assert with_ftc["rmse_after_z"] < 0.5 * without["rmse_after_z"]  # the compensation removes the thrust bias
+    assert 0 < with_ftc["detection_delay_s"] < 0.5 and with_ftc["estimation_rmse"] < 0.05
+    assert math.isnan(without["detection_delay_s"]) and math.isnan(without["estimation_rmse"])  # no observer
+    assert all(r["error"] == "" for r in rows)
+
+
+def test_existing_folder_needs_resume_and_the_same_spec(small_result, tmp_path) -> None:
+    out, result = small_result
+    with pytest.raises(CampaignFileError, match="--resume"):
+        run_campaign(parse_campaign(small()), out, workers=1, progress=False)
+    with pytest.raises(CampaignFileError, match="another campaign"):
+        run_campaign(parse_campaign(small(name="other")), out, resume=True, workers=1, progress=False)
+    again = run_campaign(parse_campaign(small()), out, resume=True, workers=1, progress=False)
+    assert again.flown_runs == 0 and same_table(again.table, result.table)
+
+
+def test_corrupt_chunk_is_named(small_result, tmp_path) -> None:
+    out, _ = small_result
+    copy = tmp_path / "copy"
+    import shutil
+
+    shutil.copytree(out, copy)
+    chunk = sorted((copy / "chunks").glob("chunk-*.parquet"))[1]
+    chunk.write_bytes(chunk.read_bytes()[:100])  # half-written
+    with pytest.raises(CampaignFileError, match=chunk.name):
+        run_campaign(parse_campaign(small()), copy, resume=True, workers=1, progress=False)
+
+
+class Raises:
+    """A controller that fails in flight (for the error-row test)."""
+
+    def reset(self, ids=None) -> None:
+        pass
+
+    def virtual_acceleration(self, reference, y):
+        raise ArithmeticError("controller exploded")
+
+
+def raising_factory(*, params, control_dt, n):
+    return Raises()
+
+
+def not_a_controller(*, params, control_dt, n):
+    return object()
+
+
+def test_a_run_that_raises_becomes_an_error_row(tmp_path) -> None:
+    data = small(controllers=["pid", "test_campaigns:raising_factory", "test_campaigns:not_a_controller"])
+    result = run_campaign(parse_campaign(data), tmp_path / "c", workers=1, progress=False)
+    rows = result.table.to_pylist()
+    assert len(rows) == 36
+    for row in rows:
+        if row["controller"] == "pid":
+            assert row["error"] == "" and row["outcome"] != "error"
+        else:
+            assert row["outcome"] == "error" and math.isnan(row["rmse_after_z"])
+    assert "ArithmeticError: controller exploded" in rows[12]["error"]
+    assert "lacks the Controller protocol" in rows[24]["error"]
+
+
+def test_worker_processes_give_the_same_table(small_result, tmp_path) -> None:
+    _, result = small_result
+    parallel = run_campaign(parse_campaign(small()), tmp_path / "p", workers=2, nthread=1, progress=False)
+    assert same_table(parallel.table, result.table)
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_table(tmp_path) -> None:
+    """A campaign killed with SIGKILL part-way resumes from its finished chunks to the same table."""
+    data = small(chunk_size=2, flight={"duration": 8.0}, axes={"seed": [0, 1, 2]})
+    spec_file = tmp_path / "spec.toml"
+    text = SMALL.replace("chunk_size = 4", "chunk_size = 2").replace("duration = 4.0", "duration = 8.0")
+    spec_file.write_text(text.replace("seed = [0, 1]", "seed = [0, 1, 2]"))
+    assert parse_campaign(tomllib.loads(spec_file.read_text())).digest == parse_campaign(data).digest
+    out = tmp_path / "killed"
+    command = [sys.executable, "-m", "quadsim.cli", "campaign", str(spec_file), "--out", str(out), "--workers", "1",
+               "--quiet"]  # fmt: skip
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    n_chunks = len(chunks_of(parse_campaign(data)))
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if len(list((out / "chunks").glob("chunk-*.parquet"))) >= 2:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = len(list((out / "chunks").glob("chunk-*.parquet")))
+    assert 2 <= finished < n_chunks, "the campaign must be killed part-way"
+    assert not (out / "results.parquet").exists()
+    resumed = run_campaign(parse_campaign(data), out, resume=True, workers=1, progress=False)
+    assert resumed.resumed_chunks == finished
+    whole = run_campaign(parse_campaign(data), tmp_path / "whole", workers=1, progress=False)
+    assert same_table(resumed.table, whole.table)
+
+
+def test_ray_backend_equals_local_row_for_row(small_result, tmp_path) -> None:
+    pytest.importorskip("ray")
+    _, result = small_result
+    ray_result = run_campaign(parse_campaign(small()), tmp_path / "ray", backend="ray", workers=2, progress=False)
+    assert same_table(ray_result.table, result.table)
+
+
+# ---------------------------------------------------------------------- report, CLI, benchmark
+def test_report_writes_markdown_and_figures(small_result) -> None:
+    out, result = small_result
+    path = write_report(out, heatmap=("fault_magnitude", "seed"))
+    text = path.read_text()
+    assert "| rotor-loss | pid+ftc |" in text and "survival_vs_magnitude.png" in text
+    for name in ("survival_vs_magnitude.png", "rmse_distribution.png", "heatmap_fault_magnitude_seed.png"):
+        assert (out / name).stat().st_size > 1000
+    rows = {(r["fault_family"], r["controller"]): r for r in score_table(result.table)}
+    assert rows[("rotor-loss", "pid")]["survival_rate"] == 0.5  # magnitude 0.2 survives, 0.95 does not
+    assert math.isnan(rows[("rotor-loss", "pid")]["median_detection_delay_s"])  # no observer
+    with pytest.raises(ValueError, match="heat-map axis 'colour'"):
+        write_report(out, heatmap=("colour", "seed"))
+
+
+def test_campaign_command_errors_name_the_key(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SMALL.replace('kind = "bias_gain"', 'kind = "bias-gain"'))
+    assert campaign_main([str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "faults[2].kind: unknown fault kind 'bias-gain'" in capsys.readouterr().err
+    assert campaign_main(["report", str(tmp_path / "nothing")]) == 2
+
+
+def test_shipped_benchmark_covers_the_taxonomy() -> None:
+    spec = load_campaign("quadsim-ftc-v1")
+    kinds = {r.parameters()["fault_kind"] for r in spec.runs}
+    assert kinds == {"none", *(k.value for k in FaultKind)}
+    controllers = [c.name for c in spec.controllers]
+    assert controllers == ["pid", "pid+ftc", "ddpg:shipped+ftc", "td3:shipped+ftc", "sac:shipped+ftc"]
+    for block in tomllib.loads(benchmark_text())["faults"]:
+        if "magnitude" in block:
+            assert len(block["magnitude"]) >= 3, block["name"]
+        else:  # all-or-nothing faults: off, and stuck where it holds the value at the onset
+            assert block["kind"] in ("none", "rotor_off", "stuck"), block["name"]
+        if block["kind"] != "none":
+            assert block["onset"] == [5.0, 10.0]
+    quick = parse_campaign(quick_variant(tomllib.loads(benchmark_text())))
+    assert quick.name == "quadsim-ftc-v1-quick" and len(quick.runs) < len(spec.runs) / 5
+
+
+def test_quick_benchmark_and_leaderboard(tmp_path) -> None:
+    doc = tmp_path / "BENCHMARK.md"
+    doc.write_text("# Benchmark\n\nintro\n\n<!-- leaderboard:start -->\nold\n<!-- leaderboard:end -->\n\nend\n")
+    code = benchmark_main(["--quick", "--out", str(tmp_path / "b"), "--quiet", "--leaderboard", str(doc)])
+    assert code == 0
+    table = load_results(tmp_path / "b")
+    text = doc.read_text()
+    assert text.startswith("# Benchmark\n\nintro\n") and text.endswith("end\n") and "old" not in text
+    assert "quadsim benchmark --quick" in text and "| 1 |" in text
+    board = leaderboard(table)
+    assert [r["rank"] for r in board] == [1, 2, 3, 4, 5]
+    rates = [r["survival_rate"] for r in board]
+    assert rates == sorted(rates, reverse=True)
+    assert (tmp_path / "b" / "leaderboard.md").is_file() and (tmp_path / "b" / "report.md").is_file()
+    assert set(table.column("outcome").to_pylist()) <= {"survived", "crash", "flip", "fly_away", "non_finite"}
