@@ -30,7 +30,7 @@ __all__ = ["SCORE_COLUMNS", "markdown_table", "score_table", "write_report"]
 #: The score table's columns (:func:`score_table`).
 SCORE_COLUMNS = (
     "runs", "survival_rate", "median_rmse_after_attitude", "median_rmse_after_z", "median_recovery_time_s",
-    "recovered_rate", "median_detection_delay_s", "detected_rate",
+    "recovered_rate", "median_detection_delay_s", "detected_rate", "false_alarm_rate",
 )  # fmt: skip
 
 
@@ -52,7 +52,9 @@ def _scores(cols: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, float]:
     recovery = cols["recovery_time_s"].astype(float)
     detection = cols["detection_delay_s"].astype(float)
     n, s = int(mask.sum()), int(survived.sum())
-    faulty = mask & (cols["fault_kind"] != "none") & cols["observer"].astype(bool)
+    observed = mask & cols["observer"].astype(bool)
+    faulty = observed & (cols["fault_kind"] != "none")
+    healthy = observed & (cols["fault_kind"] == "none")
     return {
         "runs": n,
         "survival_rate": s / n if n else math.nan,
@@ -62,6 +64,7 @@ def _scores(cols: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, float]:
         "recovered_rate": float(np.isfinite(recovery[survived]).mean()) if s else math.nan,
         "median_detection_delay_s": _median(detection[faulty]),
         "detected_rate": float(np.isfinite(detection[faulty]).mean()) if faulty.any() else math.nan,
+        "false_alarm_rate": float(np.isfinite(detection[healthy]).mean()) if healthy.any() else math.nan,
     }
 
 
@@ -70,7 +73,8 @@ def score_table(table: pa.Table, by: str = "fault_family") -> list[dict[str, Any
 
     survival rate; median post-fault attitude RMSE (rad) and z RMSE (m) of the surviving runs; median recovery time
     (s) of the surviving runs that recovered and the share that did; median detection delay (s) of the faulty runs
-    whose fault was detected and the share detected (runs without an observer: NaN).
+    whose fault was detected and the share detected, and the share of healthy runs with a detection (false alarms;
+    runs without an observer: NaN).
     """
     cols = _columns(table)
     rows = []

@@ -12,9 +12,9 @@ healthy flight), windows end with the flight:
 ``peak_{axis}``           max |y_true - r| over [t0, end) (m, rad)
 ``recovery_time_s``       from t0 until every output is back in the recovery band and stays (0: never left it;
                           NaN: outside at the end, or the run did not survive)
-``detection_delay_s``     from t0 until |f_hat| of the faulty channel (any estimated channel for a fault the
-                          observer does not estimate, e.g. a rotor's) first exceeds its threshold; NaN: never, or
-                          no observer. On a healthy flight it is the time of a false alarm
+``detection_delay_s``     from t0 until the trailing mean of |f_hat| of the faulty channel (any estimated channel for
+                          a fault the observer does not estimate, e.g. a rotor's) first exceeds its threshold; NaN:
+                          never, or no observer. On a healthy flight it is the time of a false alarm
 ``estimation_rmse``       RMS of f_hat - f_true of the faulty channel over [t0 + settle, fault end); NaN where the
                           observer does not estimate that channel
 ``saturated_periods``     control periods with a rotor thrust clipped at its limits
@@ -77,7 +77,7 @@ def score(spec: CampaignSpec, run: Run, rollout) -> dict[str, Any]:
     else:
         watched = list(range(len(channels)))
     row["detection_delay_s"] = metrics.detection_delay(
-        rollout, t0, watched, np.array([thresholds[channels[c]] for c in watched])
+        rollout, t0, watched, np.array([thresholds[channels[c]] for c in watched]), spec.metrics.detection_window
     )
     if target in channels:
         end = t0 + fault["duration"] if math.isfinite(fault.get("duration", math.inf)) else math.inf

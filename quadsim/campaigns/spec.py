@@ -22,7 +22,8 @@ Layout (unknown keys are errors, which name their key path)::
 
     [metrics]
     band = { z = 0.1, phi = 0.05, theta = 0.05, psi = 0.05 }   # recovery band (m, rad)
-    detection = { T = 0.2, tau_phi = 0.03, ... }               # detection thresholds on |f_hat| (channel units)
+    detection = { T = 0.4, tau_phi = 0.03, ... }               # detection thresholds on |f_hat| (channel units)
+    detection_window = 0.2           # s: the estimate's trailing mean is compared with the thresholds
     settle = 2.0                     # s after the onset before the fault-estimation error is measured
 
     [axes]                           # crossed with everything below
@@ -118,7 +119,10 @@ _SCHEMA: dict[str, Any] = {
         "overrides": dict, "reference": {"z": float, "phi": float, "theta": float, "psi": float},
     },
     "sampling": {"method": str, "seed": int},
-    "metrics": {"band": {"z": float, "phi": float, "theta": float, "psi": float}, "detection": dict, "settle": float},
+    "metrics": {
+        "band": {"z": float, "phi": float, "theta": float, "psi": float}, "detection": dict,
+        "detection_window": float, "settle": float,
+    },
     "axes": {**dict.fromkeys(AXES, _VALUE), "samples": int},
     "faults": list,
 }  # fmt: skip
@@ -127,10 +131,13 @@ _BLOCK_SCHEMA: dict[str, Any] = {
     "duration": _VALUE, "samples": int, **dict.fromkeys(_FAULT_PARAMS, _VALUE),
 }  # fmt: skip
 _METHODS = ("latin_hypercube", "uniform")
-#: Default detection thresholds on |f_hat| (N, N m, m, rad): a tenth of the paper's biases on the actuators.
+#: Default detection thresholds on the trailing 0.2-s mean of |f_hat| (N, N m, m, rad). Above what a healthy flight
+#: of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of about 2: 0.20 N on T (the
+#: turbulence's vertical drag, which the observer rightly sees as a thrust disturbance), 0.006 / 0.008 / 0.016 N m
+#: on the torques (sensor noise through the observer).
 DEFAULT_DETECTION = {
-    "T": 0.2, "tau_phi": 0.03, "tau_theta": 0.015, "tau_psi": 0.01, "z": 0.02, "phi": 0.01, "theta": 0.01,
-    "psi": 0.01,
+    "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.03, "z": 0.05, "phi": 0.02, "theta": 0.02,
+    "psi": 0.02,
 }  # fmt: skip
 DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
 
@@ -138,11 +145,12 @@ DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
 @dataclass(frozen=True)
 class MetricSettings:
     """How runs are scored (:mod:`quadsim.campaigns.scoring`): recovery band per output [z (m), angles (rad)],
-    detection thresholds on |f_hat| per fault channel, and the settling allowance (s) before the fault-estimation
-    error is measured."""
+    detection thresholds on |f_hat| per fault channel and the trailing window (s) the estimate is averaged over
+    first, and the settling allowance (s) before the fault-estimation error is measured."""
 
     band: tuple[float, float, float, float] = tuple(DEFAULT_BAND.values())
     detection: tuple[tuple[str, float], ...] = tuple(DEFAULT_DETECTION.items())
+    detection_window: float = 0.2
     settle: float = 2.0
 
 
@@ -412,6 +420,7 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
         (k, _number(f"metrics.detection.{k}", detection_table.get(k, v), 1e-12)) for k, v in DEFAULT_DETECTION.items()
     )
     settle = _number("metrics.settle", metrics_table.get("settle", 2.0), 0.0)
+    detection_window = _number("metrics.detection_window", metrics_table.get("detection_window", 0.2), 0.0, 60.0)
 
     axes_table = data.get("axes", {})
     axis_values = {}
@@ -467,7 +476,8 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
         name=data["name"], version=data.get("version", "1"), description=data.get("description", ""),
         controllers=controllers, chunk_size=chunk_size, params=params, duration=duration, control_dt=control_dt,
         physics_dt=physics_dt, fly_away=fly_away, reference=reference,
-        metrics=MetricSettings(band=band, detection=detection, settle=settle), runs=tuple(runs),
+        metrics=MetricSettings(band=band, detection=detection, detection_window=detection_window, settle=settle),
+        runs=tuple(runs),
         digest=hashlib.sha256(canonical.encode()).hexdigest(), source=dict(data),
     )  # fmt: skip
 

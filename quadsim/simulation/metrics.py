@@ -137,15 +137,27 @@ def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...]) -> f
     return float(t[outside[-1] + 1] - t0)
 
 
-def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarray) -> float:
+def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarray, window: float = 0.0) -> float:
     """Time (s) from t0 until the estimate of any of f_hat's ``columns`` first leaves its threshold band,
-    |f_hat| > threshold (channel units); NaN if it never does."""
-    window = rollout.t >= t0
-    if not window.any() or not columns:
+    |mean of f_hat over the trailing ``window`` (s)| > threshold (channel units); NaN if it never does.
+
+    The trailing mean (over the periods in (t - window, t], fewer at the start) keeps sensor noise on the estimate
+    from raising false alarms; ``window`` = 0 tests each period's estimate alone.
+    """
+    window_mask = rollout.t >= t0
+    if not window_mask.any() or not columns:
         return float("nan")
-    out = np.any(np.abs(rollout.f_hat[window][:, columns]) > thresholds, axis=1)
+    f = rollout.f_hat[:, columns]
+    dt = float(rollout.t[1] - rollout.t[0]) if rollout.t.size > 1 else 1.0
+    width = max(1, round(window / dt))
+    if width > 1:
+        total = np.cumsum(np.vstack([np.zeros((1, f.shape[1])), f]), axis=0)
+        ends = np.arange(1, len(f) + 1)
+        starts = np.maximum(ends - width, 0)
+        f = (total[ends] - total[starts]) / (ends - starts)[:, None]
+    out = np.any(np.abs(f[window_mask]) > thresholds, axis=1)
     first = np.flatnonzero(out)
-    return float(rollout.t[window][first[0]] - t0) if first.size else float("nan")
+    return float(rollout.t[window_mask][first[0]] - t0) if first.size else float("nan")
 
 
 def estimation_rmse(rollout, column: int, t0: float, t1: float = np.inf) -> float:
