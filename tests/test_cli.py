@@ -65,6 +65,14 @@ def test_batch_and_vector_env_benches_print_one_json_line_each(capsys):
     assert record["benchmark"] == "vector_env" and record["sizes"][0]["env_steps_per_s"] > 0
 
 
+def test_campaign_bench_prints_the_local_line(capsys):
+    main(["bench", "campaign", "--runs", "8", "--rounds", "1", "--no-ray"])
+    lines = capsys.readouterr().out.strip().splitlines()
+    record = json.loads(lines[-1])
+    assert record["benchmark"] == "campaign" and record["runs"] == 8
+    assert record["local_w2"]["runs_per_s"] > 0 and record["ratio_local_w1_to_loop"] > 0
+
+
 def test_validate_sweep_dt_writes_the_table_and_the_cheapest_setting(tmp_path, capsys):
     from quadsim.physics.validation import cheapest_step, sweep_physics_step
 

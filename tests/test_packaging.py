@@ -53,6 +53,10 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/simulation/loop.py",
         "quadsim/experiments/reproduction.py",
         "quadsim/envs/quad_fault_vector.py",
+        "quadsim/campaigns/runner.py",
+        "quadsim/assets/campaigns/quadsim-ftc-v1.toml",
+        "quadsim/assets/policies/psi_td3.zip",
+        "quadsim/assets/policies/psi_sac.zip",
     ):
         assert required in names, required
     # Nothing installs under generic top-level names.

@@ -11,8 +11,9 @@ The campaign: ``--runs`` flights of 20 s (default 256; pid+ftc; a rotor loss of 
 ``ray``         ``run_campaign(backend="ray", workers=2)`` on a local Ray instance started once before the rounds
                 (its start-up time is reported apart, ``ray_start_s``)
 
-Prints one JSON line: per variant the wall time, runs/s and aggregate real-time factor (vehicles x simulated
-seconds per wall second), and the ratios ``local_w1 / loop``, ``local_w2 / loop`` and ``ray / local_w2``.
+Prints two JSON lines, ``campaign`` (the local variants and the loop) and ``campaign_ray`` (Ray against local_w2):
+per variant the wall time, runs/s and aggregate real-time factor (vehicles x simulated seconds per wall second),
+and the ratios ``local_w1 / loop``, ``local_w2 / loop`` and ``ray / local_w2``.
 """
 
 from __future__ import annotations
@@ -49,8 +50,8 @@ def _spec(runs: int):
     return parse_campaign(data)
 
 
-def run(*, runs: int = 256, rounds: int = 3, ray: bool = True) -> dict:
-    """Measure and return the benchmark record."""
+def run(*, runs: int = 256, rounds: int = 3, ray: bool = True) -> list[dict]:
+    """Measure and return the benchmark records: the local one, and the Ray one unless ``ray`` is False."""
     spec = _spec(runs)
     chunks = chunks_of(spec)
     simulated = len(spec.runs) * spec.duration
@@ -90,10 +91,15 @@ def run(*, runs: int = 256, rounds: int = 3, ray: bool = True) -> dict:
         }
     record["ratio_local_w1_to_loop"] = round(med["local_w1"] / med["loop"], 3)
     record["ratio_local_w2_to_loop"] = round(med["local_w2"] / med["loop"], 3)
-    if ray:
-        record["ratio_ray_to_local_w2"] = round(med["ray"] / med["local_w2"], 3)
     record["rounds"] = rounds
-    return record
+    if not ray:
+        return [record]
+    ray_record = {
+        "benchmark": "campaign_ray", "runs": len(spec.runs), "rounds": rounds, "ray_start_s": record.pop("ray_start_s"),
+        "ray": record.pop("ray"), "local_w2": record["local_w2"],
+        "ratio_ray_to_local_w2": round(med["ray"] / med["local_w2"], 3),
+    }  # fmt: skip
+    return [record, ray_record]
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -102,9 +108,10 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds, median reported (default 3)")
     parser.add_argument("--no-ray", action="store_true", help="skip the Ray variant")
     args = parser.parse_args(argv)
-    record = run(runs=args.runs, rounds=args.rounds, ray=not args.no_ray)
-    print(json.dumps(record))
-    return record
+    records = run(runs=args.runs, rounds=args.rounds, ray=not args.no_ray)
+    for record in records:
+        print(json.dumps(record))
+    return records
 
 
 if __name__ == "__main__":

@@ -219,6 +219,9 @@ def run_campaign(
             bar.close()
     wall = time.perf_counter() - start
     tables = results.finished_chunks(out, expected)
+    missing = sorted(set(expected) - set(tables))
+    if missing:  # every run has a row: a chunk that did not come back is an error, never a shorter table
+        raise RuntimeError(f"run_campaign: chunks {missing} of {out} did not finish; rerun with --resume")
     table = results.write_results(out, (tables[c.index] for c in chunks))
     return CampaignResult(
         table=table, flown_runs=sum(len(c.runs) for c in pending), flown_chunks=len(pending),

@@ -87,7 +87,8 @@ __all__ = [
     "parse_campaign",
 ]
 
-#: The axes of ``[axes]``: name -> (column of the result table, default, allowed range (lo, hi), unit).
+#: The axes of ``[axes]``: name -> (column of the result table, default, allowed range (lo, hi), unit); the default
+#: duration (NaN here) is the flight's.
 AXES: dict[str, tuple[str, float, tuple[float, float], str]] = {
     "seed": ("seed", 0, (0, 2**31 - 1), ""),
     "duration": ("duration", math.nan, (0.01, 3600.0), "s"),
@@ -234,9 +235,8 @@ class CampaignSpec:
         if a["wind_turbulence"] > 0:
             winds.append({"kind": "dryden", "wind_speed_6m": a["wind_turbulence"], "altitude": HOVER_HEIGHT})
         controller = self.controller(run.controller)
-        duration = self.duration if math.isnan(a["duration"]) else a["duration"]
         return SimulationConfig(
-            params=p, plant_params=plant if plant != p else None, duration=duration, physics_dt=self.physics_dt,
+            params=p, plant_params=plant if plant != p else None, duration=a["duration"], physics_dt=self.physics_dt,
             control_dt=self.control_dt, faults=run.fault_schedule(), observer=controller.observer,
             ftc=controller.ftc, observer_channels=controller.observer_channels if controller.observer else None,
             wind=wind_from_config(winds, dt=self.control_dt) if winds else None,
@@ -447,7 +447,8 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
         for family, fault in cases:
             for point in points:
                 axes = tuple(
-                    (column, float(point.get(name, default))) for name, (column, default, _, _) in AXES.items()
+                    (column, float(point.get(name, duration if name == "duration" else default)))
+                    for name, (column, default, _, _) in AXES.items()
                 )
                 common = {"controller": controller.name, "observer": controller.observer, "ftc": controller.ftc,
                           "family": family, "fault": fault, "axes": axes}  # fmt: skip
@@ -463,9 +464,8 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     if not runs:
         raise ValueError("the campaign expands to no run")
     for run in runs:
-        dur = dict(run.axes)["duration"]
-        if not math.isnan(dur) and dur < control_dt:
-            raise ValueError(f"axes.duration: {dur:g} s is shorter than one control period")
+        if dict(run.axes)["duration"] < control_dt:
+            raise ValueError(f"axes.duration: {dict(run.axes)['duration']:g} s is shorter than one control period")
     chunk_size = int(data.get("chunk_size", 64))
     if not 1 <= chunk_size <= 4096:
         raise ValueError(f"chunk_size: must lie in [1, 4096], got {chunk_size}")
