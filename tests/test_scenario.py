@@ -82,7 +82,7 @@ def test_bad_file_errors(tmp_path):
     bad.write_text("[timing\nduration = 1")
     with pytest.raises(ValueError, match="not valid TOML"):
         load_scenario(bad)
-    with pytest.raises(FileNotFoundError, match="built-in scenarios: paper-1"):
+    with pytest.raises(FileNotFoundError, match="shipped scenarios: paper-1"):
         load_scenario(tmp_path / "missing.toml")
 
 

@@ -59,10 +59,8 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +72,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.simulation.loop import FLY_AWAY, SimulationConfig
-from quadsim.simulation.schema import check_keys, prefixed
+from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = [
     "AXES",
@@ -492,25 +490,9 @@ def _canonical(value: Any) -> Any:
 
 def load_campaign(source: str | Path) -> CampaignSpec:
     """A campaign from a TOML file, or a shipped one by name (:func:`available_campaigns`)."""
-    path = Path(source)
-    if not path.suffix and str(source) in available_campaigns():
-        text = resources.files("quadsim.assets").joinpath("campaigns", f"{source}.toml").read_text()
-        return parse_campaign(tomllib.loads(text))
-    if not path.is_file():
-        raise FileNotFoundError(f"no campaign file {path} (shipped campaigns: {', '.join(available_campaigns())})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return parse_campaign(data, base_dir=path.parent)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    return load_document(source, "campaigns", "campaign", lambda data, _name, base: parse_campaign(data, base_dir=base))
 
 
 def available_campaigns() -> tuple[str, ...]:
     """Names of the campaigns shipped in ``quadsim/assets/campaigns`` (the benchmark's among them)."""
-    folder = resources.files("quadsim.assets").joinpath("campaigns")
-    if not folder.is_dir():
-        return ()
-    return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
+    return shipped_documents("campaigns")

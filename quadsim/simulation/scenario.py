@@ -42,10 +42,8 @@ Layout (every table and key optional; unknown keys are errors)::
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +55,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.simulation.loop import SimulationConfig
-from quadsim.simulation.schema import check_keys, prefixed
+from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
 
@@ -223,23 +221,11 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
 
 def load_scenario(source: str | Path) -> Scenario:
     """A scenario from a TOML file, or a built-in one by name (:func:`available_scenarios`)."""
-    path = Path(source)
-    if not path.suffix and str(source) in available_scenarios():
-        text = resources.files("quadsim.assets").joinpath("scenarios", f"{source}.toml").read_text()
-        return parse_scenario(tomllib.loads(text), name=str(source))
-    if not path.is_file():
-        raise FileNotFoundError(f"no scenario file {path} (built-in scenarios: {', '.join(available_scenarios())})")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: not valid TOML: {exc}") from None
-    try:
-        return parse_scenario(data, name=path.stem, base_dir=path.parent)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+    return load_document(
+        source, "scenarios", "scenario", lambda data, name, base: parse_scenario(data, name=name, base_dir=base)
+    )
 
 
 def available_scenarios() -> tuple[str, ...]:
     """Names of the scenarios shipped in ``quadsim/assets/scenarios``."""
-    folder = resources.files("quadsim.assets").joinpath("scenarios")
-    return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
+    return shipped_documents("scenarios")
