@@ -164,8 +164,8 @@ def run_campaign(
         Ray: the cluster to join (``ray start --head`` prints it; ``auto`` finds a local one); None starts a
         local instance.
     resume
-        Keep the finished chunks of an earlier run of the same spec in ``out`` and fly the rest. Without it, a
-        folder that already holds a campaign is an error (nothing is overwritten).
+        Keep the finished chunks of an earlier run of the same spec, by the same quadsim version, in ``out`` and
+        fly the rest. Without it, a folder that already holds a campaign is an error (nothing is overwritten).
     """
     if backend not in BACKENDS:
         raise ValueError(f"run_campaign: backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -179,6 +179,13 @@ def run_campaign(
         if not resume:
             raise results.CampaignFileError(
                 f"{out} already holds campaign {manifest.get('name')!r}; pass --resume to finish it, or another --out"
+            )
+        from importlib.metadata import version
+
+        if manifest.get("quadsim") != version("quadsim"):
+            raise results.CampaignFileError(
+                f"{out / 'campaign.json'}: made by quadsim {manifest.get('quadsim')}, this is {version('quadsim')}: "
+                "its finished chunks may not match what this version flies; use another --out"
             )
         if manifest["digest"] != spec.digest:
             raise results.CampaignFileError(

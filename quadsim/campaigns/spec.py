@@ -207,7 +207,7 @@ class CampaignSpec:
     reference: tuple[float, float, float, float]
     metrics: MetricSettings
     runs: tuple[Run, ...]
-    digest: str  # sha256 of the canonical parsed document: two files that expand alike have the same digest
+    digest: str  # sha256 of the document, the controllers (policies by content), the run ids and the metric settings
     source: dict = field(compare=False, repr=False)
 
     def controller(self, name: str) -> ControllerSpec:
@@ -467,15 +467,17 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     chunk_size = int(data.get("chunk_size", 64))
     if not 1 <= chunk_size <= 4096:
         raise ValueError(f"chunk_size: must lie in [1, 4096], got {chunk_size}")
+    metrics = MetricSettings(band=band, detection=detection, detection_window=detection_window, settle=settle)
     canonical = json.dumps(
-        {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers]}, sort_keys=True
-    )
+        {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers],
+         "runs": [r.run_id for r in runs], "metrics": metrics.__dict__},
+        sort_keys=True,
+    )  # fmt: skip
     return CampaignSpec(
         name=data["name"], version=data.get("version", "1"), description=data.get("description", ""),
         controllers=controllers, chunk_size=chunk_size, params=params, duration=duration, control_dt=control_dt,
         physics_dt=physics_dt, fly_away=fly_away, reference=reference,
-        metrics=MetricSettings(band=band, detection=detection, detection_window=detection_window, settle=settle),
-        runs=tuple(runs),
+        metrics=metrics, runs=tuple(runs),
         digest=hashlib.sha256(canonical.encode()).hexdigest(), source=dict(data),
     )  # fmt: skip
 

@@ -141,8 +141,8 @@ def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarr
     """Time (s) from t0 until the estimate of any of f_hat's ``columns`` first leaves its threshold band,
     |mean of f_hat over the trailing ``window`` (s)| > threshold (channel units); NaN if it never does.
 
-    The trailing mean (over the periods in (t - window, t], fewer at the start) keeps sensor noise on the estimate
-    from raising false alarms; ``window`` = 0 tests each period's estimate alone.
+    The trailing mean (over the periods in (t - window, t]; none before the first full window of the rollout) keeps
+    sensor noise on the estimate from raising false alarms; ``window`` = 0 tests each period's estimate alone.
     """
     window_mask = rollout.t >= t0
     if not window_mask.any() or not columns:
@@ -154,7 +154,8 @@ def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarr
         total = np.cumsum(np.vstack([np.zeros((1, f.shape[1])), f]), axis=0)
         ends = np.arange(1, len(f) + 1)
         starts = np.maximum(ends - width, 0)
-        f = (total[ends] - total[starts]) / (ends - starts)[:, None]
+        f = (total[ends] - total[starts]) / width
+        f[: width - 1] = 0.0  # no full window yet: no detection
     out = np.any(np.abs(f[window_mask]) > thresholds, axis=1)
     first = np.flatnonzero(out)
     return float(rollout.t[window_mask][first[0]] - t0) if first.size else float("nan")
