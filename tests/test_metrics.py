@@ -66,7 +66,7 @@ def test_detection_delay_uses_the_trailing_mean() -> None:
     assert math.isnan(metrics.detection_delay(ro, 1.0, [0], np.array([0.3]), window=0.2))
     # no full window at the very start: a spike at t = 0 is not a detection
     early = np.zeros(k)
-    early[0] = 5.0
+    early[0] = 3.0  # alone above 0.2, and its full-window mean (0.15) below it
     assert math.isnan(metrics.detection_delay(rollout(np.zeros((k, 4)), early), 0.0, [0], np.array([0.2]), 0.2))
 
 
