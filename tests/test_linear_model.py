@@ -7,9 +7,11 @@ import pytest
 from scipy.linalg import expm
 
 from quadsim.physics.linear_model import (
+    FULL_STATE_NAMES,
     DiscreteLinearModel,
     continuous_matrices,
     discretize,
+    full_continuous_matrices,
     linear_model,
     mujoco_linear_model,
     mujoco_linearisation,
@@ -78,3 +80,39 @@ def test_mujoco_linearisation_agrees_with_analytic(params: QuadParams) -> None:
     d_mj, d_an = mujoco_linear_model(params), linear_model(params)
     assert np.max(np.abs(d_mj.A - d_an.A)) <= MUJOCO_RTOL
     assert np.max(np.abs(d_mj.B - d_an.B)) <= MUJOCO_RTOL * np.max(np.abs(d_an.B))
+
+
+@pytest.mark.parametrize("psi0", [0.0, 0.5, 1.5])
+@pytest.mark.parametrize("params", PRESETS[:2], ids=["paper", "luukkonen"])
+def test_full_model_agrees_with_mujoco_at_any_heading(params: QuadParams, psi0: float) -> None:
+    """The 12-state model in the heading frame is MuJoCo's, linearised at the heading psi0 and rotated."""
+    A_mj, B_mj, C_mj = mujoco_linearisation(params, model="full", psi0=psi0)
+    A, B, C = full_continuous_matrices(params, psi0=psi0)
+    assert np.max(np.abs(A_mj - A)) <= MUJOCO_RTOL * np.max(np.abs(A))
+    assert np.max(np.abs(B_mj - B)) <= MUJOCO_RTOL * np.max(np.abs(B))
+    np.testing.assert_array_equal(C_mj, C)
+    # a tilt accelerates the vehicle sideways: u_h_dot = g theta, v_h_dot = -g phi
+    assert A[6, 4] == pytest.approx(params.g) and A[7, 3] == pytest.approx(-params.g)
+
+
+def test_full_model_with_unequal_drag_depends_on_the_heading() -> None:
+    p = QuadParams.preset("paper", Ay=0.6)
+    A_mj, _, _ = mujoco_linearisation(p, model="full", psi0=0.7)
+    A, _, _ = full_continuous_matrices(p, psi0=0.7)
+    assert np.max(np.abs(A_mj - A)) <= MUJOCO_RTOL * np.max(np.abs(A))
+    assert abs(A[6, 7]) > 1e-3  # the rotated drag couples u_h and v_h
+
+
+def test_full_model_contains_the_paper_model_and_names_its_sensors() -> None:
+    p = QuadParams.preset("paper")
+    full = linear_model(p, model="full", outputs=("z", "phi", "theta", "psi", "x", "y", "z_baro", "psi_mag"))
+    paper = linear_model(p)
+    keep = [FULL_STATE_NAMES.index(n) for n in ("z", "phi", "theta", "psi", "w", "p", "q", "r")]
+    np.testing.assert_allclose(full.A[np.ix_(keep, keep)], paper.A, atol=1e-15)
+    np.testing.assert_allclose(full.B[keep], paper.B, atol=1e-15)
+    assert (full.n, full.m, full.p) == (12, 4, 8)
+    np.testing.assert_array_equal(full.C[6], full.C[0])  # the barometer measures z again
+    with pytest.raises(ValueError, match="unknown or repeated sensors"):
+        linear_model(p, model="full", outputs=("z", "gps"))
+    with pytest.raises(ValueError, match="model"):
+        linear_model(p, model="twelve")

@@ -17,6 +17,22 @@ states decouple exactly from x, y, their velocities and the flywheel.
 
 The same matrices are obtained numerically from the MuJoCo model by :func:`mujoco_linearisation`
 (``mjd_transitionFD`` at the ``hover`` keyframe); the test compares them.
+
+The full 12-state model (``model="full"``) adds the horizontal translation, in the *heading-aligned* horizontal
+frame (x_h along the body's heading psi0, y_h to its left, both level):
+
+    x = [x_h, y_h, z, phi, theta, psi, u_h, v_h, w, p, q, r]
+    d(x_h, y_h)/dt = (u_h, v_h),   d(u_h, v_h)/dt = (g theta, -g phi) - R(psi0)^T diag(Ax, Ay) R(psi0) (u_h, v_h) / m
+
+At hover with heading psi0 the world accelerations are x_ddot = g (theta cos psi0 + phi sin psi0), y_ddot =
+g (theta sin psi0 - phi cos psi0) (eq 10 to first order); rotated by R(psi0)^T they are (g theta, -g phi) for every
+psi0, so the matrices do not depend on the heading (for Ax = Ay the drag does not either). The loop measures the
+horizontal position in this frame by rotating the world position by the heading set-point, which keeps the model
+valid on flights at any psi0 (tested at psi0 = 0, 0.5 and 1.5 rad against MuJoCo linearised at that heading).
+
+Outputs are named sensors (:data:`SENSORS`): ``z, phi, theta, psi`` (the paper's), ``x, y`` (a position fix in
+the heading frame), and a second, independent source of altitude and heading, ``z_baro`` (barometer) and
+``psi_mag`` (magnetometer), each the same state measured again.
 """
 
 from __future__ import annotations
@@ -31,12 +47,17 @@ from quadsim.physics.mixer import Mixer
 from quadsim.physics.params import QuadParams
 
 __all__ = [
+    "FULL_OUTPUTS",
+    "FULL_STATE_NAMES",
     "INPUT_NAMES",
+    "MODELS",
     "OUTPUT_NAMES",
+    "SENSORS",
     "STATE_NAMES",
     "DiscreteLinearModel",
     "continuous_matrices",
     "discretize",
+    "full_continuous_matrices",
     "linear_model",
     "mujoco_linear_model",
     "mujoco_linearisation",
@@ -45,6 +66,13 @@ __all__ = [
 STATE_NAMES = ("z", "phi", "theta", "psi", "w", "p", "q", "r")
 OUTPUT_NAMES = ("z", "phi", "theta", "psi")
 INPUT_NAMES = ("T", "tau_phi", "tau_theta", "tau_psi")
+FULL_STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+#: The sensors a model can measure: name -> the state it measures (z_baro and psi_mag: a second source).
+SENSORS = {"z": "z", "phi": "phi", "theta": "theta", "psi": "psi", "x": "x", "y": "y", "z_baro": "z", "psi_mag": "psi"}
+#: The outputs of the full model by default: the paper's four and the position fix.
+FULL_OUTPUTS = ("z", "phi", "theta", "psi", "x", "y")
+#: The linear models: the paper's 8-state attitude/altitude sub-model and the 12-state one.
+MODELS = ("paper", "full")
 
 #: Default control / observer period (s).
 DEFAULT_DT = 0.01
@@ -124,6 +152,50 @@ def continuous_matrices(params: QuadParams) -> tuple[np.ndarray, np.ndarray, np.
     return A, B, C
 
 
+def full_continuous_matrices(
+    params: QuadParams, outputs: tuple[str, ...] = FULL_OUTPUTS, *, psi0: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Analytic continuous (A, B, C) of the 12-state model in the heading-aligned frame (module docstring).
+
+    Parameters
+    ----------
+    params
+        Vehicle parameters (m, inertia, Ax, Ay, Az, Ar, g).
+    outputs
+        The measured sensors, names of :data:`SENSORS`, in the order of y.
+    psi0
+        Heading of the linearisation (rad): enters only through the drag when Ax != Ay.
+
+    Returns
+    -------
+    A, B, C
+        (12 x 12) in 1/s and m/s^2 per rad, (12 x 4), (len(outputs) x 12), states :data:`FULL_STATE_NAMES`.
+    """
+    a8, b8, _ = continuous_matrices(params)
+    pos = [FULL_STATE_NAMES.index(n) for n in STATE_NAMES]  # the 8 states of the sub-model among the 12
+    A = np.zeros((12, 12))
+    A[np.ix_(pos, pos)] = a8
+    A[0:2, 6:8] = np.eye(2)
+    A[6, 4] = params.g  # u_h_dot = g theta
+    A[7, 3] = -params.g  # v_h_dot = -g phi
+    c, s = np.cos(psi0), np.sin(psi0)
+    rot = np.array([[c, -s], [s, c]])
+    A[6:8, 6:8] = -rot.T @ np.diag([params.Ax, params.Ay]) @ rot / params.m
+    B = np.zeros((12, 4))
+    B[pos, :] = b8
+    return A, B, _output_matrix(outputs)
+
+
+def _output_matrix(outputs: tuple[str, ...]) -> np.ndarray:
+    unknown = [o for o in outputs if o not in SENSORS]
+    if unknown or len(set(outputs)) != len(outputs) or not outputs:
+        raise ValueError(f"outputs: unknown or repeated sensors {list(outputs)}; allowed: {list(SENSORS)}")
+    C = np.zeros((len(outputs), 12))
+    for i, name in enumerate(outputs):
+        C[i, FULL_STATE_NAMES.index(SENSORS[name])] = 1.0
+    return C
+
+
 def discretize(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, *, dt: float, u_trim: np.ndarray | None = None
 ) -> DiscreteLinearModel:
@@ -136,15 +208,38 @@ def discretize(
     return DiscreteLinearModel(A=Ad, B=Bd, C=Cd, dt=float(dt), u_trim=trim)
 
 
-def linear_model(params: QuadParams | None = None, *, dt: float = DEFAULT_DT) -> DiscreteLinearModel:
-    """The analytic sub-model discretised by ZOH at the control period ``dt`` (s), trim u* = [m g, 0, 0, 0]."""
+def linear_model(
+    params: QuadParams | None = None,
+    *,
+    dt: float = DEFAULT_DT,
+    model: str = "paper",
+    outputs: tuple[str, ...] | None = None,
+) -> DiscreteLinearModel:
+    """The analytic model discretised by ZOH at the control period ``dt`` (s), trim u* = [m g, 0, 0, 0].
+
+    ``model``: ``"paper"``, the 8-state sub-model with y = [z, phi, theta, psi], or ``"full"``, the 12-state one
+    with the sensors ``outputs`` (default :data:`FULL_OUTPUTS`).
+    """
     params = params or QuadParams.preset("paper")
-    A, B, C = continuous_matrices(params)
+    if model == "paper":
+        if outputs is not None and tuple(outputs) != OUTPUT_NAMES:
+            raise ValueError(f"outputs: the paper's model measures {list(OUTPUT_NAMES)}; use model='full'")
+        A, B, C = continuous_matrices(params)
+    elif model == "full":
+        A, B, C = full_continuous_matrices(params, tuple(outputs or FULL_OUTPUTS))
+    else:
+        raise ValueError(f"model: must be one of {list(MODELS)}, got {model!r}")
     return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
 
 
 def mujoco_linearisation(
-    params: QuadParams | None = None, *, physics_dt: float = 0.001, eps: float = 1e-6
+    params: QuadParams | None = None,
+    *,
+    physics_dt: float = 0.001,
+    eps: float = 1e-6,
+    model: str = "paper",
+    outputs: tuple[str, ...] | None = None,
+    psi0: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Continuous (A, B, C) of the sub-model from MuJoCo's ``mjd_transitionFD`` at the ``hover`` keyframe.
 
@@ -160,6 +255,10 @@ def mujoco_linearisation(
     and the world vertical velocity equals w, so the reduction keeps [2, 3, 4, 5] of q and v. The rotor-thrust input
     matrix (per newton of each rotor) is mapped to u through the mixer, ``B_u = B_f @ Mixer.inverse`` (eq 26).
 
+    The full model (``model="full"``) keeps all six translation and rotation coordinates, at the hover keyframe
+    turned to the heading ``psi0``; the world position and velocity are rotated into the heading frame
+    (x_h = R(psi0)^T x_world), and the body rotation tangent at zero roll and pitch is (dphi, dtheta, dpsi).
+
     Parameters
     ----------
     params
@@ -168,18 +267,29 @@ def mujoco_linearisation(
         Physics step h (s) of the model that is differentiated.
     eps
         Finite-difference step.
+    model, outputs
+        ``"paper"`` (8 states) or ``"full"`` (12 states, measuring ``outputs``), as in :func:`linear_model`.
+    psi0
+        Heading of the operating point (rad), full model only.
 
     Returns
     -------
     A, B, C
-        Continuous matrices with the layout of :func:`continuous_matrices`.
+        Continuous matrices with the layout of :func:`continuous_matrices` or :func:`full_continuous_matrices`.
     """
     from quadsim.physics.plant import QuadPlant  # local import: the plant pulls in the MJCF builder
 
+    if model not in MODELS:
+        raise ValueError(f"model: must be one of {list(MODELS)}, got {model!r}")
+    full = model == "full"
     params = params or QuadParams.preset("paper")
     plant = QuadPlant(params, physics_dt=physics_dt)
     model, data = plant.model, plant.data
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    root_q = int(model.joint("root").qposadr[0])
+    if full and psi0 != 0.0:
+        data.qpos[root_q + 3 : root_q + 7] = [np.cos(psi0 / 2), 0.0, 0.0, np.sin(psi0 / 2)]
+        mujoco.mj_forward(model, data)
     nv, nu, na = model.nv, model.nu, model.na
     nx = 2 * nv + na
     Ad = np.zeros((nx, nx))
@@ -192,22 +302,33 @@ def mujoco_linearisation(
     a_f = Bd[v, :] / h
     kin = Ad[q, v] @ np.linalg.inv(Ad[v, v]) / h
     root = int(model.joint("root").dofadr[0])
-    keep = [root + 2, root + 3, root + 4, root + 5]
+    keep = [root + i for i in range(6)] if full else [root + 2, root + 3, root + 4, root + 5]
     rotor_ids = [model.actuator(f"rotor{i}").id for i in range(1, 5)]
-    A = np.zeros((8, 8))
-    A[:4, 4:] = kin[np.ix_(keep, keep)]
-    A[4:, :4] = a_q[np.ix_(keep, keep)]
-    A[4:, 4:] = a_v[np.ix_(keep, keep)]
-    B = np.zeros((8, 4))
-    B[4:, :] = a_f[np.ix_(keep, rotor_ids)] @ Mixer(params).inverse
-    C = np.hstack([np.eye(4), np.zeros((4, 4))])
-    return A, B, C
+    k = len(keep)
+    A = np.zeros((2 * k, 2 * k))
+    A[:k, k:] = kin[np.ix_(keep, keep)]
+    A[k:, :k] = a_q[np.ix_(keep, keep)]
+    A[k:, k:] = a_v[np.ix_(keep, keep)]
+    B = np.zeros((2 * k, 4))
+    B[k:, :] = a_f[np.ix_(keep, rotor_ids)] @ Mixer(params).inverse
+    if not full:
+        return A, B, np.hstack([np.eye(4), np.zeros((4, 4))])
+    c, s = np.cos(psi0), np.sin(psi0)
+    T = np.eye(12)  # world -> heading frame on the horizontal position and velocity
+    T[0:2, 0:2] = T[6:8, 6:8] = np.array([[c, s], [-s, c]])
+    return T @ A @ T.T, T @ B, _output_matrix(tuple(outputs or FULL_OUTPUTS))
 
 
 def mujoco_linear_model(
-    params: QuadParams | None = None, *, dt: float = DEFAULT_DT, eps: float = 1e-6
+    params: QuadParams | None = None,
+    *,
+    dt: float = DEFAULT_DT,
+    eps: float = 1e-6,
+    model: str = "paper",
+    outputs: tuple[str, ...] | None = None,
+    psi0: float = 0.0,
 ) -> DiscreteLinearModel:
     """:func:`mujoco_linearisation` discretised by ZOH at ``dt`` (s), trim u* = [m g, 0, 0, 0]."""
     params = params or QuadParams.preset("paper")
-    A, B, C = mujoco_linearisation(params, eps=eps)
+    A, B, C = mujoco_linearisation(params, eps=eps, model=model, outputs=outputs, psi0=psi0)
     return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
