@@ -79,7 +79,7 @@ def test_overlapping_same_kind_same_channel_is_rejected() -> None:
     alpha=st.floats(0.0, 3.0),
     beta=st.floats(-5.0, 5.0),
     s=st.lists(st.floats(-10, 10), min_size=4, max_size=4),
-    channel=st.sampled_from([c for c in Channel if c.group is not ChannelGroup.ROTOR]),
+    channel=st.sampled_from([c for c in Channel if c.group is not ChannelGroup.ROTOR and c.index < 4]),
     onset=st.floats(0.0, 10.0),
 )
 def test_bias_gain_and_true_fault(alpha: float, beta: float, s: list[float], channel: Channel, onset: float) -> None:

@@ -16,11 +16,11 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "scenarios"
 
 
 def test_builtin_and_example_scenarios_parse():
-    assert available_scenarios() == ("paper-1", "paper-2", "paper-3")
+    assert available_scenarios() == ("paper-1", "paper-2", "paper-3", "paper-3-full")
     for name in available_scenarios():
         scenario = load_scenario(name)
-        assert scenario.faults.name == name and scenario.config.duration == 100.0
-        example = load_scenario(EXAMPLES / f"{name}.toml")  # examples/scenarios holds the paper's three too
+        assert scenario.faults.name == name.removesuffix("-full") and scenario.config.duration == 100.0
+        example = load_scenario(EXAMPLES / f"{name}.toml")  # examples/scenarios holds the shipped ones too
         assert example.faults.faults == scenario.faults.faults
         assert replace(example.config, faults=None) == replace(scenario.config, faults=None)
     gusty = load_scenario(EXAMPLES / "gusty_yaw_steps.toml")

@@ -26,6 +26,11 @@ fails for *any* sensor channel, with or without the filter (29), and the sensor 
 cannot be estimated on this model. The checks say so; sensor faults become estimable on plants without that
 invariant zero at z = 1 (e.g. with additional measurements of the integrated states), which the tests show on a
 stabilised plant.
+
+On the full 12-state model (:mod:`quadsim.physics.linear_model`) with the horizontal position measured, a real
+tilt accelerates the vehicle sideways (u_h_dot = g theta, v_h_dot = -g phi) and a biased angle sensor does not, so
+biases on phi and theta pass the checks; a bias on z or psi still fails while one source measures it, and passes
+with a second, independent one (z_baro, psi_mag), a bias on one of the two (their difference).
 """
 
 from __future__ import annotations
@@ -140,7 +145,7 @@ def _build(
     F_a = B[:, [c.index for c in act]]
     if M is None:
         return A, B, F_a, C
-    F_s = np.eye(p)[:, [c.index for c in sen]]
+    F_s = np.eye(p)[:, [plant.outputs.index(c.value) for c in sen]]
     r1, r2 = len(act), len(sen)
     A_a = np.block([[A, np.zeros((n, p))], [M @ C, np.eye(p) - M]])
     B_a = np.vstack([B, np.zeros((p, B.shape[1]))])
@@ -182,6 +187,9 @@ def augment(
     """
     act = _channels(actuator_channels, ChannelGroup.ACTUATOR, "actuator_channels")
     sen = _channels(sensor_channels, ChannelGroup.SENSOR, "sensor_channels")
+    missing = [c.value for c in sen if c.value not in plant.outputs]
+    if missing:
+        raise ValueError(f"sensor_channels: {missing} are not outputs of the model (it measures {list(plant.outputs)})")
     p = plant.p
     with_filter = bool(sen) if use_filter is None else bool(use_filter)
     if sen and not with_filter:
@@ -215,12 +223,34 @@ def augment(
         )
         raise FaultObservabilityError(
             f"fault channels {names} cannot be estimated together: {what}. Remove one of them "
-            f"(an actuator and a sensor fault on the same axis, or a fault without effect on y, are not estimable)",
+            f"(an actuator and a sensor fault on the same axis, or a fault without effect on y, are not estimable)"
+            + _hint(plant, culprits),
             culprits,
         )
     return AugmentedSystem(
         plant=plant, actuator_channels=act, sensor_channels=sen, M=M, A_o=A_o, B_o=B_o, E_o=E_o, C_o=C_o
     )
+
+
+def _hint(plant: DiscreteLinearModel, culprits: Sequence[Channel]) -> str:
+    """Why a sensor channel fails, where the model says so: a bias on the only source of an integrated output."""
+    sensors = [c.value for c in culprits if c.group is ChannelGroup.SENSOR]
+    if not sensors:
+        return ""
+    if "x" not in plant.outputs:
+        return (
+            f". On this model (outputs {list(plant.outputs)}) a constant bias on a measured angle or height looks like "
+            "a real offset; with a horizontal position fix (the full model, sensors x and y) biases on phi and "
+            "theta are estimable"
+        )
+    second = {"z": "z_baro", "z_baro": "z", "psi": "psi_mag", "psi_mag": "psi"}
+    lonely = [s for s in sensors if s in second and second[s] not in plant.outputs]
+    if lonely:
+        return (
+            f". A constant bias on {lonely}, the only source of its state, looks like a real offset: a second, "
+            f"independent source ({[second[s] for s in lonely]}) makes it estimable (a bias on both at once is not)"
+        )
+    return ""
 
 
 def _ok(plant, act, sen, M, tol) -> bool:

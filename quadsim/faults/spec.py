@@ -28,7 +28,11 @@ class ChannelGroup(enum.Enum):
 
 class Channel(enum.Enum):
     """A fault target; ``group`` and ``index`` locate it in u = [T, tau_phi, tau_theta, tau_psi],
-    y = [z, phi, theta, psi] or the rotor thrusts [f1, f2, f3, f4]."""
+    y = [z, phi, theta, psi, x, y, z_baro, psi_mag] or the rotor thrusts [f1, f2, f3, f4].
+
+    The sensors after the paper's four are the optional ones of the full model
+    (:mod:`quadsim.physics.linear_model`): a horizontal position fix and a second altitude (barometer) and heading
+    (magnetometer) source, each with its own fault channel."""
 
     T = "T"
     TAU_PHI = "tau_phi"
@@ -38,6 +42,10 @@ class Channel(enum.Enum):
     PHI = "phi"
     THETA = "theta"
     PSI = "psi"
+    X = "x"
+    Y = "y"
+    Z_BARO = "z_baro"
+    PSI_MAG = "psi_mag"
     ROTOR1 = "rotor1"
     ROTOR2 = "rotor2"
     ROTOR3 = "rotor3"
@@ -50,7 +58,7 @@ class Channel(enum.Enum):
 
     @property
     def index(self) -> int:
-        """Index of the channel within its signal (0-3)."""
+        """Index of the channel within its signal (0-3; 0-7 for the sensors)."""
         return _CHANNEL_LOCATION[self][1]
 
     @classmethod
@@ -74,7 +82,7 @@ _CHANNEL_LOCATION = {
     c: (g, i)
     for g, names in (
         (ChannelGroup.ACTUATOR, ("T", "tau_phi", "tau_theta", "tau_psi")),
-        (ChannelGroup.SENSOR, ("z", "phi", "theta", "psi")),
+        (ChannelGroup.SENSOR, ("z", "phi", "theta", "psi", "x", "y", "z_baro", "psi_mag")),
         (ChannelGroup.ROTOR, ("rotor1", "rotor2", "rotor3", "rotor4")),
     )
     for i, c in enumerate(Channel(n) for n in names)

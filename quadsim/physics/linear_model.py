@@ -90,6 +90,8 @@ class DiscreteLinearModel:
         Sampling period (s).
     u_trim
         Input at the operating point (here [m g, 0, 0, 0], N and N m): the physical input is ``u_trim + u``.
+    outputs
+        The sensor each row of y is (:data:`SENSORS`); default the paper's four for p = 4.
     """
 
     A: np.ndarray
@@ -97,6 +99,7 @@ class DiscreteLinearModel:
     C: np.ndarray
     dt: float
     u_trim: np.ndarray
+    outputs: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         A, B, C = (np.asarray(a, dtype=float) for a in (self.A, self.B, self.C))
@@ -106,6 +109,12 @@ class DiscreteLinearModel:
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"DiscreteLinearModel.dt must be > 0 s, got {self.dt!r}")
         u_trim = np.asarray(self.u_trim, dtype=float)
+        outputs = self.outputs
+        if outputs is None:  # the paper's sensors for four rows, else generic names
+            outputs = OUTPUT_NAMES if C.shape[0] == 4 else tuple(f"y{i}" for i in range(C.shape[0]))
+        if len(outputs) != C.shape[0]:
+            raise ValueError(f"DiscreteLinearModel.outputs names {len(outputs)} sensors for {C.shape[0]} rows of C")
+        object.__setattr__(self, "outputs", tuple(outputs))
         if u_trim.shape != (B.shape[1],):
             raise ValueError(f"DiscreteLinearModel.u_trim must have shape ({B.shape[1]},), got {u_trim.shape}")
         for name, value in (("A", A), ("B", B), ("C", C), ("u_trim", u_trim)):
@@ -197,7 +206,13 @@ def _output_matrix(outputs: tuple[str, ...]) -> np.ndarray:
 
 
 def discretize(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, *, dt: float, u_trim: np.ndarray | None = None
+    A: np.ndarray,
+    B: np.ndarray,
+    C: np.ndarray,
+    *,
+    dt: float,
+    u_trim: np.ndarray | None = None,
+    outputs: tuple[str, ...] = OUTPUT_NAMES,
 ) -> DiscreteLinearModel:
     """Zero-order-hold discretisation (scipy ``cont2discrete``, method ``zoh``) at period ``dt`` (s)."""
     if not (np.isfinite(dt) and dt > 0):
@@ -205,7 +220,7 @@ def discretize(
     B = np.asarray(B, dtype=float)
     Ad, Bd, Cd, _, _ = cont2discrete((A, B, C, np.zeros((C.shape[0], B.shape[1]))), dt, method="zoh")
     trim = np.zeros(B.shape[1]) if u_trim is None else u_trim
-    return DiscreteLinearModel(A=Ad, B=Bd, C=Cd, dt=float(dt), u_trim=trim)
+    return DiscreteLinearModel(A=Ad, B=Bd, C=Cd, dt=float(dt), u_trim=trim, outputs=tuple(outputs))
 
 
 def linear_model(
@@ -224,12 +239,15 @@ def linear_model(
     if model == "paper":
         if outputs is not None and tuple(outputs) != OUTPUT_NAMES:
             raise ValueError(f"outputs: the paper's model measures {list(OUTPUT_NAMES)}; use model='full'")
+        outputs = OUTPUT_NAMES
         A, B, C = continuous_matrices(params)
     elif model == "full":
-        A, B, C = full_continuous_matrices(params, tuple(outputs or FULL_OUTPUTS))
+        outputs = tuple(outputs or FULL_OUTPUTS)
+        A, B, C = full_continuous_matrices(params, outputs)
     else:
         raise ValueError(f"model: must be one of {list(MODELS)}, got {model!r}")
-    return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
+    trim = np.array([params.hover_thrust, 0.0, 0.0, 0.0])
+    return discretize(A, B, C, dt=dt, u_trim=trim, outputs=outputs)
 
 
 def mujoco_linearisation(
@@ -331,4 +349,5 @@ def mujoco_linear_model(
     """:func:`mujoco_linearisation` discretised by ZOH at ``dt`` (s), trim u* = [m g, 0, 0, 0]."""
     params = params or QuadParams.preset("paper")
     A, B, C = mujoco_linearisation(params, eps=eps, model=model, outputs=outputs, psi0=psi0)
-    return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]))
+    names = OUTPUT_NAMES if model == "paper" else tuple(outputs or FULL_OUTPUTS)
+    return discretize(A, B, C, dt=dt, u_trim=np.array([params.hover_thrust, 0.0, 0.0, 0.0]), outputs=names)

@@ -36,6 +36,7 @@ import scipy.signal
 from quadsim.physics.params import QuadParams
 
 __all__ = [
+    "DEFAULT_AUX_NOISE_STD",
     "DEFAULT_SENSOR_NOISE_STD",
     "FT",
     "WIND_KINDS",
@@ -78,6 +79,20 @@ psi = 0.008 rad (0.46 deg)
     (0.005-0.01 rad), hence 0.008 rad.
 
 Noise is OFF by default in the loop (``SimulationConfig.sensor_noise_std`` is zero); pass this tuple to turn it on.
+"""
+
+DEFAULT_AUX_NOISE_STD: tuple[float, float, float, float] = (0.02, 0.02, 0.1, 0.01)
+r"""Standard deviations of white noise on the optional sensors [x, y (m), z_baro (m), psi_mag (rad)]
+(``SimulationConfig.aux_noise_std``).
+
+x, y = 0.02 m
+    A horizontal position fix of the RTK-GNSS class (1-2 cm horizontal), or motion capture (below 1 mm) indoors;
+    plain GNSS (1-3 m) is far worse, and too coarse for the tilt-from-drift estimate of the full model.
+z_baro = 0.1 m
+    The raw barometer as an independent altitude source (MS5611 class: 10 cm resolution), not fused.
+psi_mag = 0.01 rad
+    A calibrated magnetometer's heading, raw (about 0.5 deg), an independent source beside the gyro-integrated
+    heading of psi.
 """
 
 _FT_PER_M = 1.0 / FT

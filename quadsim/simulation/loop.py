@@ -41,7 +41,7 @@ from quadsim.control.feedback_linearization import generalised_input
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
 from quadsim.faults.bank import FaultBank
 from quadsim.physics.batch_plant import BatchPlant
-from quadsim.physics.linear_model import linear_model
+from quadsim.physics.linear_model import MODELS, SENSORS, linear_model
 from quadsim.physics.mixer import Mixer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, stack_params
@@ -51,7 +51,9 @@ from quadsim.simulation.random_streams import NormalStreams
 
 __all__ = [
     "ALL_CHANNELS",
+    "AUX_SENSORS",
     "FLY_AWAY",
+    "PAPER_SENSORS",
     "RECORDED",
     "ClosedLoop",
     "Rollout",
@@ -70,6 +72,11 @@ CRASH_HEIGHT = 0.05
 _WIND_STREAM = 1
 #: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
 _DONE = "flew its duration"
+#: The paper's measured outputs y = [z, phi, theta, psi], and the optional sensors after them: a horizontal position
+#: fix (x, y in the heading-aligned frame, m), a barometer (z_baro, m) and a magnetometer (psi_mag, rad).
+PAPER_SENSORS = ("z", "phi", "theta", "psi")
+AUX_SENSORS = ("x", "y", "z_baro", "psi_mag")
+_LAYOUT = tuple(SENSORS)  # the columns of the measured vector: PAPER_SENSORS, then AUX_SENSORS when any is flown
 
 
 def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float = 0.0, psi: float = 0.0) -> Reference:
@@ -95,7 +102,19 @@ class SimulationConfig:
 
     ``observer_channels`` names the fault channels the PI observer estimates (default: every actuator and sensor
     channel of ``faults``); :func:`quadsim.control.augmented.augment` raises if they fail the rank conditions, e.g. a
-    constant sensor bias on an angle, indistinguishable from a real attitude offset.
+    constant sensor bias on an angle, indistinguishable from a real attitude offset on the paper's model.
+
+    ``sensors`` are what the vehicle measures: the paper's four, and optionally the position fix ``x``, ``y`` (the
+    horizontal position relative to the start, in the frame of the heading set-point of the previous period, m),
+    ``z_baro`` (a barometer, m) and ``psi_mag`` (a magnetometer, rad), each with its own noise (``aux_noise_std``
+    on [x, y, z_baro, psi_mag]) and its own fault channel. ``observer_model`` is the linear model the PI observer is
+    designed on (:mod:`quadsim.physics.linear_model`): ``"paper"`` (the 8-state sub-model, y = [z, phi, theta,
+    psi]) or ``"full"`` (12 states, measuring every sensor of ``sensors``; needs the position fix), on which sensor
+    biases on phi and theta are estimable, and on z and psi with a second source. ``observer_method`` is how its
+    gains are designed (:func:`~quadsim.agents.pi_observer.design_pi_observer`): ``"place"`` (pole placement, the
+    paper model's default) or ``"lqr"`` (the dual LQR, a steady-state Kalman predictor; the full model's default:
+    pole placement with the default poles gives it a transient of 0.77 rad in theta on paper-3's sensor bias,
+    the Kalman predictor 0.014 rad).
     """
 
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
@@ -111,6 +130,10 @@ class SimulationConfig:
     sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     seed: int = 0
     fly_away: float | None = None
+    sensors: tuple[str, ...] = PAPER_SENSORS
+    aux_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    observer_model: str = "paper"
+    observer_method: str | None = None
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_dt", "control_dt"):
@@ -131,6 +154,39 @@ class SimulationConfig:
             raise ValueError(f"SimulationConfig.fly_away must be a distance > 0 m or None, got {self.fly_away!r}")
         if self.plant_params is not None and not isinstance(self.plant_params, QuadParams):
             raise ValueError(f"SimulationConfig.plant_params must be a QuadParams or None, got {self.plant_params!r}")
+        sensors = tuple(self.sensors)
+        extra = [x for x in sensors if x not in PAPER_SENSORS]
+        if sensors[:4] != PAPER_SENSORS or any(x not in AUX_SENSORS for x in extra) or len(set(extra)) != len(extra):
+            raise ValueError(
+                f"SimulationConfig.sensors must be {list(PAPER_SENSORS)} followed by any of {list(AUX_SENSORS)}, "
+                f"got {list(sensors)}"
+            )
+        if ("x" in extra) != ("y" in extra):
+            raise ValueError("SimulationConfig.sensors: the position fix measures x and y together; give both")
+        object.__setattr__(self, "sensors", PAPER_SENSORS + tuple(x for x in AUX_SENSORS if x in extra))
+        if len(self.aux_noise_std) != 4 or any(not (np.isfinite(v) and v >= 0) for v in self.aux_noise_std):
+            raise ValueError(f"SimulationConfig.aux_noise_std must be 4 numbers >= 0, got {self.aux_noise_std}")
+        if self.observer_model not in MODELS:
+            raise ValueError(
+                f"SimulationConfig.observer_model must be one of {list(MODELS)}, got {self.observer_model!r}"
+            )
+        if self.observer_method is None:
+            object.__setattr__(self, "observer_method", "place" if self.observer_model == "paper" else "lqr")
+        if self.observer_method not in ("place", "lqr"):
+            raise ValueError(f"SimulationConfig.observer_method must be 'place' or 'lqr', got {self.observer_method!r}")
+        if self.observer_model == "full" and "x" not in self.sensors:
+            raise ValueError("SimulationConfig.observer_model 'full' needs the position fix: add 'x', 'y' to sensors")
+        for spec in self.faults.faults if self.faults is not None else ():
+            if spec.target.group is ChannelGroup.SENSOR and spec.target.value not in self.sensors:
+                raise ValueError(
+                    f"SimulationConfig.faults: a fault on sensor {spec.target.value!r}, which the vehicle does not "
+                    f"measure (sensors {list(self.sensors)})"
+                )
+
+    @property
+    def observer_outputs(self) -> tuple[str, ...]:
+        """The sensors the observer's model measures: the paper's four, or every sensor (full model)."""
+        return PAPER_SENSORS if self.observer_model == "paper" else self.sensors
 
     @property
     def plant(self) -> QuadParams:
@@ -145,7 +201,8 @@ RECORDED = (
 )  # fmt: skip
 #: The eight fault channels in the loop's layout of f_hat: actuator [T, tau_phi, tau_theta, tau_psi], then sensor.
 ALL_CHANNELS = (
-    Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI, Channel.Z, Channel.PHI, Channel.THETA, Channel.PSI
+    Channel.T, Channel.TAU_PHI, Channel.TAU_THETA, Channel.TAU_PSI, Channel.Z, Channel.PHI, Channel.THETA, Channel.PSI,
+    Channel.X, Channel.Y, Channel.Z_BARO, Channel.PSI_MAG,
 )  # fmt: skip
 #: Where the state signals of RECORDED are: (BatchPlant array, columns).
 _STATE_SIGNALS = {
@@ -171,9 +228,9 @@ class Rollout:
     velocity: np.ndarray  # (K, 3) m/s, world
     body_rates: np.ndarray  # (K, 3) rad/s, body
     reference: np.ndarray  # (K, 4) m, rad
-    y_true: np.ndarray  # (K, 4) fault-free output [z, phi, theta, psi], psi continuous (not wrapped to +-pi)
-    y_meas: np.ndarray  # (K, 4) measured output (sensor faults and noise)
-    y_control: np.ndarray  # (K, 4) what the controllers saw: y_meas - f_s_hat with FTC on, else y_meas
+    y_true: np.ndarray  # (K, P) fault-free output [z, phi, theta, psi (+ x, y, z_baro, psi_mag)], psi continuous
+    y_meas: np.ndarray  # (K, P) measured output (sensor faults and noise)
+    y_control: np.ndarray  # (K, P) what the controllers saw: y_meas - f_s_hat with FTC on, else y_meas
     u_cmd: np.ndarray  # (K, 4) controller output [T, tau_phi, tau_theta, tau_psi] (N, N m)
     u: np.ndarray  # (K, 4) after FTC input compensation
     u_applied: np.ndarray  # (K, 4) after actuator faults
@@ -182,7 +239,7 @@ class Rollout:
     f_true: np.ndarray  # (K, r) true additive faults on the observer's channels
     f_hat: np.ndarray  # (K, r) their estimates used in period k
     f_actuator: np.ndarray  # (K, 4) true additive actuator faults on [T, tau_phi, tau_theta, tau_psi]
-    f_sensor: np.ndarray  # (K, 4) true additive sensor faults on [z, phi, theta, psi]
+    f_sensor: np.ndarray  # (K, P) true additive sensor faults on the sensors of y
     wind: np.ndarray  # (K, 3) m/s, world-frame wind velocity in the period
     channels: tuple[str, ...]  # names of the r fault channels
     terminated: str | None  # reason of an early stop, None if the run finished
@@ -193,8 +250,8 @@ class Rollout:
         names = {
             "position": ("x", "y", "z"), "quat": ("w", "x", "y", "z"), "euler": ("phi", "theta", "psi"),
             "velocity": ("x", "y", "z"), "body_rates": ("p", "q", "r"), "wind": ("x", "y", "z"),
-            "u_cmd": _U, "u": _U, "u_applied": _U, "f_actuator": _U, "reference": _Y, "y_true": _Y,
-            "y_meas": _Y, "y_control": _Y, "f_sensor": _Y, "thrusts": _ROTORS, "saturation": _ROTORS,
+            "u_cmd": _U, "u": _U, "u_applied": _U, "f_actuator": _U, "reference": _Y, "y_true": _LAYOUT,
+            "y_meas": _LAYOUT, "y_control": _LAYOUT, "f_sensor": _LAYOUT, "thrusts": _ROTORS, "saturation": _ROTORS,
             "f_true": self.channels, "f_hat": self.channels,
         }  # fmt: skip
         out = {"t": self.t}
@@ -202,7 +259,7 @@ class Rollout:
             values = getattr(self, key)
             if len(values) != len(self.t):
                 continue  # not recorded
-            for i, suffix in enumerate(suffixes):
+            for i, suffix in enumerate(suffixes[: values.shape[1]]):
                 out[f"{key}_{suffix}"] = values[:, i]
         return out
 
@@ -231,8 +288,10 @@ class _ObserverGroup:
     rows: np.ndarray
     observer: PIObserver
     compensator: FaultTolerantCompensator
-    columns: np.ndarray  # columns of the design's channels in the loop's (N, 8) f_hat
+    columns: np.ndarray  # columns of the design's channels in the loop's (N, 12) f_hat
     all_rows: bool
+    outputs: np.ndarray | None  # columns of the measured vector the observer reads (None: the first four)
+    x0: np.ndarray  # the observer's initial state (hover)
 
 
 def _channels_of(config: SimulationConfig) -> tuple[tuple[Channel, ...], tuple[Channel, ...]]:
@@ -246,6 +305,12 @@ def _channels_of(config: SimulationConfig) -> tuple[tuple[Channel, ...], tuple[C
     sen = tuple(c for c in channels if c.group is ChannelGroup.SENSOR)
     if len(act) + len(sen) != len(channels):
         raise ValueError("SimulationConfig.observer_channels: the observer estimates actuator and sensor channels only")
+    unseen = [c.value for c in sen if c.value not in config.observer_outputs]
+    if unseen:
+        raise ValueError(
+            f"SimulationConfig.observer_channels: sensor channels {unseen} are not outputs of the observer's model "
+            f"({config.observer_model!r}, measuring {list(config.observer_outputs)})"
+        )
     return act, sen
 
 
@@ -297,9 +362,12 @@ class ClosedLoop:
         self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
-        self._noise_std = np.array([c.sensor_noise_std for c in configs], dtype=float)
+        #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
+        self.width = 8 if any(len(c.sensors) > 4 for c in configs) else 4
+        self._noise_std = np.array([(*c.sensor_noise_std, *c.aux_noise_std)[: self.width] for c in configs])
         self._noisy = bool(self._noise_std.any())
-        self._noise = NormalStreams(n, 4)
+        self._noise = NormalStreams(n, self.width)
+        self._heading = np.zeros(n)  # the frame of the position fix: the heading set-point of the previous period
         owners: dict[int, int] = {}
         for i, c in enumerate(configs):
             if c.wind is not None and owners.setdefault(id(c.wind), i) != i:
@@ -319,10 +387,13 @@ class ClosedLoop:
             act, sen = _channels_of(c)
             self.channels.append(act + sen)
             if c.observer:
-                groups.setdefault((c.params, act, sen, c.ftc), []).append(i)
+                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method)
+                groups.setdefault(key, []).append(i)
         self._groups = []
-        for (params, act, sen, ftc), rows in groups.items():
-            design = _observer_design(params, first.control_dt, act, sen)
+        for (params, act, sen, ftc, model, outputs, method), rows in groups.items():
+            design = _observer_design(params, first.control_dt, act, sen, model, outputs, method)
+            x0 = np.zeros(design.system.plant.n)
+            x0[0 if model == "paper" else 2] = HOVER_HEIGHT  # z among the states
             self._groups.append(
                 _ObserverGroup(
                     rows=np.array(rows),
@@ -330,6 +401,8 @@ class ClosedLoop:
                     compensator=FaultTolerantCompensator(design.system, enabled=ftc),
                     columns=np.array([ALL_CHANNELS.index(ch) for ch in act + sen], dtype=int),
                     all_rows=len(rows) == n,
+                    outputs=None if outputs == PAPER_SENSORS else np.array([_LAYOUT.index(o) for o in outputs]),
+                    x0=x0,
                 )
             )
         self.seeds = [c.seed for c in configs]
@@ -384,16 +457,16 @@ class ClosedLoop:
             self._noise.reset(ids, seeds)
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
         self.wind.reset(ids, [np.random.SeedSequence([seed, _WIND_STREAM]) for seed in seeds])
-        x0 = np.r_[HOVER_HEIGHT, np.zeros(7)]
         for g in self._groups:
             mine = np.nonzero(np.isin(g.rows, ids))[0]
             if mine.size:
-                g.observer.reset(x0=x0, ids=None if mine.size == len(g.rows) else mine)
+                g.observer.reset(x0=g.x0, ids=None if mine.size == len(g.rows) else mine)
         self.f_hat[ids] = 0.0
         self.k[ids] = 0
         self.terminated[ids] = None
         self._flying[ids] = True
         self._psi[ids] = np.nan
+        self._heading[ids] = 0.0
         if self._measured is not None:  # the others keep this period's measurement (drawn once per period)
             self._sense(ids)
 
@@ -421,8 +494,9 @@ class ClosedLoop:
 
     # ------------------------------------------------------------------ one period
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(y, y_f, f_s) of the current period, (N, 4) each: true output, measured output (noise and sensor faults)
-        and the sensor faults. Drawn once per period: calling it again before :meth:`step` returns the same."""
+        """(y, y_f, f_s) of the current period, (N, :attr:`width`) each: true output, measured output (noise and
+        sensor faults) and the sensor faults, on [z, phi, theta, psi] (and x, y, z_baro, psi_mag when any vehicle flies
+        them). Drawn once per period: calling it again before :meth:`step` returns the same."""
         if self._measured is None:
             self._measured = self._sense(None)
         return self._measured
@@ -430,13 +504,18 @@ class ClosedLoop:
     def _sense(self, rows: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Measure every vehicle, or update the cached measurement of vehicles ``rows`` (after their reset)."""
         qpos = self.plant.qpos
-        y = np.empty((self.n, 4))
+        y = np.empty((self.n, self.width))
         y[:, 0] = qpos[:, 2]
-        y[:, 1:] = euler_from_quat(qpos[:, 3:7])
+        y[:, 1:4] = euler_from_quat(qpos[:, 3:7])
         # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by the
         # controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
         prev = self._psi
         y[:, 3] = np.where(np.isnan(prev), y[:, 3], prev + wrap_angle(y[:, 3] - prev))
+        if self.width > 4:  # the position fix in the heading frame, the barometer and the magnetometer
+            dx, dy = qpos[:, 0] - self._start[0], qpos[:, 1] - self._start[1]
+            c, s = np.cos(self._heading), np.sin(self._heading)
+            y[:, 4], y[:, 5] = c * dx + s * dy, -s * dx + c * dy
+            y[:, 6], y[:, 7] = y[:, 0], y[:, 3]
         if rows is None:
             self._psi = y[:, 3].copy()
             noisy = y + self._noise_std * self._noise.draw() if self._noisy else y
@@ -457,7 +536,8 @@ class ClosedLoop:
         return cached
 
     def controller_view(self) -> np.ndarray:
-        """y_c of the current period, (N, 4): the measurement after FTC output compensation (what controllers see)."""
+        """y_c of the current period, (N, :attr:`width`): the measurement after FTC output compensation (its first four
+        columns are what the controllers see)."""
         _, y_f, _ = self.measure()
         y_c = y_f
         for g in self._groups:
@@ -490,13 +570,14 @@ class ClosedLoop:
         t_max = float(t.max())
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
+        y_c4 = y_c if self.width == 4 else y_c[:, :4]
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
-        v = np.asarray(self.controller.virtual_acceleration(r, y_c), dtype=float).reshape(n, 4)
+        v = np.asarray(self.controller.virtual_acceleration(r, y_c4), dtype=float).reshape(n, 4)
         if override:
             v = v.copy()
             for i, value in override.items():
                 v[:, i] = value
-        u_cmd = generalised_input(v, y_c[:, 1:], self.params)
+        u_cmd = generalised_input(v, y_c4[:, 1:], self.params)
         u = u_cmd
         for g in self._groups:
             if g.compensator.enabled and len(g.compensator.actuator_indices):
@@ -520,7 +601,7 @@ class ClosedLoop:
         if self.wind.windy:
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
         signals = {
-            "t": t, "euler": y[:, 1:], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd,
+            "t": t, "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd,
             "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s, "wind": wind,
         }  # fmt: skip
         record = {}
@@ -546,10 +627,14 @@ class ClosedLoop:
         if ids is None or ids.size:
             plant.step(self._substeps, ids)
         for g in self._groups:
+            y_o = (
+                y_f if g.outputs is None and self.width == 4 else y_f[:, g.outputs if g.outputs is not None else _PAPER]
+            )
             if g.all_rows:
-                self.f_hat[:, g.columns] = g.observer.update(u, y_f)[1]
+                self.f_hat[:, g.columns] = g.observer.update(u, y_o)[1]
             else:
-                self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_f[g.rows])[1]
+                self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_o[g.rows])[1]
+        self._heading = r[:, 3].copy() if self.width > 4 else self._heading
         self.k[step] += 1
         self._measured = None
         self._terminate(step)
@@ -583,12 +668,24 @@ class ClosedLoop:
             self.stop(stepped & away & (self._fly_away == limit), f"fly-away: more than {limit:g} m from the start")
 
 
+_PAPER = np.arange(4)
+
+
 @functools.lru_cache(maxsize=64)
-def _observer_design(params: QuadParams, dt: float, act: tuple[Channel, ...], sen: tuple[Channel, ...]):
-    """PI observer gains for the linear model and fault channels, computed once per process (pole placement on
-    the decoupled sub-model takes about a second; the design is immutable)."""
-    system = augment(linear_model(params, dt=dt), actuator_channels=act, sensor_channels=sen)
-    return design_pi_observer(system)
+def _observer_design(
+    params: QuadParams,
+    dt: float,
+    act: tuple[Channel, ...],
+    sen: tuple[Channel, ...],
+    model: str = "paper",
+    outputs: tuple[str, ...] = PAPER_SENSORS,
+    method: str = "place",
+):
+    """PI observer gains for the linear model (``model``, measuring ``outputs``) and fault channels by ``method``,
+    computed once per process (pole placement takes about a second; the design is immutable)."""
+    plant = linear_model(params, dt=dt, model=model, outputs=None if model == "paper" else outputs)
+    system = augment(plant, actuator_channels=act, sensor_channels=sen)
+    return design_pi_observer(system, method=method)
 
 
 def simulate_batch(

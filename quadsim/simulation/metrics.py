@@ -31,7 +31,7 @@ def tracking_rmse(rollout, t0: float = 0.0, t1: float = np.inf) -> np.ndarray:
     window = (rollout.t >= t0) & (rollout.t < t1)
     if not window.any():
         return np.full(4, np.nan)
-    error = rollout.y_true[window] - rollout.reference[window]
+    error = rollout.y_true[window, :4] - rollout.reference[window]
     return np.sqrt(np.mean(error**2, axis=0))
 
 
@@ -119,7 +119,7 @@ def peak_deviation(rollout, t0: float = 0.0) -> np.ndarray:
     window = rollout.t >= t0
     if not window.any():
         return np.full(4, np.nan)
-    return np.max(np.abs(rollout.y_true[window] - rollout.reference[window]), axis=0)
+    return np.max(np.abs(rollout.y_true[window, :4] - rollout.reference[window]), axis=0)
 
 
 def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...]) -> float:
@@ -128,7 +128,7 @@ def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...]) -> f
     window = rollout.t >= t0
     if not window.any():
         return float("nan")
-    outside = np.flatnonzero(np.any(np.abs(rollout.y_true[window] - rollout.reference[window]) > band, axis=1))
+    outside = np.flatnonzero(np.any(np.abs(rollout.y_true[window, :4] - rollout.reference[window]) > band, axis=1))
     if outside.size == 0:
         return 0.0
     if outside[-1] == window.sum() - 1:

@@ -32,9 +32,15 @@ Layout (every table and key optional; unknown keys are errors)::
     [controller]                     # per axis: "pid" (default), or on one axis a trained policy:
     psi = "ddpg:shipped"             # "ddpg:PATH.zip" (relative to the file) or the shipped yaw policy
 
+    [sensors]                        # what the vehicle measures beyond [z, phi, theta, psi]:
+    extra = ["x", "y", "psi_mag"]    # a position fix (x and y), a barometer (z_baro), a magnetometer (psi_mag)
+    noise_std = { x = 0.02, y = 0.02, psi_mag = 0.01 }   # or "default" (m, rad; default none)
+
     [observer]
     enabled = true
     channels = ["T", "tau_phi"]      # default: every faulty actuator and sensor channel
+    model = "full"                   # "paper" (8 states, the default) or "full" (12 states; needs x and y)
+    method = "lqr"                   # gain design: "place" or "lqr" (default: place on paper, lqr on full)
 
     [ftc]
     enabled = true
@@ -53,8 +59,8 @@ from quadsim.agents.pid import AXES
 from quadsim.faults import FaultSchedule, FaultSpec, available_presets, preset
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
-from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
-from quadsim.simulation.loop import SimulationConfig
+from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSOR_NOISE_STD, wind_from_config
+from quadsim.simulation.loop import AUX_SENSORS, PAPER_SENSORS, SimulationConfig
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
@@ -69,7 +75,8 @@ _SCHEMA: dict[str, Any] = {
     "faults": {"preset": str, "list": list, "time_shift": float},
     "disturbances": {"wind": object, "sensor_noise_std": object},
     "controller": dict.fromkeys(AXES, str),
-    "observer": {"enabled": bool, "channels": list},
+    "sensors": {"extra": list, "noise_std": object},
+    "observer": {"enabled": bool, "channels": list, "model": str, "method": str},
     "ftc": {"enabled": bool},
 }
 _CONTROLLERS = ("pid", "ddpg:PATH", "ddpg:shipped")
@@ -179,6 +186,17 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
                 raise ValueError(f"controller.{axis}: no policy file {target}")
         policy_axis, policy_path = axis, target
 
+    sensors_table = data.get("sensors", {})
+    extra = sensors_table.get("extra", [])
+    for i, name in enumerate(extra):
+        if name not in AUX_SENSORS:
+            raise ValueError(f"sensors.extra[{i}]: unknown sensor {name!r}; allowed: {list(AUX_SENSORS)}")
+    aux_noise = sensors_table.get("noise_std", {})
+    if aux_noise == "default":
+        aux_noise = dict(zip(AUX_SENSORS, DEFAULT_AUX_NOISE_STD, strict=True))
+    elif not isinstance(aux_noise, Mapping):
+        raise ValueError(f"sensors.noise_std: expected 'default' or a table of {list(AUX_SENSORS)}, got {aux_noise!r}")
+    check_keys(aux_noise, dict.fromkeys(AUX_SENSORS, float), "sensors.noise_std")
     observer = data.get("observer", {})
     channels = observer.get("channels")
     config = prefixed(
@@ -195,6 +213,10 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
             wind=wind,
             sensor_noise_std=tuple(float(x) for x in noise),
             seed=int(data.get("seed", 0)),
+            sensors=PAPER_SENSORS + tuple(extra),
+            aux_noise_std=tuple(float(aux_noise.get(name, 0.0)) for name in AUX_SENSORS),
+            observer_model=observer.get("model", "paper"),
+            observer_method=observer.get("method"),
         ),
     )
 

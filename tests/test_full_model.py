@@ -1,0 +1,117 @@
+"""The full 12-state model in the loop: sensor faults on phi and theta estimated with a position fix, z and psi with a
+second source, the position fix in the heading frame, and the configuration's checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadsim.control.augmented import FaultObservabilityError, augment
+from quadsim.faults import FaultSchedule, FaultSpec, preset
+from quadsim.physics.linear_model import linear_model
+from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.disturbances import ConstantWind
+from quadsim.simulation.loop import constant_reference
+from quadsim.simulation.metrics import convergence_times
+from quadsim.simulation.scenario import load_scenario, parse_scenario
+
+FIX = ("z", "phi", "theta", "psi", "x", "y")
+
+
+@pytest.mark.parametrize(
+    ("outputs", "sensor_channels", "estimable"),
+    [
+        (FIX, ("phi", "theta"), True),
+        (FIX, ("psi",), False),
+        (FIX, ("z",), False),
+        ((*FIX, "psi_mag"), ("theta", "psi"), True),
+        ((*FIX, "z_baro"), ("z",), True),
+        ((*FIX, "z_baro"), ("z", "z_baro"), False),  # a bias on both sources at once
+        ((*FIX, "psi_mag"), ("psi", "psi_mag"), False),
+    ],
+)
+def test_rank_and_observability_checks_on_the_full_model(outputs, sensor_channels, estimable) -> None:
+    plant = linear_model(model="full", outputs=outputs)
+    if estimable:
+        system = augment(plant, actuator_channels=("T", "tau_phi"), sensor_channels=sensor_channels)
+        assert system.r == 2 + len(sensor_channels)
+    else:
+        with pytest.raises(FaultObservabilityError, match="cannot be estimated") as info:
+            augment(plant, actuator_channels=("T", "tau_phi"), sensor_channels=sensor_channels)
+        if len(sensor_channels) == 1:
+            assert "second, independent source" in str(info.value)
+
+
+def test_the_paper_model_says_to_measure_the_position() -> None:
+    with pytest.raises(FaultObservabilityError, match="horizontal position fix"):
+        augment(linear_model(), sensor_channels=("theta",))
+
+
+@pytest.mark.parametrize("magnetometer", [False, True])
+def test_paper_3_sensor_faults_estimated_and_compensated_on_the_mujoco_plant(magnetometer: bool) -> None:
+    """Paper-3 (onsets 45 s earlier): theta's 0.15 rad bias within 5 % in <= 2 s, theta back within 0.005 rad of its
+    set-point; with the magnetometer, psi's bias likewise."""
+    schedule = preset("paper-3", time_shift=-45.0)
+    config = SimulationConfig(
+        duration=30.0, faults=schedule, sensors=(*FIX, "psi_mag") if magnetometer else FIX, observer_model="full",
+        observer_channels=None if magnetometer else ("T", "tau_phi", "theta"),
+    )  # fmt: skip
+    ro = simulate(config, constant_reference(psi=0.5))
+    assert ro.terminated is None
+    times = convergence_times(ro, schedule, tolerance=0.05)
+    assert times[("theta", 15.0)] <= 2.0
+    j = ro.channels.index("theta")
+    assert ro.f_hat[-1, j] == pytest.approx(0.15, rel=0.05)
+    late = ro.t >= 17.0
+    assert np.max(np.abs(ro.y_true[late, 2])) < 0.005  # the true attitude, not the biased measurement
+    assert np.max(np.abs(ro.y_meas[late, 2] - 0.15)) < 0.005  # the sensor still reads the bias
+    if magnetometer:
+        assert times[("psi", 25.0)] <= 2.0
+        assert np.max(np.abs(ro.y_true[ro.t >= 27.0, 3] - 0.5)) < 0.005
+    else:
+        assert "psi" not in ro.channels
+
+
+def test_position_fix_is_in_the_heading_frame() -> None:
+    """With the heading set-point at 1.5 rad and a wind along world x, the fix reads R(1.5)^T (position - start)."""
+    config = SimulationConfig(
+        duration=3.0, sensors=FIX, observer=False, ftc=False,
+        wind=ConstantWind(velocity=(2.0, 0.0, 0.0)),
+    )  # fmt: skip
+    ro = simulate(config, constant_reference(psi=1.5))
+    dx, dy = ro.position[1:, 0], ro.position[1:, 1]
+    c, s = np.cos(1.5), np.sin(1.5)
+    assert np.ptp(dx) > 0.1  # the wind moved the vehicle
+    np.testing.assert_allclose(ro.y_true[1:, 4], c * dx + s * dy, atol=1e-12)
+    np.testing.assert_allclose(ro.y_true[1:, 5], -s * dx + c * dy, atol=1e-12)
+    np.testing.assert_array_equal(ro.y_true[:, :4], ro.y_meas[:, :4])  # noise-free, fault-free
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"sensors": ("z", "phi", "theta")}, "sensors must be"),
+        ({"sensors": (*FIX[:4], "gps")}, "sensors must be"),
+        ({"sensors": (*FIX[:4], "x")}, "x and y together"),
+        ({"observer_model": "full"}, "needs the position fix"),
+        ({"observer_model": "twelve"}, "observer_model must be one of"),
+        ({"observer_method": "kalman"}, "observer_method"),
+        ({"aux_noise_std": (0.1, -1.0, 0.0, 0.0)}, "aux_noise_std"),
+        ({"faults": FaultSchedule([FaultSpec(target="psi_mag", beta=0.1)])}, "does not measure"),
+    ],
+)
+def test_config_checks_the_sensors(kwargs, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        SimulationConfig(**kwargs)
+
+
+def test_scenario_sensors_table() -> None:
+    scenario = load_scenario("paper-3-full")
+    assert scenario.config.sensors == (*FIX, "psi_mag") and scenario.config.observer_model == "full"
+    assert scenario.config.observer_method == "lqr"
+    parsed = parse_scenario({"sensors": {"extra": ["x", "y", "z_baro"], "noise_std": "default"}})
+    assert parsed.config.aux_noise_std == (0.02, 0.02, 0.1, 0.01)
+    with pytest.raises(ValueError, match=r"sensors.extra\[0\]: unknown sensor 'gps'"):
+        parse_scenario({"sensors": {"extra": ["gps"]}})
+    with pytest.raises(ValueError, match=r"sensors.noise_std.lidar: unknown key"):
+        parse_scenario({"sensors": {"extra": ["x", "y"], "noise_std": {"lidar": 0.1}}})
