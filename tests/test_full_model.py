@@ -73,18 +73,40 @@ def test_paper_3_sensor_faults_estimated_and_compensated_on_the_mujoco_plant(mag
 
 
 def test_position_fix_is_in_the_heading_frame() -> None:
-    """With the heading set-point at 1.5 rad and a wind along world x, the fix reads R(1.5)^T (position - start)."""
+    """Flying to a heading of 1.5 rad in a wind along world x, the fix of period k reads R(psi_{k-1})^T (position -
+    start), psi_{k-1} the heading the controllers saw in the period before."""
     config = SimulationConfig(
-        duration=3.0, sensors=FIX, observer=False, ftc=False,
-        wind=ConstantWind(velocity=(2.0, 0.0, 0.0)),
-    )  # fmt: skip
+        duration=3.0, sensors=FIX, observer=False, ftc=False, wind=ConstantWind(velocity=(2, 0, 0))
+    )
     ro = simulate(config, constant_reference(psi=1.5))
     dx, dy = ro.position[1:, 0], ro.position[1:, 1]
-    c, s = np.cos(1.5), np.sin(1.5)
-    assert np.ptp(dx) > 0.1  # the wind moved the vehicle
+    heading = ro.y_control[:-1, 3]
+    c, s = np.cos(heading), np.sin(heading)
+    assert np.ptp(dx) > 0.1 and heading[-1] > 1.2  # the wind moved it; it turned
     np.testing.assert_allclose(ro.y_true[1:, 4], c * dx + s * dy, atol=1e-12)
     np.testing.assert_allclose(ro.y_true[1:, 5], -s * dx + c * dy, atol=1e-12)
-    np.testing.assert_array_equal(ro.y_true[:, :4], ro.y_meas[:, :4])  # noise-free, fault-free
+    # the second sources measure the same states (their columns exist; unused, as here, they are never read)
+    np.testing.assert_array_equal(ro.y_true[:, 6], ro.y_true[:, 0])
+    np.testing.assert_array_equal(ro.y_true[:, 7], ro.y_true[:, 3])
+
+
+def test_position_hold_steps_and_rejects_a_steady_wind() -> None:
+    """A 1 m step of the held position at heading 0 and 1.5 rad; station kept in a 3 m/s wind (the integral)."""
+    for psi in (0.0, 1.5):
+        ro = simulate(
+            SimulationConfig(duration=12.0, sensors=FIX, hold_position=(1.0, 0.0), observer=False, ftc=False),
+            constant_reference(psi=psi),
+        )
+        assert ro.terminated is None
+        assert np.max(ro.position[:, 0]) < 1.15  # overshoot under 15 %
+        assert np.max(np.abs(ro.position[ro.t >= 9.0, 0] - 1.0)) < 0.02
+        assert np.max(np.abs(ro.euler[:, :2])) < 0.35  # the tilt limit (0.3 rad) and the attitude loop's overshoot
+    windy = SimulationConfig(
+        duration=30.0, sensors=FIX, hold_position=(0.0, 0.0), observer=False, ftc=False,
+        wind=ConstantWind(velocity=(3.0, 1.0, 0.0)),
+    )  # fmt: skip
+    ro = simulate(windy, constant_reference(psi=0.5))
+    assert np.max(np.abs(ro.position[:, :2])) < 0.3 and np.max(np.abs(ro.position[-1, :2])) < 0.01
 
 
 @pytest.mark.parametrize(
@@ -97,6 +119,8 @@ def test_position_fix_is_in_the_heading_frame() -> None:
         ({"observer_model": "twelve"}, "observer_model must be one of"),
         ({"observer_method": "kalman"}, "observer_method"),
         ({"aux_noise_std": (0.1, -1.0, 0.0, 0.0)}, "aux_noise_std"),
+        ({"hold_position": (1.0, 0.0)}, "needs the position fix"),
+        ({"hold_position": (1.0,), "sensors": FIX}, "hold_position must be"),
         ({"faults": FaultSchedule([FaultSpec(target="psi_mag", beta=0.1)])}, "does not measure"),
     ],
 )

@@ -36,6 +36,7 @@ import numpy as np
 from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer
 from quadsim.agents.pid import AttitudeAltitudePID
+from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
 from quadsim.control.feedback_linearization import generalised_input
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
@@ -105,7 +106,8 @@ class SimulationConfig:
     constant sensor bias on an angle, indistinguishable from a real attitude offset on the paper's model.
 
     ``sensors`` are what the vehicle measures: the paper's four, and optionally the position fix ``x``, ``y`` (the
-    horizontal position relative to the start, in the frame of the heading set-point of the previous period, m),
+    horizontal position relative to the start, in the heading frame of the previous period's measured heading as
+    the controllers saw it, m),
     ``z_baro`` (a barometer, m) and ``psi_mag`` (a magnetometer, rad), each with its own noise (``aux_noise_std``
     on [x, y, z_baro, psi_mag]) and its own fault channel. ``observer_model`` is the linear model the PI observer is
     designed on (:mod:`quadsim.physics.linear_model`): ``"paper"`` (the 8-state sub-model, y = [z, phi, theta,
@@ -115,6 +117,10 @@ class SimulationConfig:
     paper model's default) or ``"lqr"`` (the dual LQR, a steady-state Kalman predictor; the full model's default:
     pole placement with the default poles gives it a transient of 0.77 rad in theta on paper-3's sensor bias,
     the Kalman predictor 0.014 rad).
+
+    ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
+    there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
+    set-points of the reference with the tilts that bring the measured position to it.
     """
 
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
@@ -134,6 +140,7 @@ class SimulationConfig:
     aux_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
     observer_model: str = "paper"
     observer_method: str | None = None
+    hold_position: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_dt", "control_dt"):
@@ -174,6 +181,13 @@ class SimulationConfig:
             object.__setattr__(self, "observer_method", "place" if self.observer_model == "paper" else "lqr")
         if self.observer_method not in ("place", "lqr"):
             raise ValueError(f"SimulationConfig.observer_method must be 'place' or 'lqr', got {self.observer_method!r}")
+        if self.hold_position is not None:
+            hold = tuple(self.hold_position)
+            if len(hold) != 2 or not all(np.isfinite(v) for v in hold):
+                raise ValueError(f"SimulationConfig.hold_position must be (x, y) in m or None, got {hold}")
+            if "x" not in self.sensors:
+                raise ValueError("SimulationConfig.hold_position needs the position fix: add 'x', 'y' to sensors")
+            object.__setattr__(self, "hold_position", (float(hold[0]), float(hold[1])))
         if self.observer_model == "full" and "x" not in self.sensors:
             raise ValueError("SimulationConfig.observer_model 'full' needs the position fix: add 'x', 'y' to sensors")
         for spec in self.faults.faults if self.faults is not None else ():
@@ -367,7 +381,10 @@ class ClosedLoop:
         self._noise_std = np.array([(*c.sensor_noise_std, *c.aux_noise_std)[: self.width] for c in configs])
         self._noisy = bool(self._noise_std.any())
         self._noise = NormalStreams(n, self.width)
-        self._heading = np.zeros(n)  # the frame of the position fix: the heading set-point of the previous period
+        self._heading = np.zeros(n)  # the frame of the position fix: the heading measured in the previous period
+        self._holding = np.array([c.hold_position is not None for c in configs])
+        self._hold = np.array([c.hold_position or (0.0, 0.0) for c in configs])
+        self.position_hold = PositionHold(self.params, first.control_dt) if self._holding.any() else None
         owners: dict[int, int] = {}
         for i, c in enumerate(configs):
             if c.wind is not None and owners.setdefault(id(c.wind), i) != i:
@@ -453,6 +470,8 @@ class ClosedLoop:
             self.controller.reset(ids)
         else:
             self.controller.reset()  # every vehicle: the Controller protocol's plain reset()
+        if self.position_hold is not None:
+            self.position_hold.reset(ids if len(ids) < self.n else None)
         if self._noisy:
             self._noise.reset(ids, seeds)
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
@@ -572,6 +591,13 @@ class ClosedLoop:
         y_c = self.controller_view()
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
+        if self.position_hold is not None:  # the outer loop sets roll and pitch from the position fix
+            c, s = np.cos(self._heading), np.sin(self._heading)
+            hx, hy = self._hold[:, 0], self._hold[:, 1]
+            target = np.stack([c * hx + s * hy, -s * hx + c * hy], axis=1)
+            tilt = self.position_hold.tilt_reference(target, y_c[:, 4:6])
+            r = r.copy()
+            r[self._holding, 1:3] = tilt[self._holding]
         v = np.asarray(self.controller.virtual_acceleration(r, y_c4), dtype=float).reshape(n, 4)
         if override:
             v = v.copy()
@@ -634,7 +660,8 @@ class ClosedLoop:
                 self.f_hat[:, g.columns] = g.observer.update(u, y_o)[1]
             else:
                 self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_o[g.rows])[1]
-        self._heading = r[:, 3].copy() if self.width > 4 else self._heading
+        if self.width > 4:  # the next fix's frame: the heading the controllers saw (FTC-compensated)
+            self._heading = y_c[:, 3].copy()
         self.k[step] += 1
         self._measured = None
         self._terminate(step)
