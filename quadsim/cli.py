@@ -13,7 +13,7 @@ Subcommands
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
-``quadsim steps``                PID step responses on the MuJoCo plant
+``quadsim steps``                PID and position-hold step responses on the MuJoCo plant
 ``quadsim bench NAME``           speed benchmarks of the engine (one JSON line each)
 """
 
@@ -193,14 +193,22 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_steps(args: argparse.Namespace) -> int:
-    from quadsim.experiments.step_response import DEFAULT_STEPS, step_response
+    from quadsim.experiments.step_response import (
+        DEFAULT_STEPS,
+        POSITION_STEPS,
+        position_step_response,
+        step_response,
+    )
 
     params = QuadParams.preset(args.preset)
     print("| axis | step | overshoot | 2 % settling time | steady-state error | saturated periods |")
     print("|---|---|---|---|---|---|")
-    for axis, step in DEFAULT_STEPS.items():
-        r = step_response(axis, step, params=params)
-        unit = "m" if axis == "z" else "rad"
+    for axis, step in (DEFAULT_STEPS | POSITION_STEPS).items():
+        if axis in POSITION_STEPS:
+            r = position_step_response(axis, step, params=params)
+        else:
+            r = step_response(axis, step, params=params)
+        unit = "rad" if axis in ("phi", "theta", "psi") else "m"
         print(
             f"| {axis} | {step:g} {unit} | {r.overshoot_pct:.1f} % | {r.settling_time_s:.2f} s | "
             f"{r.steady_state_error:.1e} {unit} | {r.saturated_periods} |"

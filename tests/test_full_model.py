@@ -139,3 +139,12 @@ def test_scenario_sensors_table() -> None:
         parse_scenario({"sensors": {"extra": ["gps"]}})
     with pytest.raises(ValueError, match=r"sensors.noise_std.lidar: unknown key"):
         parse_scenario({"sensors": {"extra": ["x", "y"], "noise_std": {"lidar": 0.1}}})
+
+
+def test_position_step_response_is_what_the_readme_lists() -> None:
+    from quadsim.experiments.step_response import position_step_response
+
+    r = position_step_response("y")
+    assert r.overshoot_pct < 15.0 and r.settling_time_s < 7.0 and abs(r.steady_state_error) < 1e-3
+    with pytest.raises(ValueError, match="axis must be one of"):
+        position_step_response("z")
