@@ -27,7 +27,7 @@ import numpy as np
 
 from quadsim.control.augmented import AugmentedSystem
 
-__all__ = ["PIObserver", "PIObserverDesign", "default_poles", "design_pi_observer"]
+__all__ = ["NOISE_FLOOR", "PIObserver", "PIObserverDesign", "default_poles", "design_pi_observer", "kalman_weights"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -83,6 +83,24 @@ def default_poles(order: int, *, fastest: float = 0.50, slowest: float = 0.75) -
     if order == 1:
         return np.array([slowest])
     return np.linspace(fastest, slowest, order)
+
+
+#: Floor of the measurement noise of the Kalman design (m, rad): a noise-free output is trusted this much.
+NOISE_FLOOR = 1e-3
+
+
+def kalman_weights(
+    system: AugmentedSystem, noise_std, *, state_rate: float = 1e-4, fault_rate: float = 1e-2
+) -> tuple[np.ndarray, np.ndarray]:
+    """(Q, R) of the dual LQR for the sensor noise ``noise_std`` (one per output of the plant, m and rad): the
+    steady-state Kalman predictor for white noise of that size (floored at :data:`NOISE_FLOOR`), process noise of
+    ``state_rate`` on the states and a fault random walk of ``fault_rate`` per period (channel units)."""
+    sigma = np.maximum(np.asarray(noise_std, dtype=float), NOISE_FLOOR)
+    p = system.plant.p
+    if sigma.shape != (p,):
+        raise ValueError(f"noise_std: need one value per output ({p}), got shape {sigma.shape}")
+    Q = np.diag(np.r_[state_rate**2 * np.ones(system.n), fault_rate**2 * np.ones(system.r)])
+    return Q, np.diag(sigma**2)
 
 
 def design_pi_observer(

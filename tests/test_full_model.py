@@ -117,7 +117,7 @@ def test_position_hold_steps_and_rejects_a_steady_wind() -> None:
         ({"sensors": (*FIX[:4], "x")}, "x and y together"),
         ({"observer_model": "full"}, "needs the position fix"),
         ({"observer_model": "twelve"}, "observer_model must be one of"),
-        ({"observer_method": "kalman"}, "observer_method"),
+        ({"observer_method": "wiener"}, "observer_method"),
         ({"aux_noise_std": (0.1, -1.0, 0.0, 0.0)}, "aux_noise_std"),
         ({"hold_position": (1.0, 0.0)}, "needs the position fix"),
         ({"hold_position": (1.0,), "sensors": FIX}, "hold_position must be"),

@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadsim.agents.ftc import FaultTolerantCompensator
-from quadsim.agents.pi_observer import PIObserver, design_pi_observer
+from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
@@ -116,7 +116,8 @@ class SimulationConfig:
     gains are designed (:func:`~quadsim.agents.pi_observer.design_pi_observer`): ``"place"`` (pole placement, the
     paper model's default) or ``"lqr"`` (the dual LQR, a steady-state Kalman predictor; the full model's default:
     pole placement with the default poles gives it a transient of 0.77 rad in theta on paper-3's sensor bias,
-    the Kalman predictor 0.014 rad).
+    the Kalman predictor 0.014 rad), or ``"kalman"`` (the dual LQR weighted by this config's sensor noise,
+    :func:`~quadsim.agents.pi_observer.kalman_weights`: the design for noisy outputs).
 
     ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
     there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
@@ -179,8 +180,10 @@ class SimulationConfig:
             )
         if self.observer_method is None:
             object.__setattr__(self, "observer_method", "place" if self.observer_model == "paper" else "lqr")
-        if self.observer_method not in ("place", "lqr"):
-            raise ValueError(f"SimulationConfig.observer_method must be 'place' or 'lqr', got {self.observer_method!r}")
+        if self.observer_method not in ("place", "lqr", "kalman"):
+            raise ValueError(
+                f"SimulationConfig.observer_method must be 'place', 'lqr' or 'kalman', got {self.observer_method!r}"
+            )
         if self.hold_position is not None:
             hold = tuple(self.hold_position)
             if len(hold) != 2 or not all(np.isfinite(v) for v in hold):
@@ -196,6 +199,12 @@ class SimulationConfig:
                     f"SimulationConfig.faults: a fault on sensor {spec.target.value!r}, which the vehicle does not "
                     f"measure (sensors {list(self.sensors)})"
                 )
+
+    @property
+    def observer_noise(self) -> tuple[float, ...]:
+        """The sensor noise (m, rad) of each output of the observer's model."""
+        noise = dict(zip(PAPER_SENSORS + AUX_SENSORS, (*self.sensor_noise_std, *self.aux_noise_std), strict=True))
+        return tuple(float(noise[o]) for o in self.observer_outputs)
 
     @property
     def observer_outputs(self) -> tuple[str, ...]:
@@ -373,7 +382,11 @@ class ClosedLoop:
         self.params = stack_params([c.params for c in configs], n)
         self.plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
         self.mixer = Mixer(self.params)
-        self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
+        # the default PID controls on estimates of the altitude where it is noisy (agents.altitude_filter)
+        z_noise = np.array([c.sensor_noise_std[0] for c in configs])
+        self.controller = controller or AttitudeAltitudePID(
+            [c.params for c in configs], first.control_dt, n=n, z_noise_std=z_noise if z_noise.any() else None
+        )
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -404,11 +417,12 @@ class ClosedLoop:
             act, sen = _channels_of(c)
             self.channels.append(act + sen)
             if c.observer:
-                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method)
+                noise = c.observer_noise if c.observer_method == "kalman" else None
+                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise)
                 groups.setdefault(key, []).append(i)
         self._groups = []
-        for (params, act, sen, ftc, model, outputs, method), rows in groups.items():
-            design = _observer_design(params, first.control_dt, act, sen, model, outputs, method)
+        for (params, act, sen, ftc, model, outputs, method, noise), rows in groups.items():
+            design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
             x0 = np.zeros(design.system.plant.n)
             x0[0 if model == "paper" else 2] = HOVER_HEIGHT  # z among the states
             self._groups.append(
@@ -707,11 +721,15 @@ def _observer_design(
     model: str = "paper",
     outputs: tuple[str, ...] = PAPER_SENSORS,
     method: str = "place",
+    noise: tuple[float, ...] | None = None,
 ):
-    """PI observer gains for the linear model (``model``, measuring ``outputs``) and fault channels by ``method``,
-    computed once per process (pole placement takes about a second; the design is immutable)."""
+    """PI observer gains for the linear model (``model``, measuring ``outputs``) and fault channels by ``method``
+    (``kalman``: weighted by the outputs' ``noise``), computed once per process (the design is immutable)."""
     plant = linear_model(params, dt=dt, model=model, outputs=None if model == "paper" else outputs)
     system = augment(plant, actuator_channels=act, sensor_channels=sen)
+    if method == "kalman":
+        Q, R = kalman_weights(system, noise)
+        return design_pi_observer(system, method="lqr", Q=Q, R=R)
     return design_pi_observer(system, method=method)
 
 

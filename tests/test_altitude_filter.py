@@ -1,0 +1,66 @@
+"""The altitude Kalman filter the z PID controls on under altitude noise, and the noise-weighted observer design."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadsim.agents.altitude_filter import AltitudeFilter, altitude_filter_gain
+from quadsim.agents.pid import AttitudeAltitudePID
+from quadsim.faults import preset
+from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
+from quadsim.simulation.loop import constant_reference
+
+
+def test_filter_is_stable_and_unbiased_under_a_constant_disturbance() -> None:
+    A, _, L = altitude_filter_gain(0.53, 0.01, 0.03)
+    C = np.array([1.0, 0.0, 0.0])
+    assert np.max(np.abs(np.linalg.eigvals(A - np.outer(L, C)))) < 1.0
+    # the channel z_ddot = -a w + v + d with d = -2 m/s^2 and v = 0, measured without noise
+    f = AltitudeFilter(np.array([0.53]), 0.01, np.array([0.03]))
+    x = np.array([1.0, 0.0, -2.0])
+    for _ in range(3000):
+        f.estimate(np.array([x[0]]))
+        f.update(np.array([0.0]))
+        x = A @ x
+    z_hat, w_hat = f.estimate(np.array([x[0]]))
+    assert z_hat[0] == pytest.approx(x[0], abs=1e-6) and w_hat[0] == pytest.approx(x[1], abs=1e-6)
+    assert f.x[0, 2] == pytest.approx(-2.0, abs=1e-6)
+
+
+def test_vehicles_without_altitude_noise_keep_the_paper_pid() -> None:
+    f = AltitudeFilter(np.array([0.5, 0.5]), 0.01, np.array([0.0, 0.03]))
+    z_hat, w_hat = f.estimate(np.array([1.2, 1.2]))
+    assert z_hat[0] == 1.2 and np.isnan(w_hat[0]) and not np.isnan(w_hat[1])
+    with pytest.raises(ValueError, match=r"\(N, 4\)"):
+        AttitudeAltitudePID(SimulationConfig().params, z_noise_std=0.03).virtual_acceleration(np.zeros(4), np.zeros(4))
+
+
+def test_filtered_altitude_keeps_the_thrust_off_its_limits() -> None:
+    """Hover with the default noise (3 cm on z): the filter against differentiating the measurement."""
+    config = SimulationConfig(duration=15.0, sensor_noise_std=DEFAULT_SENSOR_NOISE_STD, observer=False, ftc=False)
+    filtered = simulate(config, constant_reference(psi=0.5))
+    plain = simulate(config, constant_reference(psi=0.5), controller=AttitudeAltitudePID([config.params], 0.01, n=1))
+    late = filtered.t >= 5.0
+    thrust = filtered.u_cmd[late, 0].std(), plain.u_cmd[late, 0].std()
+    assert thrust[0] < 1.0 and thrust[0] < 0.4 * thrust[1]
+    assert not np.any(filtered.saturation[late]) and np.any(plain.saturation[late])
+    assert np.std(filtered.y_true[late, 0] - 1.0) < 0.6 * np.std(plain.y_true[late, 0] - 1.0)
+
+
+def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise() -> None:
+    """Paper-3's 5 N thrust bias (onsets 45 s earlier) with the default noise on every output, z included: the
+    pole-placement observer's estimate is swamped, the Kalman-weighted one within 5 %."""
+    errors = {}
+    for method in ("place", "kalman"):
+        config = SimulationConfig(
+            duration=20.0, faults=preset("paper-3", time_shift=-45.0), sensor_noise_std=DEFAULT_SENSOR_NOISE_STD,
+            observer_channels=("T", "tau_phi"), observer_method=method,
+        )  # fmt: skip
+        ro = simulate(config, constant_reference(psi=0.5))
+        late = ro.t >= 10.0
+        errors[method] = np.mean(np.abs(ro.f_hat[late, 0] - ro.f_true[late, 0]))
+        if method == "kalman":
+            assert np.count_nonzero(np.any(ro.saturation != 0, axis=1)) < 0.01 * len(ro.t)
+    assert errors["kalman"] < 0.05 * 5.0 < errors["place"]
