@@ -1,27 +1,27 @@
-"""A steady-state Kalman filter of the altitude channel: what the z PID controls on when the altitude is noisy.
+"""A steady-state Kalman filter of the altitude: what the controllers see of z when the altitude is noisy.
 
-A flight controller does not differentiate a noisy altitude: it estimates height and climb rate from a model and
-the measurement. After eq (27) the z channel is ``z_ddot = -a z_dot + v + d`` (a = Az/m, v the PID's commanded
-virtual acceleration, d an unknown acceleration: a thrust fault, a gust's drag, a model error), so with
-x = [z, w, d] and a zero-order hold at the control period::
+A flight controller does not differentiate a noisy altitude: it estimates the height from a model and the
+measurement. After eq (27) the z channel is ``z_ddot = -a z_dot + v + d`` (a = Az/m, v the vertical acceleration
+the input commands, T cos(phi) cos(theta) / m - g, d an unknown acceleration: a thrust fault, a gust's drag, a
+model error), so with x = [z, w, d] and a zero-order hold at the control period::
 
     x_{k+1} = A x_k + B v_k + G n_k,   y_k = z_k + e_k,   d a random walk (n ~ N(0, q^2)), e ~ N(0, sigma_z^2)
 
 The stationary predictor x_hat_{k+1} = A x_hat_k + B v_k + L (y_k - z_hat_k), L from python-control ``dlqe``,
-gives the estimates the PID uses: z_hat for the error and w_hat for the derivative term (instead of the filtered
-difference of y). The disturbance state keeps w_hat unbiased under a constant fault. ``q`` (m/s^2 per period) sets
-how fast d may move: the filter's bandwidth against the noise. Measured on the MuJoCo plant with the default
-sensor noise (3 cm on z; 20 s hover, seed 0, no observer) and a -1 N thrust step:
+gives the height estimate z_hat that :class:`quadsim.simulation.ClosedLoop` hands the controllers in place of the
+measured z (``SimulationConfig.altitude_filter``, on wherever the altitude noise is > 0). The disturbance state keeps
+the estimate unbiased under a constant fault. ``q`` (m/s^2 per period) sets how fast d may move: the filter's
+bandwidth against the noise. Measured on the MuJoCo plant with the default sensor noise (3 cm on z; 20 s hover,
+seed 0, no observer) and a -1 N thrust step at 10 s:
 
-=========  ==================  ===============  =====================  ====================
-q          thrust std (N)      true z std (m)   saturated periods      peak z dev. on -1 N
-=========  ==================  ===============  =====================  ====================
-none       3.05 (the PID's     0.025            204 of 1500
-           filtered difference)
-0.1        0.44                0.010            0                      0.10 m
-0.3        0.76                0.011            0                      0.08 m (the default)
-1.0        1.32                0.011            9                      0.06 m
-=========  ==================  ===============  =====================  ====================
+=================  ===============  ===============  ==================  =====================
+q                  thrust std (N)   true z std (m)   saturated periods   peak z dev. on -1 N
+=================  ===============  ===============  ==================  =====================
+no filter          3.05             0.025            204 of 1500
+0.03 (default)     0.70             0.0085           0                   0.095 m
+0.1                1.08             0.010            3                   0.070 m
+0.3                1.54             0.011            21                  0.060 m
+=================  ===============  ===============  ==================  =====================
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ __all__ = ["AltitudeFilter", "altitude_filter_gain"]
 
 
 @functools.lru_cache(maxsize=64)
-def altitude_filter_gain(damping: float, dt: float, sigma_z: float, q: float = 0.3) -> tuple[np.ndarray, ...]:
+def altitude_filter_gain(damping: float, dt: float, sigma_z: float, q: float = 0.03) -> tuple[np.ndarray, ...]:
     """(A, B, L) of the filter for channel damping a (1/s), period dt (s), noise sigma_z (m) and disturbance rate q."""
     if not (sigma_z > 0 and q > 0 and dt > 0):
         raise ValueError(f"need sigma_z > 0 m, q > 0, dt > 0 s; got {sigma_z}, {q}, {dt}")
@@ -63,10 +63,10 @@ class AltitudeFilter:
     sigma_z
         (N,) standard deviation of the altitude noise (m); 0: no filter for that vehicle.
     q
-        Disturbance random-walk step (m/s^2 per period; default 0.3, module docstring).
+        Disturbance random-walk step (m/s^2 per period; default 0.03, module docstring).
     """
 
-    def __init__(self, damping: np.ndarray, dt: float, sigma_z: np.ndarray, *, q: float = 0.3) -> None:
+    def __init__(self, damping: np.ndarray, dt: float, sigma_z: np.ndarray, *, q: float = 0.03) -> None:
         damping, sigma_z = np.asarray(damping, dtype=float), np.asarray(sigma_z, dtype=float)
         self.active = sigma_z > 0
         n = len(sigma_z)
@@ -97,6 +97,6 @@ class AltitudeFilter:
         return np.where(self.active, self.x[:, 0], z), np.where(self.active, self.x[:, 1], np.nan)
 
     def update(self, v: np.ndarray) -> None:
-        """Predict the next period with the commanded virtual acceleration ``v`` (N,) (m/s^2) of this period."""
+        """Predict the next period with the vertical acceleration ``v`` (N,) (m/s^2) the input commands this period."""
         x = np.einsum("nij,nj->ni", self.A, self.x) + self.B * v[:, None] + self.L * self._innovation[:, None]
         self.x = np.where(self.active[:, None], x, self.x)

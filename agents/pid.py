@@ -129,9 +129,7 @@ class PID:
         for state in (self.integral, self.rate, self._last, self._started, self.saturated):
             state[ids] = 0
 
-    def update(self, reference, measurement, rate=None):
-        """The output for ``reference`` and ``measurement``; ``rate`` (same shape, NaN where absent) replaces the
-        filtered difference of the measurement in the derivative term, e.g. by an estimator's rate."""
+    def update(self, reference, measurement):
         g, dt = self.gains, self.dt
         measurement = np.asarray(measurement, dtype=float)
         if self.integral is None:
@@ -144,8 +142,7 @@ class PID:
         self._last = measurement.copy() if same else np.broadcast_to(measurement, self._last.shape).copy()
         self._started[...] = True
         error = self._wrap(np.asarray(reference, dtype=float) - measurement)
-        d = self.rate if rate is None else np.where(np.isnan(rate), self.rate, rate)
-        unclipped = g.kp * error + g.ki * self.integral - g.kd * d
+        unclipped = g.kp * error + g.ki * self.integral - g.kd * self.rate
         out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)
         self.saturated = out != unclipped
         # Conditional integration: integrate unless the output is at a limit and the error pushes further.
@@ -173,11 +170,6 @@ class AttitudeAltitudePID:
     n
         Number of vehicles when ``params`` is one QuadParams shared by all (default: gains of one vehicle,
         broadcast over however many rows the measurements have; ``len(params)`` for a sequence).
-    z_noise_std
-        Altitude noise of each vehicle (m; one number or (N,)): where it is > 0 the z PID controls on the estimates
-        of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` (height and climb rate from the channel model and
-        the measurement) instead of the measurement and its filtered difference. N vehicles (N, 4) only. Default
-        none: the paper's PID.
     """
 
     def __init__(
@@ -187,7 +179,6 @@ class AttitudeAltitudePID:
         *,
         bandwidth: dict[str, float] | None = None,
         n: int | None = None,
-        z_noise_std: float | np.ndarray | None = None,
     ) -> None:
         bw = DEFAULT_BANDWIDTH | (bandwidth or {})
         unknown = sorted(set(bw) - set(AXES))
@@ -205,34 +196,14 @@ class AttitudeAltitudePID:
         kp, ki, kd, lo, hi = np.moveaxis(table, -2, 0)
         gains = PIDGains(kp=kp, ki=ki, kd=kd, output_min=lo, output_max=hi)
         self.pid = PID(gains, dt, angle=np.array([a == "psi" for a in AXES]))
-        self.altitude = None
-        if z_noise_std is not None and np.any(np.asarray(z_noise_std) > 0):
-            from quadsim.agents.altitude_filter import AltitudeFilter
-
-            rows = len(self.stack)
-            sigma = np.broadcast_to(np.asarray(z_noise_std, dtype=float), (rows,))
-            self.altitude = AltitudeFilter(self.stack.Az / self.stack.m, dt, sigma)
 
     def reset(self, ids: np.ndarray | None = None) -> None:
         """Clear the state of vehicles ``ids`` (default: all)."""
         self.pid.reset(ids)
-        if self.altitude is not None:
-            self.altitude.reset(ids)
 
     def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2), (4,) or (N, 4)."""
-        if self.altitude is None:
-            return self.pid.update(reference, y)
-        y = np.array(y, dtype=float)
-        if y.ndim != 2:
-            raise ValueError(f"AttitudeAltitudePID with z_noise_std takes (N, 4) measurements, got shape {y.shape}")
-        z_hat, w_hat = self.altitude.estimate(y[:, 0])
-        y[:, 0] = z_hat
-        rate = np.full(y.shape, np.nan)
-        rate[:, 0] = w_hat
-        v = self.pid.update(reference, y, rate=rate)
-        self.altitude.update(v[:, 0])
-        return v
+        return self.pid.update(reference, y)
 
     def update(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
         """u = [T, tau_phi, tau_theta, tau_psi] (N, N m) for set-point ``reference`` and measurement ``y``."""

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from quadsim.agents.altitude_filter import AltitudeFilter, altitude_filter_gain
-from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.faults import preset
 from quadsim.simulation import SimulationConfig, simulate
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
@@ -29,24 +30,24 @@ def test_filter_is_stable_and_unbiased_under_a_constant_disturbance() -> None:
     assert f.x[0, 2] == pytest.approx(-2.0, abs=1e-6)
 
 
-def test_vehicles_without_altitude_noise_keep_the_paper_pid() -> None:
+def test_vehicles_without_altitude_noise_pass_the_measurement() -> None:
     f = AltitudeFilter(np.array([0.5, 0.5]), 0.01, np.array([0.0, 0.03]))
     z_hat, w_hat = f.estimate(np.array([1.2, 1.2]))
     assert z_hat[0] == 1.2 and np.isnan(w_hat[0]) and not np.isnan(w_hat[1])
-    with pytest.raises(ValueError, match=r"\(N, 4\)"):
-        AttitudeAltitudePID(SimulationConfig().params, z_noise_std=0.03).virtual_acceleration(np.zeros(4), np.zeros(4))
 
 
 def test_filtered_altitude_keeps_the_thrust_off_its_limits() -> None:
-    """Hover with the default noise (3 cm on z): the filter against differentiating the measurement."""
+    """Hover with the default noise (3 cm on z): the controllers on the filter's estimate, against the raw z."""
     config = SimulationConfig(duration=15.0, sensor_noise_std=DEFAULT_SENSOR_NOISE_STD, observer=False, ftc=False)
     filtered = simulate(config, constant_reference(psi=0.5))
-    plain = simulate(config, constant_reference(psi=0.5), controller=AttitudeAltitudePID([config.params], 0.01, n=1))
+    plain = simulate(dataclasses.replace(config, altitude_filter=False), constant_reference(psi=0.5))
     late = filtered.t >= 5.0
     thrust = filtered.u_cmd[late, 0].std(), plain.u_cmd[late, 0].std()
     assert thrust[0] < 1.0 and thrust[0] < 0.4 * thrust[1]
     assert not np.any(filtered.saturation[late]) and np.any(plain.saturation[late])
     assert np.std(filtered.y_true[late, 0] - 1.0) < 0.6 * np.std(plain.y_true[late, 0] - 1.0)
+    # what the controllers saw is the estimate, smoother than the measurement
+    assert np.std(np.diff(filtered.y_control[late, 0])) < 0.2 * np.std(np.diff(filtered.y_meas[late, 0]))
 
 
 def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise() -> None:

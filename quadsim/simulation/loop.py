@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quadsim.agents.altitude_filter import AltitudeFilter
 from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
 from quadsim.agents.pid import AttitudeAltitudePID
@@ -119,6 +120,10 @@ class SimulationConfig:
     the Kalman predictor 0.014 rad), or ``"kalman"`` (the dual LQR weighted by this config's sensor noise,
     :func:`~quadsim.agents.pi_observer.kalman_weights`: the design for noisy outputs).
 
+    ``altitude_filter``: where the altitude noise (``sensor_noise_std[0]``) is > 0, the controllers see the
+    estimate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` in place of the measured z (False: the raw
+    measurement, which the z PID differentiates).
+
     ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
     there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
     set-points of the reference with the tilts that bring the measured position to it.
@@ -142,6 +147,7 @@ class SimulationConfig:
     observer_model: str = "paper"
     observer_method: str | None = None
     hold_position: tuple[float, float] | None = None
+    altitude_filter: bool = True
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_dt", "control_dt"):
@@ -382,10 +388,12 @@ class ClosedLoop:
         self.params = stack_params([c.params for c in configs], n)
         self.plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
         self.mixer = Mixer(self.params)
-        # the default PID controls on estimates of the altitude where it is noisy (agents.altitude_filter)
-        z_noise = np.array([c.sensor_noise_std[0] for c in configs])
-        self.controller = controller or AttitudeAltitudePID(
-            [c.params for c in configs], first.control_dt, n=n, z_noise_std=z_noise if z_noise.any() else None
+        self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
+        # where the altitude is noisy the controllers see its Kalman estimate (agents.altitude_filter), as a flight
+        # controller's altitude estimator gives it, not the raw measurement
+        z_noise = np.array([c.sensor_noise_std[0] if c.altitude_filter else 0.0 for c in configs])
+        self.altitude = (
+            AltitudeFilter(self.params.Az / self.params.m, first.control_dt, z_noise) if z_noise.any() else None
         )
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
@@ -486,6 +494,8 @@ class ClosedLoop:
             self.controller.reset()  # every vehicle: the Controller protocol's plain reset()
         if self.position_hold is not None:
             self.position_hold.reset(ids if len(ids) < self.n else None)
+        if self.altitude is not None:
+            self.altitude.reset(ids if len(ids) < self.n else None)
         if self._noisy:
             self._noise.reset(ids, seeds)
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
@@ -603,6 +613,9 @@ class ClosedLoop:
         t_max = float(t.max())
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
+        if self.altitude is not None:  # the controllers see the altitude estimate where the altitude is noisy
+            y_c = y_c.copy() if y_c is y_f else y_c
+            y_c[:, 0] = self.altitude.estimate(y_c[:, 0])[0]
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
         if self.position_hold is not None:  # the outer loop sets roll and pitch from the position fix
@@ -624,6 +637,9 @@ class ClosedLoop:
                 u = u.copy() if u is u_cmd else u
                 f_hat = self.f_hat[:, g.columns] if g.all_rows else self.f_hat[g.rows][:, g.columns]
                 u[g.rows] = g.compensator.input(u_cmd[g.rows], f_hat)
+        if self.altitude is not None:  # its model's input: the vertical acceleration u commands (eq 10 with 27)
+            tilt = np.cos(y_c4[:, 1]) * np.cos(y_c4[:, 2])
+            self.altitude.update(u[:, 0] * tilt / self.params.m - self.params.g)
         if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
             u_f, f_a = u, self._no_fault
         else:
