@@ -14,26 +14,25 @@ from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
 from quadsim.simulation.loop import constant_reference
 
 
-def test_filter_is_stable_and_unbiased_under_a_constant_disturbance() -> None:
-    A, _, L = altitude_filter_gain(0.53, 0.01, 0.03)
+def test_filter_is_stable_and_learns_the_accelerometer_bias() -> None:
+    A, _, L = altitude_filter_gain(0.01, 0.03)
     C = np.array([1.0, 0.0, 0.0])
     assert np.max(np.abs(np.linalg.eigvals(A - np.outer(L, C)))) < 1.0
-    # the channel z_ddot = -a w + v + d with d = -2 m/s^2 and v = 0, measured without noise
-    f = AltitudeFilter(np.array([0.53]), 0.01, np.array([0.03]))
-    x = np.array([1.0, 0.0, -2.0])
-    for _ in range(3000):
-        f.estimate(np.array([x[0]]))
-        f.update(np.array([0.0]))
-        x = A @ x
-    z_hat, w_hat = f.estimate(np.array([x[0]]))
-    assert z_hat[0] == pytest.approx(x[0], abs=1e-6) and w_hat[0] == pytest.approx(x[1], abs=1e-6)
-    assert f.x[0, 2] == pytest.approx(-2.0, abs=1e-6)
+    # hovering, the accelerometer reading 0.2 m/s^2 too much, the altitude measured without noise
+    f = AltitudeFilter(0.01, np.array([0.03]))
+    for _ in range(20000):  # the bias pole is slow (0.999 per period): 200 s to 1e-6
+        f.estimate(np.array([1.0]))
+        f.update(np.array([0.2]))
+    assert f.estimate(np.array([1.0]))[0] == pytest.approx(1.0, abs=1e-6)
+    assert f.x[0, 1] == pytest.approx(0.0, abs=1e-6) and f.x[0, 2] == pytest.approx(0.2, abs=1e-6)
 
 
 def test_vehicles_without_altitude_noise_pass_the_measurement() -> None:
-    f = AltitudeFilter(np.array([0.5, 0.5]), 0.01, np.array([0.0, 0.03]))
-    z_hat, w_hat = f.estimate(np.array([1.2, 1.2]))
-    assert z_hat[0] == 1.2 and np.isnan(w_hat[0]) and not np.isnan(w_hat[1])
+    f = AltitudeFilter(0.01, np.array([0.0, 0.03]))
+    z_hat = f.estimate(np.array([1.2, 1.2]))
+    assert z_hat[0] == 1.2
+    f.update(np.array([3.0, 3.0]))
+    assert f.estimate(np.array([1.2, 1.2]))[0] == 1.2 and f.x[0, 0] == 0.0  # the first row never moves
 
 
 def test_filtered_altitude_keeps_the_thrust_off_its_limits() -> None:

@@ -30,14 +30,17 @@ def test_every_output_exists_and_parses(runs):
     rows = list(csv.DictReader((out / "numbers.csv").open()))
     tables = {r["table"] for r in rows}
     assert tables == {"tracking", "estimation", "loss", "pid_vs_drl"}
-    assert {r["scenario"] for r in rows if r["table"] == "tracking"} == {"paper-1", "paper-2", "paper-3"}
+    scenarios = {"paper-1", "paper-2", "paper-3", "paper-3-full"}
+    assert {r["scenario"] for r in rows if r["table"] == "tracking"} == scenarios
+    full = {r["quantity"] for r in rows if r["table"] == "estimation" and r["scenario"] == "paper-3-full"}
+    assert full == {"fault T", "fault tau_phi", "fault theta", "fault psi"}  # the sensor faults, estimated
     drl_rows = [r for r in rows if r["table"] == "pid_vs_drl" and r["quantity"].startswith("DRL")]
     assert len(drl_rows) == (3 if policy else 0)
     markdown = (out / "numbers.md").read_text()
     assert markdown.startswith("# Reproduction") and "| scenario |" in markdown
     meta = json.loads((out / "meta.json").read_text())
     assert meta["seeds"] == 1 and meta["wall_time_s"] > 0
-    for scenario in ("paper-1", "paper-2", "paper-3"):
+    for scenario in scenarios:
         assert (out / "recordings" / f"{scenario}.rrd").stat().st_size > 0
 
 

@@ -2,9 +2,13 @@
 
 Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
 hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on the attitude at the default levels
-of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: white 3-cm
-altitude noise differentiated by the z PID saturates the thrust channel and swamps the thrust-fault estimate
-(paper-1, 20 s: mean |f_hat_T - f_T| 3.9 N with it, 0 without), which the paper's experiments do not show.
+of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: with
+3-cm altitude noise the altitude filter keeps the thrust off its limits, but no observer design here both estimates
+the thrust fault within 5 % and lets the compensation save the large losses of Fig. 4a (REPRODUCTION.md).
+Scenario 3 is flown twice: on the paper's 8-state model (``paper-3``: its sensor biases cannot be estimated, the
+observer takes the actuator channels) and on the full 12-state model with a horizontal position fix and a
+magnetometer (``paper-3-full``, :data:`FULL_SENSORS`, with their default noise and the noise-weighted observer
+design: every fault estimated).
 The psi channel is flown by the
 trained policy when one is given (the paper: "for FTC implementation, the DRL is used to control y_4"), by PID
 otherwise. Runs are independent and spread over worker processes; each is deterministic in its seed.
@@ -43,14 +47,17 @@ from quadsim.agents.pid import AXES
 from quadsim.assets import shipped_policy
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.simulation import SimulationConfig, simulate
-from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
+from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSOR_NOISE_STD
 from quadsim.simulation.metrics import SETTLE, convergence_times, tracking_rmse
 
 __all__ = ["ReproductionConfig", "default_policy", "reproduce"]
 
-SCENARIOS = ("paper-1", "paper-2", "paper-3")
-#: paper-3's sensor biases cannot be estimated (README, "Faults"): the observer takes its actuator channels.
+SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-3-full")
+#: paper-3's sensor biases cannot be estimated on the paper's model (README, "Faults"): the observer takes its
+#: actuator channels there; on the full model it takes every channel of the scenario.
 OBSERVER_CHANNELS = {"paper-3": ("T", "tau_phi")}
+#: What paper-3-full measures beyond the paper's four outputs: the position fix and a magnetometer.
+FULL_SENSORS = ("z", "phi", "theta", "psi", "x", "y", "psi_mag")
 ALPHAS = (1.0, 0.75, 0.5, 0.25)
 SWEEP_ALPHAS = tuple(np.round(np.arange(0.9, 0.0, -0.1), 2))
 SWEEP_AFTER = 20.0  # s flown after the onset in the sweep
@@ -99,6 +106,11 @@ def _controller(policy: str | None, axis: str, params, control_dt: float):
     return PolicyController.from_path(policy, axis=axis, params=params, control_dt=control_dt)
 
 
+def _preset(scenario: str) -> str:
+    """The fault preset of a scenario (paper-3-full flies paper-3's faults)."""
+    return scenario.removesuffix("-full")
+
+
 def _loss_schedule(alpha: float, onset: float) -> FaultSchedule:
     specs = [FaultSpec(target=c, onset=onset, alpha=alpha) for c in ("T", "tau_phi", "tau_theta", "tau_psi")]
     return FaultSchedule(specs, name=f"loss-{alpha:g}")
@@ -113,12 +125,17 @@ def _run(job: dict) -> dict:
     controller_axis = "psi"
     if kind in ("scenario", "loss"):
         if kind == "scenario":
-            schedule = preset(job["scenario"], time_shift=job["time_shift"])
+            schedule = preset(_preset(job["scenario"]), time_shift=job["time_shift"])
             channels = OBSERVER_CHANNELS.get(job["scenario"])
         else:
             schedule = _loss_schedule(job["alpha"], 50.0 + job["time_shift"])
             channels = None
         config = dataclasses.replace(base, faults=schedule, ftc=job["ftc"], observer_channels=channels)
+        if job.get("scenario") == "paper-3-full":
+            config = dataclasses.replace(
+                config, sensors=FULL_SENSORS, observer_model="full", aux_noise_std=DEFAULT_AUX_NOISE_STD,
+                observer_method="kalman",
+            )  # fmt: skip
 
         def reference(t):
             return reference_value
@@ -142,7 +159,7 @@ def _run(job: dict) -> dict:
     result = {
         "job": job,
         "t": rollout.t,
-        "y_true": rollout.y_true,
+        "y_true": rollout.y_true[:, :4],
         "reference": rollout.reference,
         "f_true": rollout.f_true,
         "f_hat": rollout.f_hat,
@@ -168,7 +185,7 @@ def _run(job: dict) -> dict:
         half = job["duration"] / 2
         steady = ((rollout.t > half - 4.0) & (rollout.t < half)) | (rollout.t > job["duration"] - 4.0)
         result["step_rmse"] = float(tracking_rmse(rollout)[i])
-        result["step_noise"] = float(np.std((rollout.y_true - rollout.reference)[steady, i]))
+        result["step_noise"] = float(np.std((rollout.y_true[:, :4] - rollout.reference)[steady, i]))
     if job.get("record"):
         from quadsim.simulation.recording import fault_events, save_rrd
 
@@ -378,15 +395,15 @@ def _figures(results: list[dict], out: Path, cfg: ReproductionConfig) -> None:
     plt.close(fig)
 
     # Fig. 4c-d
-    fig, axes = plt.subplots(len(SCENARIOS), 1, figsize=(10, 9), constrained_layout=True)
+    fig, axes = plt.subplots(len(SCENARIOS), 1, figsize=(10, 11), constrained_layout=True)
     for ax, scenario in zip(axes, SCENARIOS, strict=True):
         r = _select(results, kind="scenario", scenario=scenario, ftc=True, seed=0)[0]
         for j, channel in enumerate(r["channels"]):
             (line,) = ax.plot(r["t"], r["f_true"][:, j], lw=1.2, label=f"{channel} true")
             ax.plot(r["t"], r["f_hat"][:, j], "--", color=line.get_color(), lw=1.0, label=f"{channel} estimate")
-        mark_onsets(ax, preset(scenario, time_shift=cfg.time_shift).onsets)
+        mark_onsets(ax, preset(_preset(scenario), time_shift=cfg.time_shift).onsets)
         ax.set_title(scenario, fontsize=10)
-        ax.set_ylabel("fault (N or N m)")
+        ax.set_ylabel("fault (N, N m or rad)")
         ax.legend(fontsize=7, ncol=4)
     axes[-1].set_xlabel("time (s)")
     fig.suptitle("Fig. 4c-d: true vs estimated faults (PI observer, FTC on)")
@@ -394,7 +411,7 @@ def _figures(results: list[dict], out: Path, cfg: ReproductionConfig) -> None:
     plt.close(fig)
 
     # Fig. 5
-    fig, axes = plt.subplots(len(SCENARIOS), 4, figsize=(16, 9), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(len(SCENARIOS), 4, figsize=(16, 11), sharex=True, constrained_layout=True)
     for row, scenario in enumerate(SCENARIOS):
         for ftc in (True, False):
             r = _select(results, kind="scenario", scenario=scenario, ftc=ftc, seed=0)[0]
@@ -403,12 +420,12 @@ def _figures(results: list[dict], out: Path, cfg: ReproductionConfig) -> None:
                 axes[row, i].plot(r["t"], r["y_true"][:, i], lw=0.9, label=label)
         for i, axis in enumerate(AXES):
             axes[row, i].plot(r["t"], r["reference"][:, i], "k--", lw=0.7)
-            mark_onsets(axes[row, i], preset(scenario, time_shift=cfg.time_shift).onsets)
+            mark_onsets(axes[row, i], preset(_preset(scenario), time_shift=cfg.time_shift).onsets)
             axes[row, i].set_ylabel(f"{axis} ({units[axis]})")
         axes[row, 0].set_title(scenario, fontsize=10, loc="left")
         axes[row, 0].legend(fontsize=7)
     for i in range(4):
         axes[-1, i].set_xlabel("time (s)")
-    fig.suptitle("Fig. 5: with vs without FTC under the three scenarios (dotted: fault onsets)")
+    fig.suptitle("Fig. 5: with vs without FTC under the scenarios (dotted: fault onsets)")
     fig.savefig(out / "fig5_ftc_vs_no_ftc.png", dpi=100)
     plt.close(fig)

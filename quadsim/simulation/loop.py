@@ -72,6 +72,8 @@ FLY_AWAY = 50.0
 CRASH_HEIGHT = 0.05
 #: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
 _WIND_STREAM = 1
+#: ... and of the accelerometer noise of the altitude filter, SeedSequence([seed, 2]).
+_ACCEL_STREAM = 2
 #: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
 _DONE = "flew its duration"
 #: The paper's measured outputs y = [z, phi, theta, psi], and the optional sensors after them: a horizontal position
@@ -121,8 +123,9 @@ class SimulationConfig:
     :func:`~quadsim.agents.pi_observer.kalman_weights`: the design for noisy outputs).
 
     ``altitude_filter``: where the altitude noise (``sensor_noise_std[0]``) is > 0, the controllers see the
-    estimate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` in place of the measured z (False: the raw
-    measurement, which the z PID differentiates).
+    estimate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` (the altitude sensor fused with the IMU's
+    vertical acceleration, its own noise seeded by ``SeedSequence([seed, 2])``) in place of the measured z (False:
+    the raw measurement, which the z PID differentiates).
 
     ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
     there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
@@ -389,12 +392,11 @@ class ClosedLoop:
         self.plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
         self.mixer = Mixer(self.params)
         self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
-        # where the altitude is noisy the controllers see its Kalman estimate (agents.altitude_filter), as a flight
-        # controller's altitude estimator gives it, not the raw measurement
+        # where the altitude is noisy the controllers see its Kalman estimate from the altitude sensor and the IMU's
+        # vertical acceleration (agents.altitude_filter), as a flight controller's estimator gives it
         z_noise = np.array([c.sensor_noise_std[0] if c.altitude_filter else 0.0 for c in configs])
-        self.altitude = (
-            AltitudeFilter(self.params.Az / self.params.m, first.control_dt, z_noise) if z_noise.any() else None
-        )
+        self.altitude = AltitudeFilter(first.control_dt, z_noise) if z_noise.any() else None
+        self._accel_noise = NormalStreams(n, 1) if self.altitude is not None else None
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -496,6 +498,7 @@ class ClosedLoop:
             self.position_hold.reset(ids if len(ids) < self.n else None)
         if self.altitude is not None:
             self.altitude.reset(ids if len(ids) < self.n else None)
+            self._accel_noise.reset(ids, [np.random.SeedSequence([seed, _ACCEL_STREAM]) for seed in seeds])
         if self._noisy:
             self._noise.reset(ids, seeds)
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
@@ -615,7 +618,7 @@ class ClosedLoop:
         y_c = self.controller_view()
         if self.altitude is not None:  # the controllers see the altitude estimate where the altitude is noisy
             y_c = y_c.copy() if y_c is y_f else y_c
-            y_c[:, 0] = self.altitude.estimate(y_c[:, 0])[0]
+            y_c[:, 0] = self.altitude.estimate(y_c[:, 0])
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
         if self.position_hold is not None:  # the outer loop sets roll and pitch from the position fix
@@ -637,9 +640,6 @@ class ClosedLoop:
                 u = u.copy() if u is u_cmd else u
                 f_hat = self.f_hat[:, g.columns] if g.all_rows else self.f_hat[g.rows][:, g.columns]
                 u[g.rows] = g.compensator.input(u_cmd[g.rows], f_hat)
-        if self.altitude is not None:  # its model's input: the vertical acceleration u commands (eq 10 with 27)
-            tilt = np.cos(y_c4[:, 1]) * np.cos(y_c4[:, 2])
-            self.altitude.update(u[:, 0] * tilt / self.params.m - self.params.g)
         if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
             u_f, f_a = u, self._no_fault
         else:
@@ -680,8 +680,12 @@ class ClosedLoop:
             plant.apply_thrusts(thrusts)
         elif ids.size:
             plant.apply_thrusts(thrusts[ids], ids)
+        climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
         if ids is None or ids.size:
             plant.step(self._substeps, ids)
+        if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
+            noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
+            self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
         for g in self._groups:
             y_o = (
                 y_f if g.outputs is None and self.width == 4 else y_f[:, g.outputs if g.outputs is not None else _PAPER]
