@@ -39,7 +39,18 @@ from quadsim.envs.quad_fault import OBSERVATION_BOUND
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
 
-__all__ = ["ALGORITHMS", "DDPG", "SAC", "TD3", "PolicyController", "PolicyLoadError", "load_policy"]
+__all__ = [
+    "ACTION_SCALINGS",
+    "ALGORITHMS",
+    "DDPG",
+    "SAC",
+    "TD3",
+    "PolicyController",
+    "PolicyLoadError",
+    "action_scale",
+    "load_policy",
+    "trained_axis_of",
+]
 
 log = logging.getLogger(__name__)
 
@@ -114,6 +125,16 @@ class SAC(_SeparateLearningRates, sb3.SAC):
 ALGORITHMS: dict[str, type] = {"ddpg": DDPG, "td3": TD3, "sac": SAC}
 
 
+def trained_axis_of(path: Path) -> str:
+    """The ``axis`` of the JSON beside a policy file, psi if there is none or it has none."""
+    sidecar = path.with_suffix(".json")
+    try:
+        axis = json.loads(sidecar.read_text()).get("axis", "psi") if sidecar.is_file() else "psi"
+    except (OSError, ValueError):
+        axis = "psi"
+    return axis if axis in AXES else "psi"
+
+
 def _algorithm_of(path: Path) -> str:
     """Algorithm of a saved SB3 zip: the ``algo`` of the JSON beside it, else the policy class's module."""
     sidecar = path.with_suffix(".json")
@@ -164,14 +185,42 @@ def load_policy(path: str | os.PathLike, *, algo: str | None = None) -> Any:
     return model
 
 
+#: How a policy's action in [-1, 1] becomes the axis' virtual acceleration (:func:`action_scale`).
+ACTION_SCALINGS = ("matched", "limit")
+
+
+def action_scale(params: QuadParams, axis: str, trained_axis: str = "psi", scaling: str = "matched") -> float:
+    """v per unit action on ``axis`` (m/s^2 or rad/s^2) for a policy trained on ``trained_axis``.
+
+    ``"limit"``: the axis' own limit (:func:`~quadsim.agents.pid.default_limits`), as the env scales it while
+    training. ``"matched"``: the trained axis' limit times a_axis / a_trained, the ratio of the channels' damping
+    rates (Ar/Ixx against Ar/Izz; :func:`~quadsim.control.feedback_linearization.channel_damping`), so that one
+    action gives the axis the same steady rate, v / a, as on the axis the policy learned: the heavily damped
+    channels ``s_ddot = -a s_dot + v`` then look alike to it. On the trained axis both are its limit. Capped at
+    the axis' limit.
+    """
+    from quadsim.control.feedback_linearization import channel_damping
+
+    limits = default_limits(params)
+    if scaling == "limit" or axis == trained_axis:
+        return float(limits[axis][1])
+    damping = dict(zip(AXES, channel_damping(params), strict=True))
+    matched = limits[trained_axis][1] * damping[axis] / damping[trained_axis]
+    return float(min(matched, limits[axis][1]))
+
+
 class PolicyController:
     """A trained policy on one axis, PID (:class:`AttitudeAltitudePID`) on the others: the ClosedLoop protocol.
 
     Every ``agent_dt`` (0.1 s, ten control periods) the policy sees ``[y_axis, e, integral e]`` built as in
     ``QuadFault-v0`` (y and e wrapped to [-pi, pi) on angles; e clipped to the env's bound; the integral over the
     agent period, ``sum e_k agent_dt`` over the agent steps after the first, clipped at +-``integral_limit``) and
-    its action a in [-1, 1] sets the axis' virtual acceleration v = a * limit (rad/s^2 or m/s^2), held until the
-    next agent step. The integral is not reset when the set-point changes (the env has one set-point an episode).
+    its action a in [-1, 1] sets the axis' virtual acceleration v = a * :attr:`action_scale` (rad/s^2 or m/s^2), held
+    until the next agent step. On the axis it was trained on the scale is that axis' limit, as in the env; on
+    another it is matched to the trained axis' dynamics (:func:`action_scale`, ``action_scaling="matched"``, the
+    default): with the axis' own limit instead (``"limit"``) the yaw policy on roll falls into a +-0.04 rad limit
+    cycle, with the matched scale it settles (README, "Learning-oriented control"). The integral is not reset when
+    the set-point changes (the env has one set-point an episode).
 
     Parameters
     ----------
@@ -196,9 +245,17 @@ class PolicyController:
         control_dt: float = 0.01,
         agent_dt: float = 0.1,
         integral_limit: float = 100.0,
+        trained_axis: str = "psi",
+        action_scaling: str = "matched",
     ) -> None:
         if axis not in AXES:
             raise ValueError(f"PolicyController: axis must be one of {AXES}, got {axis!r}")
+        if trained_axis not in AXES:
+            raise ValueError(f"PolicyController: trained_axis must be one of {AXES}, got {trained_axis!r}")
+        if action_scaling not in ACTION_SCALINGS:
+            raise ValueError(
+                f"PolicyController: action_scaling must be one of {ACTION_SCALINGS}, got {action_scaling!r}"
+            )
         ratio = agent_dt / control_dt
         if not (agent_dt > 0 and control_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
@@ -209,7 +266,7 @@ class PolicyController:
         self.axis_index = AXES.index(axis)
         self.params = params or QuadParams.preset("paper")
         self.pid = AttitudeAltitudePID(self.params, control_dt)
-        self.action_scale = float(default_limits(self.params)[axis][1])
+        self.action_scale = action_scale(self.params, axis, trained_axis, action_scaling)
         self.agent_dt = float(agent_dt)
         self.hold = round(ratio)
         self.integral_limit = float(integral_limit)
@@ -227,11 +284,14 @@ class PolicyController:
         control_dt: float = 0.01,
         agent_dt: float = 0.1,
         algo: str | None = None,
+        action_scaling: str = "matched",
     ) -> PolicyController:
-        """Load ``path`` (:func:`load_policy`, clear error if missing or corrupt) and wrap it for ``axis``."""
+        """Load ``path`` (:func:`load_policy`, clear error if missing or corrupt) and wrap it for ``axis``; the
+        axis it was trained on is the ``axis`` of the JSON beside it (psi if there is none)."""
         model = load_policy(path, algo=algo)
         log.debug("loaded policy %s for axis %s", path, axis)
-        return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt)
+        return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt,
+                   trained_axis=trained_axis_of(Path(path)), action_scaling=action_scaling)  # fmt: skip
 
     def reset(self, ids: np.ndarray | None = None) -> None:
         """New flight (of vehicles ``ids``; default all): PID state, the error integral and the held action cleared.

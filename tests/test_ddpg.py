@@ -22,6 +22,7 @@ from quadsim.experiments.evaluation import (
 )
 from quadsim.experiments.training import train
 from quadsim.physics.model import HOVER_HEIGHT
+from quadsim.physics.params import QuadParams
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
 
 torch.set_num_threads(1)
@@ -160,21 +161,39 @@ def test_shipped_policy_meets_the_yaw_spec():
 
 
 @pytest.mark.parametrize("axis", ["phi", "theta"])
-def test_policy_drives_roll_and_pitch_beyond_its_environment(axis):
-    """The yaw policy on roll or pitch in `simulate` (NOTES item 12): the flight completes, PID holds the altitude
-    and the policy keeps the axis within 0.06 rad of a 0.1-rad step after 3 s. That is all it achieves: the shipped
-    policy falls into a limit cycle of about +-0.04 rad (period ~1 s; the yaw-trained gain with the 0.1-s hold is
-    too high for the faster roll axis), never the 0.01-rad band; `quadsim evaluate` measures it."""
-    controller = PolicyController.from_path(default_policy_path(), axis=axis)
+def test_yaw_policy_settles_roll_and_pitch_with_the_matched_scale(axis):
+    """The yaw policy on roll or pitch (NOTES item 12), without retraining: with its action scaled so that one unit
+    gives the axis the steady rate it gives yaw (the damping ratio, `action_scale`), a 0.1-rad step settles into
+    |e| < 0.01 rad within 5 s and stays, with no limit cycle. With the axis' own limit ("limit", the former
+    scaling) it cycles about +-0.04 rad and never enters the band."""
     i = AXES.index(axis)
     ref = np.array([HOVER_HEIGHT, 0.0, 0.0, 0.0])
     ref[i] = 0.1
-    roll = simulate(SimulationConfig(duration=6.0), lambda _t: ref, controller=controller)
-    assert roll.terminated is None
-    assert np.all(np.isfinite(roll.y_true))
-    assert abs(roll.position[-1, 2] - HOVER_HEIGHT) < 0.5
-    late = roll.t >= 3.0
-    assert np.max(np.abs(0.1 - roll.y_true[late, i])) < 0.06
+    results = {}
+    for scaling in ("matched", "limit"):
+        controller = PolicyController.from_path(default_policy_path(), axis=axis, action_scaling=scaling)
+        roll = simulate(SimulationConfig(duration=8.0), lambda _t: ref, controller=controller)
+        assert roll.terminated is None and abs(roll.position[-1, 2] - HOVER_HEIGHT) < 0.5
+        results[scaling] = np.abs(0.1 - roll.y_true[:, i])
+    t = np.arange(len(results["matched"])) * 0.01
+    assert settling_time(t, results["matched"], 0.01) <= 5.0
+    assert np.ptp(results["matched"][t >= 5.0]) < 0.002  # steady: no cycle
+    assert np.min(results["limit"][t >= 3.0]) < 0.01 < np.max(results["limit"][t >= 3.0])  # it cycles through
+    assert settling_time(t, results["limit"], 0.01) == math.inf
+
+
+def test_action_scale_is_the_limit_on_the_trained_axis_and_matched_elsewhere():
+    from quadsim.agents.ddpg import action_scale
+    from quadsim.agents.pid import default_limits
+    from quadsim.control.feedback_linearization import channel_damping
+
+    p = QuadParams.preset("paper")
+    limits, damping = default_limits(p), channel_damping(p)
+    assert action_scale(p, "psi") == limits["psi"][1]
+    assert action_scale(p, "phi") == pytest.approx(limits["psi"][1] * damping[1] / damping[3])
+    assert action_scale(p, "phi", scaling="limit") == limits["phi"][1]
+    with pytest.raises(ValueError, match="action_scaling"):
+        PolicyController(None, axis="phi", action_scaling="wild")
 
 
 def test_settling_time_and_metrics_are_consistent():

@@ -68,10 +68,11 @@ class ControllerSpec:
         if self.kind == "pid":
             return None
         if self.kind == "policy":
-            from quadsim.agents.ddpg import PolicyController
+            from quadsim.agents.ddpg import PolicyController, trained_axis_of
 
             model = _load_model(self.policy, self.algo)
-            return PolicyController(model, axis=self.axis, params=params, control_dt=control_dt)
+            trained = trained_axis_of(Path(self.policy))
+            return PolicyController(model, axis=self.axis, params=params, control_dt=control_dt, trained_axis=trained)
         module_name, _, attr = self.factory.partition(":")
         try:
             factory = getattr(importlib.import_module(module_name), attr)
