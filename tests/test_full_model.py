@@ -148,3 +148,20 @@ def test_position_step_response_is_what_the_readme_lists() -> None:
     assert r.overshoot_pct < 15.0 and r.settling_time_s < 7.0 and abs(r.steady_state_error) < 1e-3
     with pytest.raises(ValueError, match="axis must be one of"):
         position_step_response("z")
+
+
+def test_a_vehicle_flies_as_alone_beside_one_with_more_sensors() -> None:
+    """Noise on both: the paper-sensor vehicle's noise does not depend on the batch measuring eight columns."""
+    from quadsim.simulation import simulate_batch
+    from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSOR_NOISE_STD
+
+    plain = SimulationConfig(duration=2.0, sensor_noise_std=DEFAULT_SENSOR_NOISE_STD, seed=3)
+    full = SimulationConfig(
+        duration=2.0, sensor_noise_std=DEFAULT_SENSOR_NOISE_STD, aux_noise_std=DEFAULT_AUX_NOISE_STD, seed=4,
+        sensors=(*FIX, "psi_mag"), observer_model="full", observer_method="kalman",
+    )  # fmt: skip
+    batch = simulate_batch([plain, full])
+    for k, config in enumerate((plain, full)):
+        alone = simulate(config)
+        for name in ("position", "y_meas", "u", "f_hat"):
+            np.testing.assert_array_equal(getattr(batch[k], name)[:, :4], getattr(alone, name)[:, :4], err_msg=name)

@@ -72,8 +72,10 @@ FLY_AWAY = 50.0
 CRASH_HEIGHT = 0.05
 #: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
 _WIND_STREAM = 1
-#: ... and of the accelerometer noise of the altitude filter, SeedSequence([seed, 2]).
+#: ... and of the accelerometer noise of the altitude filter, SeedSequence([seed, 2]), and of the optional sensors'
+#: noise, SeedSequence([seed, 3]) (the paper's four keep default_rng(seed), whatever else the batch flies).
 _ACCEL_STREAM = 2
+_AUX_STREAM = 3
 #: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
 _DONE = "flew its duration"
 #: The paper's measured outputs y = [z, phi, theta, psi], and the optional sensors after them: a horizontal position
@@ -403,7 +405,8 @@ class ClosedLoop:
         self.width = 8 if any(len(c.sensors) > 4 for c in configs) else 4
         self._noise_std = np.array([(*c.sensor_noise_std, *c.aux_noise_std)[: self.width] for c in configs])
         self._noisy = bool(self._noise_std.any())
-        self._noise = NormalStreams(n, self.width)
+        self._noise = NormalStreams(n, 4)
+        self._aux_noise = NormalStreams(n, 4) if self.width > 4 else None
         self._heading = np.zeros(n)  # the frame of the position fix: the heading measured in the previous period
         self._holding = np.array([c.hold_position is not None for c in configs])
         self._hold = np.array([c.hold_position or (0.0, 0.0) for c in configs])
@@ -501,6 +504,8 @@ class ClosedLoop:
             self._accel_noise.reset(ids, [np.random.SeedSequence([seed, _ACCEL_STREAM]) for seed in seeds])
         if self._noisy:
             self._noise.reset(ids, seeds)
+            if self._aux_noise is not None:
+                self._aux_noise.reset(ids, [np.random.SeedSequence([seed, _AUX_STREAM]) for seed in seeds])
         # the wind from a stream of its own: default_rng(seed) is the sensor noise's
         self.wind.reset(ids, [np.random.SeedSequence([seed, _WIND_STREAM]) for seed in seeds])
         for g in self._groups:
@@ -564,7 +569,7 @@ class ClosedLoop:
             y[:, 6], y[:, 7] = y[:, 0], y[:, 3]
         if rows is None:
             self._psi = y[:, 3].copy()
-            noisy = y + self._noise_std * self._noise.draw() if self._noisy else y
+            noisy = y + self._noise_std * self._draw_noise(None) if self._noisy else y
             t = self.t
             if self.faults.idle(ChannelGroup.SENSOR, float(t.max())):
                 return y, noisy.copy() if noisy is y else noisy, np.zeros_like(y)
@@ -572,7 +577,7 @@ class ClosedLoop:
         self._psi[rows] = y[rows, 3]
         noisy = y.copy()
         if self._noisy:
-            noisy[rows] += self._noise_std[rows] * self._noise.draw(rows)
+            noisy[rows] += self._noise_std[rows] * self._draw_noise(rows)
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
         y_f, f_s = self.faults.apply(ChannelGroup.SENSOR, self.t, noisy, rows=mask)
@@ -580,6 +585,12 @@ class ClosedLoop:
         for old, new in zip(cached, (y, y_f, f_s), strict=True):
             old[rows] = new[rows]
         return cached
+
+    def _draw_noise(self, rows: np.ndarray | None) -> np.ndarray:
+        """Standard normals for the measured vector of ``rows`` (default all): the paper's four outputs from their
+        stream, the optional sensors from theirs."""
+        draw = self._noise.draw(rows)
+        return draw if self._aux_noise is None else np.hstack([draw, self._aux_noise.draw(rows)])
 
     def controller_view(self) -> np.ndarray:
         """y_c of the current period, (N, :attr:`width`): the measurement after FTC output compensation (its first four
