@@ -49,6 +49,7 @@ from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
 from quadsim.simulation.disturbances import WindModel, wind_from_config
+from quadsim.simulation.loop import PAPER_SENSORS
 
 __all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "AxisTask"]
 
@@ -104,6 +105,8 @@ class AxisTask:
         tolerance: float = 0.01,
         integral_limit: float = 100.0,
         nthread: int = 0,
+        sensors: tuple[str, ...] = PAPER_SENSORS,
+        observer_model: str = "paper",
     ) -> None:
         if axis not in AXES:
             raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
@@ -166,6 +169,8 @@ class AxisTask:
                 sensor_noise_std=tuple(sensor_noise_std),
                 wind=winds[i],
                 fly_away=FLY_AWAY,
+                sensors=tuple(sensors),
+                observer_model=observer_model,
             )
             for i in range(n)
         ]

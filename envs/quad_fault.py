@@ -24,6 +24,7 @@ from quadsim.envs.rendering import VehicleRenderer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import WindModel
+from quadsim.simulation.loop import PAPER_SENSORS
 
 __all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "QuadFaultEnv"]
 
@@ -62,6 +63,10 @@ class QuadFaultEnv(gym.Env):
         |e| below which the paper reward pays 10.
     integral_limit
         Bound of the observed error integral (units x s).
+    sensors, observer_model
+        What the vehicle measures and the observer's linear model (``SimulationConfig.sensors`` and
+        ``observer_model``): e.g. ``sensors=("z", "phi", "theta", "psi", "x", "y"), observer_model="full"`` flies the
+        12-state observer with a horizontal position fix; default the paper's four outputs and 8-state model.
     render_mode
         None, ``"rgb_array"`` (offscreen MuJoCo; headless through EGL: ``MUJOCO_GL=egl`` is set if unset and
         there is no display) or ``"human"`` (the MuJoCo viewer).
@@ -87,6 +92,8 @@ class QuadFaultEnv(gym.Env):
         params: QuadParams | None = None,
         tolerance: float = 0.01,
         integral_limit: float = 100.0,
+        sensors: tuple[str, ...] = PAPER_SENSORS,
+        observer_model: str = "paper",
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
@@ -97,7 +104,8 @@ class QuadFaultEnv(gym.Env):
             n=1, axis=axis, faults=faults, observer=observer, ftc=ftc, reward=reward, agent_dt=agent_dt,
             control_dt=control_dt, physics_dt=physics_dt, episode_steps=episode_steps,
             setpoint_range=setpoint_range, sensor_noise_std=sensor_noise_std, wind=wind, params=params,
-            tolerance=tolerance, integral_limit=integral_limit, nthread=1,
+            tolerance=tolerance, integral_limit=integral_limit, nthread=1, sensors=sensors,
+            observer_model=observer_model,
         )  # fmt: skip
         task = self.task
         self.loop = task.loop

@@ -168,3 +168,22 @@ def test_wind_from_its_scenario_form_is_seeded_per_episode():
     a, b, calm = (env.loop.plant.position for env in envs)
     np.testing.assert_array_equal(a, b)  # wind acts on the translation (the yaw observation does not see it)
     assert np.linalg.norm(a[:2] - calm[:2]) > 1e-3
+
+
+def test_full_model_keyword_flies_the_12_state_observer():
+    """sensors= and observer_model= select the full model in the env; it passes both checkers."""
+    env = make(
+        faults="paper-1", episode_steps=20, sensors=("z", "phi", "theta", "psi", "x", "y"), observer_model="full"
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env, skip_render_check=True)
+        sb3_check_env(env)
+    assert [str(w.message) for w in caught] == []
+    group = env.loop._groups[0]
+    assert group.observer.design.system.plant.n == 12 and env.loop.width == 8
+    obs, _ = env.reset(seed=0)
+    obs, reward, *_ = env.step(np.array([0.0], dtype=np.float32))
+    assert obs.shape == (3,) and np.isfinite(obs).all() and np.isfinite(reward)
+    with pytest.raises(ValueError, match="needs the position fix"):
+        make(observer_model="full")
