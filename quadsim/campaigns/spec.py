@@ -60,7 +60,7 @@ import itertools
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -208,7 +208,6 @@ class CampaignSpec:
     metrics: MetricSettings
     runs: tuple[Run, ...]
     digest: str  # sha256 of the document, the controllers (policies by content), the run ids and the metric settings
-    source: dict = field(compare=False, repr=False)
 
     def controller(self, name: str) -> ControllerSpec:
         """The controller called ``name``."""
@@ -333,13 +332,13 @@ def _fault_cases(block: Mapping[str, Any], where: str, method: str, seed: int, p
         raise ValueError(f"{where}.magnitude: kind {kind!r} has no magnitude; set magnitude_is to a parameter")
     if "magnitude" in block and magnitude_is in block:
         raise ValueError(f"{where}: give magnitude or {magnitude_is}, not both (magnitude sets {magnitude_is})")
-    axes: dict[str, Any] = {"target": targets}
+    axes: dict[str, Any] = {}
     for key in ("magnitude", "onset", "duration", *_FAULT_PARAMS):
         if key in block:
             lo = 0.0 if key in ("onset", "duration", "sigma", "delay", "effectiveness", "period") else -math.inf
             axes[key] = _values(f"{where}.{key}", block[key], lo=lo)
     axes.setdefault("onset", [0.0])
-    points = _points(_without(axes, "target"), block.get("samples"), method, [seed, 1, position], where)
+    points = _points(axes, block.get("samples"), method, [seed, 1, position], where)
     cases = []
     for target in targets:
         for point in points:
@@ -362,10 +361,6 @@ def _fault_cases(block: Mapping[str, Any], where: str, method: str, seed: int, p
             prefixed(where, lambda fields=fields: FaultSpec(**fields))  # every case is a valid fault
             cases.append((family, tuple(sorted(fault.items()))))
     return cases
-
-
-def _without(table: Mapping[str, Any], key: str) -> dict[str, Any]:
-    return {k: v for k, v in table.items() if k != key}
 
 
 def _run_id(parameters: Mapping[str, Any]) -> str:
@@ -478,7 +473,7 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
         controllers=controllers, chunk_size=chunk_size, params=params, duration=duration, control_dt=control_dt,
         physics_dt=physics_dt, fly_away=fly_away, reference=reference,
         metrics=metrics, runs=tuple(runs),
-        digest=hashlib.sha256(canonical.encode()).hexdigest(), source=dict(data),
+        digest=hashlib.sha256(canonical.encode()).hexdigest(),
     )  # fmt: skip
 
 
