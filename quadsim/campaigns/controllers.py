@@ -19,6 +19,7 @@ run, whatever fault it flies, so that the observer is not told where the fault i
 from __future__ import annotations
 
 import functools
+import hashlib
 import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -56,8 +57,6 @@ class ControllerSpec:
 
     def fingerprint(self) -> dict[str, Any]:
         """What identifies the controller in a campaign's digest (the policy file by its content hash)."""
-        import hashlib
-
         out = dict(self.__dict__)
         if self.policy is not None:
             out["policy"] = hashlib.sha256(Path(self.policy).read_bytes()).hexdigest()

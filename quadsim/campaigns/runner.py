@@ -217,7 +217,6 @@ def run_campaign(
             stream = _local(spec, pending, workers, nthread)
         for chunk, rows in stream:
             results.write_chunk(out, chunk.index, rows, columns)
-            done[chunk.index] = None  # read back below, in order
             simulated += sum(r["flown_s"] for r in rows)
             if bar is not None:
                 bar.update(len(rows))
