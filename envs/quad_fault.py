@@ -20,7 +20,7 @@ from quadsim.envs.axis_task import (
     AxisTask,
     FaultsArg,
 )
-from quadsim.envs.rendering import VehicleRenderer
+from quadsim.envs.rendering import VehicleRenderer, require_viewer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import WindModel
@@ -69,7 +69,8 @@ class QuadFaultEnv(gym.Env):
         12-state observer with a horizontal position fix; default the paper's four outputs and 8-state model.
     render_mode
         None, ``"rgb_array"`` (offscreen MuJoCo; headless through EGL: ``MUJOCO_GL=egl`` is set if unset and
-        there is no display) or ``"human"`` (the MuJoCo viewer).
+        there is no display) or ``"human"`` (the MuJoCo viewer; without a usable display the constructor raises
+        :class:`RuntimeError` saying how to render headless, :func:`quadsim.envs.rendering.require_viewer`).
     """
 
     metadata: ClassVar[dict] = {"render_modes": list(RENDER_MODES), "render_fps": 10}
@@ -100,6 +101,8 @@ class QuadFaultEnv(gym.Env):
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"QuadFaultEnv: render_mode must be None or one of {list(RENDER_MODES)}")
+        if render_mode == "human":
+            require_viewer()  # before MuJoCo's viewer can end the process for want of a display
         self.task = AxisTask(
             n=1, axis=axis, faults=faults, observer=observer, ftc=ftc, reward=reward, agent_dt=agent_dt,
             control_dt=control_dt, physics_dt=physics_dt, episode_steps=episode_steps,
