@@ -26,6 +26,7 @@ import json
 import logging
 import os
 import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,7 @@ __all__ = [
     "PolicyController",
     "PolicyLoadError",
     "action_scale",
+    "check_policy_archive",
     "load_policy",
     "trained_axis_of",
 ]
@@ -155,18 +157,54 @@ def _algorithm_of(path: Path) -> str:
     raise PolicyLoadError(f"unknown policy class module {module!r}")
 
 
+#: Members every stable-baselines3 model archive holds (``BaseAlgorithm.save``).
+SB3_MEMBERS = ("data", "policy.pth")
+
+
+def check_policy_archive(path: str | os.PathLike) -> None:
+    """Check that ``path`` is a whole stable-baselines3 model archive, without loading torch weights.
+
+    The file must exist, be a zip archive whose members all pass their CRC check (a truncated or half-copied file
+    fails here), and hold SB3's ``data`` (JSON) and ``policy.pth`` members (another zip fails here).
+
+    Raises
+    ------
+    PolicyLoadError
+        Naming the path and what is wrong with it.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyLoadError(f"policy file {path} does not exist (train one with `quadsim train --out DIR`)")
+    what = "a stable-baselines3 policy .zip (written by `quadsim train` or model.save)"
+    try:
+        if not zipfile.is_zipfile(path):
+            raise PolicyLoadError(f"policy file {path} is not a zip archive (truncated or not {what})")
+        with zipfile.ZipFile(path) as archive:
+            missing = [m for m in SB3_MEMBERS if m not in archive.namelist()]
+            if missing:
+                raise PolicyLoadError(f"policy file {path} lacks the member(s) {missing}: it is not {what}")
+            bad = archive.testzip()
+            if bad is not None:
+                raise PolicyLoadError(f"policy file {path} is corrupt: member {bad!r} fails its CRC check")
+            json.loads(archive.read("data"))
+    except PolicyLoadError:
+        raise
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error) as exc:  # JSON errors are ValueErrors
+        raise PolicyLoadError(f"policy file {path} is corrupt ({type(exc).__name__}: {exc}); expected {what}") from exc
+
+
 def load_policy(path: str | os.PathLike, *, algo: str | None = None) -> Any:
     """Load a saved SB3 model (``.zip``) for prediction on the CPU.
 
     Raises
     ------
     PolicyLoadError
-        If the file is missing, is not a readable SB3 archive, or its spaces are not those of ``QuadFault-v0``
-        (observation of shape (3,), action of shape (1,)). The message names the path.
+        If the file is missing, is not a whole SB3 archive (:func:`check_policy_archive`), cannot be loaded, or its
+        spaces are not those of ``QuadFault-v0`` (observation of shape (3,), action of shape (1,)). The message
+        names the path.
     """
     path = Path(path)
-    if not path.is_file():
-        raise PolicyLoadError(f"policy file {path} does not exist (train one with `quadsim train --out DIR`)")
+    check_policy_archive(path)
     try:
         name = algo or _algorithm_of(path)
         cls = ALGORITHMS[name]

@@ -96,11 +96,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     from quadsim.simulation.recording import view
 
-    try:
-        view(args.file)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    view(args.file)  # a missing or broken file: main() prints the error naming it
     return 0
 
 
@@ -300,14 +296,38 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Errors that name a file and what is wrong with it (module, class): the command prints them as one line.
+FILE_ERRORS = (
+    ("quadsim.agents.ddpg", "PolicyLoadError"),
+    ("quadsim.simulation.loop", "RolloutFileError"),
+    ("quadsim.simulation.recording", "RecordingFileError"),
+    ("quadsim.campaigns.results", "CampaignFileError"),
+    ("quadsim.experiments.training", "CheckpointError"),
+)
+
+
+def _file_errors() -> tuple[type[BaseException], ...]:
+    """The classes of :data:`FILE_ERRORS` whose modules are loaded (an error of another cannot have been raised)."""
+    loaded = (getattr(sys.modules.get(module), name, None) for module, name in FILE_ERRORS)
+    return (FileNotFoundError, *(cls for cls in loaded if isinstance(cls, type)))
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. A missing, truncated or foreign input file (:data:`FILE_ERRORS`, ``FileNotFoundError``)
+    is printed as one line, ``error: <message naming the file>``, and the exit status is 2."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] in DELEGATED:
-        logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-        return importlib.import_module(DELEGATED[argv[0]]).main(argv[1:]) or 0
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
-    return args.func(args)
+    try:
+        if argv and argv[0] in DELEGATED:
+            logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+            return importlib.import_module(DELEGATED[argv[0]]).main(argv[1:]) or 0
+        args = build_parser().parse_args(argv)
+        logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+        return args.func(args)
+    except (ValueError, OSError) as exc:
+        if not isinstance(exc, _file_errors()):
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

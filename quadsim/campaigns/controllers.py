@@ -104,7 +104,11 @@ def _shipped(algo: str) -> str:
 
 
 def parse_controller(entry: str | Mapping[str, Any], *, base_dir: str | Path | None = None) -> ControllerSpec:
-    """A :class:`ControllerSpec` from a campaign entry (module docstring); ValueError names what is wrong."""
+    """A :class:`ControllerSpec` from a campaign entry (module docstring); ValueError names what is wrong.
+
+    A policy file is checked here (:func:`quadsim.agents.ddpg.check_policy_archive`): a truncated or foreign
+    ``.zip`` raises :class:`~quadsim.agents.ddpg.PolicyLoadError` (a ValueError) naming it, before any run flies.
+    """
     if isinstance(entry, Mapping):
         check_keys(entry, _TABLE, "", what="controller")
         if "controller" not in entry:
@@ -146,5 +150,8 @@ def parse_controller(entry: str | Mapping[str, Any], *, base_dir: str | Path | N
             path = str(p if p.is_absolute() or base_dir is None else Path(base_dir) / p)
             if not Path(path).is_file():
                 raise ValueError(f"no policy file {path}")
+        from quadsim.agents.ddpg import check_policy_archive
+
+        check_policy_archive(path)  # a truncated or foreign .zip fails here, naming the file, not in every run
         return ControllerSpec(kind="policy", algo=head, policy=path, axis=axis, **common)
     return ControllerSpec(kind="factory", factory=base, axis=axis, **common)

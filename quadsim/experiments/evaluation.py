@@ -30,6 +30,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -284,6 +285,17 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+def _atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, then move it over ``path`` (an old file survives a
+    failed write)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``quadsim evaluate``: PID vs the policy on each axis; writes ``evaluation.json`` and ``evaluation.md``."""
     parser = argparse.ArgumentParser(prog="quadsim evaluate", description=main.__doc__)
@@ -306,9 +318,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         progress=True,
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "evaluation.json").write_text(json.dumps(_json_safe(report), indent=1))
+    _atomic_text(args.out / "evaluation.json", json.dumps(_json_safe(report), indent=1))
     table = markdown_table(report)
-    (args.out / "evaluation.md").write_text(table)
+    _atomic_text(args.out / "evaluation.md", table)
     print(table)
     return 0
 

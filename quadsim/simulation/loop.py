@@ -27,9 +27,16 @@ returns a :class:`Rollout`, :func:`simulate_batch` flies many in one batch and r
 
 from __future__ import annotations
 
+import ast
+import dataclasses
 import functools
+import os
+import tempfile
+import zipfile
+import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -48,6 +55,7 @@ from quadsim.physics.mixer import Mixer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, wrap_angle
+from quadsim.physics.vehicle_arrays import VehicleArrays
 from quadsim.simulation.disturbances import WindBatch, WindModel
 from quadsim.simulation.random_streams import NormalStreams
 
@@ -59,6 +67,7 @@ __all__ = [
     "RECORDED",
     "ClosedLoop",
     "Rollout",
+    "RolloutFileError",
     "SimulationConfig",
     "constant_reference",
     "simulate",
@@ -248,6 +257,10 @@ _Y = ("z", "phi", "theta", "psi")
 _ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 
 
+class RolloutFileError(ValueError):
+    """A rollout ``.npz`` is missing, corrupt or not a quadsim rollout (the message names the file)."""
+
+
 @dataclass(frozen=True)
 class Rollout:
     """Every signal of one vehicle's closed-loop run, one row per control period (arrays documented in the README).
@@ -303,16 +316,85 @@ class Rollout:
         np.savetxt(path, np.column_stack(list(columns.values())), delimiter=",", header=",".join(columns),
                    comments="", fmt="%.10g")  # fmt: skip
 
-    def save(self, path: str) -> None:
-        """Write every array to a compressed ``.npz`` (channel names and metadata as string arrays)."""
+    def save(self, path: str | os.PathLike) -> None:
+        """Write every array to a compressed ``.npz`` (channel names and metadata as string arrays).
+
+        ``.npz`` is appended to a path without it (as :func:`numpy.savez_compressed` does). The archive is written
+        to a temporary file beside ``path`` and moved over it only when complete (``os.replace``): a failed or
+        killed save leaves an existing file untouched. :meth:`load` reads it back.
+        """
+        target = Path(path)
+        if target.suffix != ".npz":
+            target = target.with_name(target.name + ".npz")
         arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        np.savez_compressed(
-            path,
-            **arrays,
-            channels=np.array(self.channels, dtype=str),
-            terminated=np.array(self.terminated or ""),
-            meta=np.array(repr(self.meta)),
-        )
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(
+                    fh,
+                    **arrays,
+                    channels=np.array(self.channels, dtype=str),
+                    terminated=np.array(self.terminated or ""),
+                    meta=np.array(repr(self.meta)),
+                )
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Rollout:
+        """Read a rollout written by :meth:`save`.
+
+        The metadata comes back as the dict it was when it holds only Python literals; otherwise as
+        ``{"repr": text}``.
+
+        Raises
+        ------
+        RolloutFileError
+            If the file is missing, is not a whole ``.npz`` archive (truncated, corrupt or another format), lacks
+            a field of :class:`Rollout`, or holds arrays whose row counts disagree with ``t``. The message names the
+            file and the field.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise RolloutFileError(f"rollout file {path} does not exist (write one with `quadsim run` or Rollout.save)")
+        names = [f.name for f in dataclasses.fields(cls)]
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                missing = [n for n in names if n not in archive.files]
+                if missing:
+                    raise RolloutFileError(
+                        f"rollout file {path} lacks the field(s) {missing}: not a quadsim rollout (Rollout.save)"
+                    )
+                data = {n: archive[n] for n in names}  # reads and checks every member (zip CRC, zlib stream)
+        except RolloutFileError:
+            raise
+        except (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error) as exc:
+            raise RolloutFileError(
+                f"rollout file {path} is not a whole .npz archive (truncated or corrupt: {type(exc).__name__}: {exc})"
+            ) from exc
+        rows = len(data["t"])
+        for name in names:
+            value = data[name]
+            if name in ("channels", "terminated", "meta"):
+                continue
+            if value.ndim == 0 or len(value) not in (rows, 0):
+                raise RolloutFileError(
+                    f"rollout file {path}: field {name!r} has shape {value.shape}, expected {rows} rows (those of t) "
+                    "or 0 (not recorded)"
+                )
+        text = str(data["meta"])
+        try:
+            meta = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            meta = {"repr": text}
+        data["channels"] = tuple(str(c) for c in data["channels"])
+        data["terminated"] = str(data["terminated"]) or None
+        data["meta"] = meta if isinstance(meta, dict) else {"repr": text}
+        return cls(**data)
 
 
 @dataclass(frozen=True)
@@ -362,6 +444,11 @@ class ClosedLoop:
         :class:`~quadsim.agents.pid.AttitudeAltitudePID` with each vehicle's ``params``); eq (27) turns v into u.
     nthread
         Threads of the physics batch (0: all CPUs).
+    plant
+        What the vehicles fly in (default: a :class:`~quadsim.physics.batch_plant.BatchPlant` of the configs'
+        ``plant`` parameters): any plant of the same interface for ``len(configs)`` vehicles with those parameters
+        and ``physics_dt``, e.g. the :class:`~quadsim.physics.scene_plant.ScenePlant` of an arena
+        (:func:`quadsim.physics.arena.build_arena`) or of a ``dm_control`` Physics (:mod:`quadsim.suite`).
 
     Attributes
     ----------
@@ -375,7 +462,14 @@ class ClosedLoop:
         Per vehicle, the fault channels its observer estimates.
     """
 
-    def __init__(self, configs: SimulationConfig | Sequence[SimulationConfig], *, controller=None, nthread: int = 0):
+    def __init__(
+        self,
+        configs: SimulationConfig | Sequence[SimulationConfig],
+        *,
+        controller=None,
+        nthread: int = 0,
+        plant: VehicleArrays | None = None,
+    ):
         configs = [configs] if isinstance(configs, SimulationConfig) else list(configs)
         if not configs or not all(isinstance(c, SimulationConfig) for c in configs):
             raise ValueError("ClosedLoop needs one SimulationConfig or a non-empty sequence of them")
@@ -391,7 +485,18 @@ class ClosedLoop:
         self.control_dt = first.control_dt
         self._substeps = round(first.control_dt / first.physics_dt)
         self.params = stack_params([c.params for c in configs], n)
-        self.plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
+        if plant is None:
+            plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
+        elif plant.n != n or plant.params.items != tuple(c.plant for c in configs):
+            raise ValueError(
+                f"ClosedLoop: plant must hold the {n} vehicles of the configs, with their plant parameters in order; "
+                f"it has {plant.n} vehicles{'' if plant.n != n else ' with other parameters'}"
+            )
+        elif abs(plant.physics_dt - first.physics_dt) > 1e-15:
+            raise ValueError(
+                f"ClosedLoop: plant steps {plant.physics_dt} s, the configs' physics_dt is {first.physics_dt} s"
+            )
+        self.plant = plant
         self.mixer = Mixer(self.params)
         self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
         # where the altitude is noisy the controllers see its Kalman estimate from the altitude sensor and the IMU's
@@ -420,7 +525,7 @@ class ClosedLoop:
                 )
         self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
-        self._start = np.array([0.0, 0.0, HOVER_HEIGHT])
+        self._start = plant.home.copy()  # (N, 3) m
         self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
         self._limited = bool(np.isfinite(self._fly_away).any())
 
@@ -460,6 +565,7 @@ class ClosedLoop:
         self.f_hat = np.zeros((n, len(ALL_CHANNELS)))
         self._psi = np.zeros(n)
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._pending: tuple | None = None  # what end_period needs of the period begun
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -563,7 +669,7 @@ class ClosedLoop:
         prev = self._psi
         y[:, 3] = np.where(np.isnan(prev), y[:, 3], prev + wrap_angle(y[:, 3] - prev))
         if self.width > 4:  # the position fix in the heading frame, the barometer and the magnetometer
-            dx, dy = qpos[:, 0] - self._start[0], qpos[:, 1] - self._start[1]
+            dx, dy = qpos[:, 0] - self._start[:, 0], qpos[:, 1] - self._start[:, 1]
             c, s = np.cos(self._heading), np.sin(self._heading)
             y[:, 4], y[:, 5] = c * dx + s * dy, -s * dx + c * dy
             y[:, 6], y[:, 7] = y[:, 0], y[:, 3]
@@ -619,7 +725,26 @@ class ClosedLoop:
         axis. ``keep`` names the signals of :data:`RECORDED` to return (default: all; ``()`` for none, the
         cheapest). Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
         vehicle has terminated raises RuntimeError.
+
+        It is :meth:`begin_period` (sensing, control, FTC, faults, mixer: the rotor commands set), the period's
+        physics (:meth:`advance`) and :meth:`end_period` (observer, estimators, termination); a caller that steps the
+        physics itself (the ``dm_control`` suite) calls the two halves around its own step.
         """
+        record = self.begin_period(reference, override=override, keep=keep)
+        self.advance()
+        self.end_period()
+        return record
+
+    def begin_period(
+        self,
+        reference: np.ndarray,
+        *,
+        override: dict[int, np.ndarray | float] | None = None,
+        keep: Sequence[str] | None = None,
+    ) -> dict:
+        """The first half of :meth:`step` (same arguments and return): everything before the period's physics."""
+        if self._pending is not None:
+            raise RuntimeError("ClosedLoop.begin_period: the previous period was not ended (call end_period())")
         active = self._flying
         if not active.any():
             raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
@@ -692,8 +817,25 @@ class ClosedLoop:
         elif ids.size:
             plant.apply_thrusts(thrusts[ids], ids)
         climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
+        self._pending = (ids, step, u, y_f, y_c, climb)
+        return record
+
+    def advance(self) -> None:
+        """The physics of the period begun by :meth:`begin_period`: ``control_dt / physics_dt`` plant steps of the
+        vehicles still flying."""
+        ids = self._pending[0]
         if ids is None or ids.size:
-            plant.step(self._substeps, ids)
+            self.plant.step(self._substeps, ids)
+
+    def end_period(self) -> None:
+        """The second half of :meth:`step`, after the period's physics: the observers and estimators take the
+        period's input and measurement, the clock advances and crashed, flipped, flown-away or non-finite vehicles
+        stop."""
+        if self._pending is None:
+            raise RuntimeError("ClosedLoop.end_period: no period was begun (call begin_period())")
+        _, step, u, y_f, y_c, climb = self._pending
+        self._pending = None
+        plant = self.plant
         if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
             noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
             self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
@@ -710,7 +852,6 @@ class ClosedLoop:
         self.k[step] += 1
         self._measured = None
         self._terminate(step)
-        return record
 
     def _state_signal(self, key: str) -> np.ndarray:
         """A copy of the state signal ``key`` of :data:`RECORDED` (position, quat, velocity, body_rates), (N, ...)."""

@@ -26,6 +26,7 @@ writes one file offline; :func:`view` opens the viewer on it.
 from __future__ import annotations
 
 import hashlib
+import os
 import subprocess
 import sys
 import uuid
@@ -42,7 +43,17 @@ from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import quat_wxyz_to_xyzw
 from quadsim.simulation.loop import Rollout
 
-__all__ = ["TIMELINE", "blueprint", "fault_events", "log_rollout", "save_rrd", "view"]
+__all__ = [
+    "RRD_MAGIC",
+    "TIMELINE",
+    "RecordingFileError",
+    "blueprint",
+    "check_rrd",
+    "fault_events",
+    "log_rollout",
+    "save_rrd",
+    "view",
+]
 
 #: Name of the timeline every series is logged on (duration, s).
 TIMELINE = "sim_time"
@@ -231,6 +242,14 @@ def _recording_id(rollout: Rollout, application_id: str) -> str:
     return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
+class RecordingFileError(ValueError):
+    """A file given as a Rerun recording is not one, or not a whole one (the message names the file)."""
+
+
+#: The first bytes of an ``.rrd`` file (Rerun's stream header; 0.41 writes ``RRF2``).
+RRD_MAGIC = b"RRF"
+
+
 def save_rrd(
     rollout: Rollout,
     path: str | Path,
@@ -241,6 +260,9 @@ def save_rrd(
     application_id: str = "quadsim",
 ) -> Path:
     """Write ``rollout`` to a ``.rrd`` file with :func:`blueprint` as its default layout; no viewer is started.
+
+    The recording goes to a temporary file beside ``path`` and replaces ``path`` only once it is complete
+    (``os.replace``): a failed or killed save leaves an existing file untouched.
 
     Parameters
     ----------
@@ -258,26 +280,66 @@ def save_rrd(
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.rrd")
     rec = rr.RecordingStream(application_id, recording_id=_recording_id(rollout, application_id))
-    rec.save(path, default_blueprint=blueprint())
+    rec.save(tmp, default_blueprint=blueprint())
     try:
-        log_rollout(rec, rollout, params=params, onsets=onsets, fault_labels=fault_labels)
+        try:
+            log_rollout(rec, rollout, params=params, onsets=onsets, fault_labels=fault_labels)
+        finally:
+            rec.flush()
+            rec.disconnect()  # closes the file sink: the footer is written
+        os.replace(tmp, path)
     finally:
-        rec.flush()
-        rec.disconnect()
+        tmp.unlink(missing_ok=True)
     return path
 
 
-def view(path: str | Path) -> subprocess.Popen:
-    """Open the Rerun viewer on ``path`` (returns the viewer process without waiting for it).
+def _rerun_command() -> list[str]:
+    exe = Path(sys.executable).with_name("rerun")
+    return [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
 
-    Uses the ``rerun`` executable next to ``sys.executable`` if there is one, else ``python -m rerun``.
+
+def check_rrd(path: str | Path) -> None:
+    """Check that ``path`` is a whole Rerun recording: its header, then ``rerun rrd verify`` (footer, chunks).
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no file at ``path``.
+    RecordingFileError
+        If the file is empty, does not start with Rerun's header (``RRF``), or ``rerun rrd verify`` finds it
+        truncated or corrupt; the message names the file and the verifier's complaint.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
             f"no Rerun recording at {path}: write one first (quadsim.simulation.recording.save_rrd)"
         )
-    exe = Path(sys.executable).with_name("rerun")
-    cmd = [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
-    return subprocess.Popen([*cmd, str(path)])
+    with path.open("rb") as fh:
+        head = fh.read(len(RRD_MAGIC) + 1)
+    if not head:
+        raise RecordingFileError(f"{path} is empty, not a Rerun recording (.rrd)")
+    if not head.startswith(RRD_MAGIC):
+        raise RecordingFileError(
+            f"{path} is not a Rerun recording (.rrd): it starts with {head!r}, a recording with {RRD_MAGIC!r}"
+        )
+    result = subprocess.run(
+        [*_rerun_command(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=600, check=False
+    )
+    output = result.stdout + result.stderr
+    if result.returncode != 0 or "1 file verified" not in output:
+        complaints = [line.strip() for line in output.splitlines() if line.strip() and "Welcome" not in line]
+        reason = next((c for c in complaints if str(path) in c or "rror" in c), "rerun rrd verify failed")
+        raise RecordingFileError(f"{path} is not a whole Rerun recording (truncated or corrupt): {reason}")
+
+
+def view(path: str | Path) -> subprocess.Popen:
+    """Open the Rerun viewer on ``path`` (returns the viewer process without waiting for it).
+
+    The file is checked first (:func:`check_rrd`: ``FileNotFoundError`` or :class:`RecordingFileError`). Uses the
+    ``rerun`` executable next to ``sys.executable`` if there is one, else ``python -m rerun``.
+    """
+    path = Path(path)
+    check_rrd(path)
+    return subprocess.Popen([*_rerun_command(), str(path)])

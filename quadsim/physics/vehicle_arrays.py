@@ -1,0 +1,147 @@
+"""What every N-vehicle plant shares: rotor commands in, rigid-body states out, on live (N, ...) state arrays.
+
+:class:`VehicleArrays` is the base of :class:`~quadsim.physics.batch_plant.BatchPlant` (N simulations in one
+``mujoco.batch.Batch``) and :class:`~quadsim.physics.scene_plant.ScenePlant` (N vehicles in one shared MjData, e.g.
+an arena or a ``dm_control`` Physics). A subclass gives it live row views of each vehicle's state (``qpos``,
+``qvel``, ``ctrl``, ``xfrc_applied`` of its body, ``act`` with a motor lag) and its stepping; this class knows the
+vehicle's state layout (free joint ``root`` first: world-frame linear velocity, body-frame angular velocity,
+quaternion scalar first; then the ``flywheel`` hinge that carries the gyroscopic term, :mod:`quadsim.physics.model`)
+and checks every command.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadsim.physics.mixer import ROTOR_SPIN
+from quadsim.physics.params import ParamsStack
+from quadsim.physics.rotations import euler_from_quat, quat_from_euler
+
+__all__ = ["VehicleArrays"]
+
+
+class VehicleArrays:
+    """Vehicle state and commands of an N-vehicle plant, in the paper's frames (module docstring).
+
+    Subclasses set ``qpos`` (N, 7 [+ 1]), ``qvel`` (N, 6 [+ 1]), ``ctrl`` (N, >= 4: the rotor commands first),
+    ``xfrc_applied`` (N, 6: the vehicle body's row), ``act`` (N, 4, or None without motor lag) and ``home``
+    (N, 3: the start positions, m), call :meth:`_init_vehicles`, and implement ``reset``, ``step``, ``failed``
+    and ``_forward``.
+    """
+
+    params: ParamsStack
+    n: int
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    xfrc_applied: np.ndarray
+    act: np.ndarray | None
+    home: np.ndarray
+
+    def _init_vehicles(self, params: ParamsStack, *, flywheel: bool) -> None:
+        self.params = params
+        self.n = len(params.items)
+        self._flywheel_dof: int | None = 6 if flywheel else None  # column of the flywheel hinge in qvel
+        self._lagged = bool(np.any(params.motor_tau > 0))
+        self._inv_sqrt_k = 1.0 / np.sqrt(params.k)
+        self.thrust_min = params.thrust_min[:, None]  # (N, 1) N
+        self.thrust_max = params.thrust_max[:, None]
+
+    # ------------------------------------------------------------------ state (copies, paper frames)
+    @property
+    def position(self) -> np.ndarray:
+        """zeta = (x, y, z) (m), world frame, (N, 3)."""
+        return self.qpos[:, 0:3].copy()
+
+    @property
+    def quat(self) -> np.ndarray:
+        """Attitude quaternions (w, x, y, z), body to world, (N, 4)."""
+        return self.qpos[:, 3:7].copy()
+
+    @property
+    def euler(self) -> np.ndarray:
+        """eta = (phi, theta, psi) (rad), ZYX, (N, 3)."""
+        return euler_from_quat(self.qpos[:, 3:7])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """zeta_dot (m/s), world frame, (N, 3)."""
+        return self.qvel[:, 0:3].copy()
+
+    @property
+    def body_rates(self) -> np.ndarray:
+        """(p, q, r) (rad/s), body frame, (N, 3)."""
+        return self.qvel[:, 3:6].copy()
+
+    @property
+    def thrusts(self) -> np.ndarray:
+        """Rotor thrusts acting now (N), (N, 4): the commands, or the lagged thrusts when ``motor_tau > 0``."""
+        return (self.act[:, :4] if self._lagged else self.ctrl[:, :4]).copy()
+
+    # ------------------------------------------------------------------ commands
+    def set_state(
+        self,
+        *,
+        position: np.ndarray,
+        euler: np.ndarray,
+        velocity: np.ndarray = (0.0, 0.0, 0.0),
+        body_rates: np.ndarray = (0.0, 0.0, 0.0),
+        ids: np.ndarray | None = None,
+    ) -> None:
+        """Set the rigid-body state of vehicles ``ids`` (default: all) in the paper's variables (m, rad, m/s world,
+        rad/s body): (3,) for all of them or (len(ids), 3) each."""
+        sel = np.arange(self.n) if ids is None else np.asarray(ids, dtype=int)
+        values = {"position": position, "euler": euler, "velocity": velocity, "body_rates": body_rates}
+        for name, given in values.items():
+            value = np.asarray(given, dtype=float)
+            if value.shape not in ((3,), (len(sel), 3)) or not np.all(np.isfinite(value)):
+                raise ValueError(
+                    f"{type(self).__name__}.set_state: {name} must be 3 finite numbers or ({len(sel)}, 3) of them "
+                    f"(a row per vehicle), got shape {value.shape}: {given!r}"
+                )
+            values[name] = np.broadcast_to(value, (len(sel), 3))
+        self.qpos[sel, 0:3] = values["position"]
+        self.qpos[sel, 3:7] = quat_from_euler(values["euler"])
+        self.qvel[sel, 0:3] = values["velocity"]
+        self.qvel[sel, 3:6] = values["body_rates"]
+        self._sync_gyroscopic(self.thrusts[sel], sel)
+        self._forward(sel)
+
+    def apply_thrusts(self, thrusts: np.ndarray, ids: np.ndarray | None = None) -> None:
+        """Command the rotor thrusts (N), (N, 4) or (len(ids), 4), already within each vehicle's limits.
+
+        Out-of-range or non-finite commands raise ValueError naming the vehicle: MuJoCo would clip them silently.
+        """
+        sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
+        f = np.asarray(thrusts, dtype=float)
+        lo, hi = self.thrust_min[sel], self.thrust_max[sel]
+        shape = self.ctrl[sel, :4].shape
+        ok = (f >= lo) & (f <= hi) if f.shape == shape else None  # False for NaN too
+        if ok is None or not ok.all():
+            where = "" if ok is None else f" (vehicle {np.arange(self.n)[sel][np.argwhere(~ok)[0, 0]]})"
+            raise ValueError(
+                f"thrusts must be an array of shape {shape} of finite numbers within each vehicle's "
+                f"[thrust_min, thrust_max] N (saturate with Mixer.mix), got shape {f.shape}{where}"
+            )
+        self.ctrl[sel, :4] = f
+        self._sync_gyroscopic(f, sel)
+
+    def set_external_force(self, force: np.ndarray, ids: np.ndarray | None = None) -> None:
+        """World-frame forces (N) on the centres of mass, (N, 3), held until changed (e.g. the wind force A w)."""
+        sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
+        self.xfrc_applied[sel, :3] = force
+
+    def _sync_gyroscopic(self, thrusts: np.ndarray, sel) -> None:
+        """Give each flywheel the rotors' net angular momentum h = I_r Omega_Gamma (about body z).
+
+        The flywheel's absolute spin rate is r + its hinge rate; it must equal
+        Omega_Gamma = sum(spin_i w_i) = sum(spin_i sqrt f_i) / sqrt(k), the spins of :data:`mixer.ROTOR_SPIN`.
+        """
+        if self._flywheel_dof is None:
+            return
+        omega_gamma = np.einsum("ni,i->n", np.sqrt(thrusts), ROTOR_SPIN) * self._inv_sqrt_k[sel]
+        self.qvel[sel, self._flywheel_dof] = omega_gamma - self.qvel[sel, 5]
+
+    def _forward(self, sel: np.ndarray) -> None:
+        """Recompute the derived quantities of vehicles ``sel`` after their state was set."""
+        raise NotImplementedError
