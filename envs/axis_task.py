@@ -82,7 +82,12 @@ class AxisTask:
     """The QuadFault task of ``n`` envs over one :class:`~quadsim.simulation.ClosedLoop` (module docstring).
 
     Keyword arguments are those of :class:`quadsim.envs.quad_fault.QuadFaultEnv` (validated here, errors name
-    the keyword and the allowed range), plus ``n`` (envs) and ``nthread`` (threads of the physics batch).
+    the keyword and the allowed range), plus ``n`` (envs), ``nthread`` (threads of the physics batch) and ``plant``
+    (what the vehicles fly in, default a new batch: :class:`~quadsim.simulation.ClosedLoop`'s keyword, through which
+    the ``dm_control`` suite flies its Physics).
+
+    :meth:`step` is :meth:`begin_step`, :attr:`control_periods` times :meth:`run_period` (fewer once every env has
+    stopped) and :meth:`end_step`; the suite's Physics runs the periods inside its own ``step``.
     """
 
     def __init__(
@@ -120,6 +125,7 @@ class AxisTask:
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
                 raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0 s, got {value!r}")
         ratio = agent_dt / control_dt
+        plant=None,
         if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
                 f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
@@ -174,7 +180,7 @@ class AxisTask:
             )
             for i in range(n)
         ]
-        self.loop = ClosedLoop(configs, nthread=nthread)
+        self.loop = ClosedLoop(configs, nthread=nthread, plant=plant)
         bound_y = OBSERVATION_BOUND[axis]
         self.observation_space = spaces.Box(
             low=np.array([-bound_y, -bound_y, -integral_limit], dtype=np.float32),
@@ -238,6 +244,7 @@ class AxisTask:
         """(N,) actions from an (N, 1) (or, one env, (1,) or ()) array; NaN, inf or a wrong shape raise."""
         a = np.asarray(actions, dtype=np.float64)
         allowed = ((self.n, 1), (self.n,)) if self.n > 1 else ((1, 1), (1,), ())
+        self._agent_step: dict[str, Any] | None = None
         if a.shape not in allowed:
             want = f"({self.n}, 1)" if self.n > 1 else "(1,) (a value in [-1, 1])"
             raise ValueError(f"QuadFaultEnv.step: action must have shape {want}, got {a.shape}")
@@ -253,21 +260,39 @@ class AxisTask:
             stopped = np.nonzero(~loop.active)[0].tolist()
             raise RuntimeError(f"QuadFaultEnv.step called after the episode terminated (envs {stopped}); call reset()")
         clipped = np.clip(actions, -1.0, 1.0)
-        override = {self.axis_index: clipped * self.action_scale}
-        reference = self.reference()
-        saturated = np.zeros(self.n, dtype=np.int64)
-        frozen: dict[str, np.ndarray] = {}  # rows of the envs that stopped before the agent step's last period
-        for _ in range(self.control_periods):
-            flying = loop.active
-            record = loop.step(reference, override=override, keep=_KEEP)
-            sat = record["saturation"]
-            saturated += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
-            if not loop.all_active:  # rare: keep each stopped env's last flown period
-                stopped = flying & ~loop.active
-                for key in _KEEP:
-                    frozen.setdefault(key, record[key].copy())[stopped] = record[key][stopped]
-                if not loop.active.any():
-                    break
+        self._agent_step = {
+            "actions": actions,
+            "clipped": clipped,
+            "override": {self.axis_index: clipped * self.action_scale},
+            "reference": self.reference(),
+            "saturated": np.zeros(self.n, dtype=np.int64),
+            "frozen": {},  # rows of the envs that stopped before the agent step's last period
+            "record": None,
+        }
+
+    def run_period(self) -> bool:
+        """One control period of the agent step begun; False once every env has stopped (no more to run)."""
+        loop, state = self.loop, self._agent_step
+        flying = loop.active
+        record = loop.step(state["reference"], override=state["override"], keep=_KEEP)
+        state["record"] = record
+        sat = record["saturation"]
+        state["saturated"] += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
+        if not loop.all_active:  # rare: keep each stopped env's last flown period
+            stopped = flying & ~loop.active
+            for key in _KEEP:
+                state["frozen"].setdefault(key, record[key].copy())[stopped] = record[key][stopped]
+            return bool(loop.active.any())
+        return True
+
+    def end_step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Finish the agent step begun: what :meth:`step` returns."""
+        loop, state = self.loop, self._agent_step
+        if state is None or state["record"] is None:
+            raise RuntimeError("AxisTask.end_step: no control period was run since begin_step()")
+        self._agent_step = None
+        actions, clipped, saturated = state["actions"], state["clipped"], state["saturated"]
+        record, frozen = state["record"], state["frozen"]
         last = {key: record[key] for key in _KEEP}
         if frozen:
             gone = ~loop.active
@@ -308,6 +333,14 @@ class AxisTask:
             "saturated_periods": saturated,
             "termination": termination,
             "t": loop.t.copy(),
+        self.begin_step(actions)
+        for _ in range(self.control_periods):
+            if not self.run_period():
+                break
+        return self.end_step()
+
+    def begin_step(self, actions: np.ndarray) -> None:
+        """Start an agent step with the (N,) ``actions`` (checked by :meth:`check_actions`)."""
             "f_actuator": f_a,
             "f_sensor": f_s,
             "f_hat": f_hat[:, : len(self.estimated)],  # the observer's channels, :attr:`estimated`

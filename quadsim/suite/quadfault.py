@@ -1,0 +1,197 @@
+"""The ``quadfault`` domain of the dm_env suite: QuadFault-v0's task as a ``dm_control.rl.control.Environment``.
+
+One implementation, two APIs: the task here is :class:`quadsim.envs.axis_task.AxisTask`, the task of the Gymnasium
+env ``QuadFault-v0`` (its N = 1 case), flown in the MuJoCo data of a :class:`Physics` built from the same MJCF
+(:func:`quadsim.physics.model.build_model`) through :class:`~quadsim.physics.scene_plant.ScenePlant`. Same seed,
+same trajectory: with ``task_kwargs={"random": s}`` (an integer) the episodes equal ``QuadFault-v0``'s after
+``reset(seed=s)`` and the resets after it, bit for bit (``tests/test_suite.py``).
+
+How a step runs
+---------------
+``Environment.step(action)`` calls ``task.before_step`` (the agent's action becomes the override of its axis,
+:meth:`AxisTask.begin_step`), then ``physics.step(n_sub_steps)`` with ``n_sub_steps = agent_dt / physics_dt``, then
+``task.after_step`` (observation, reward, termination, :meth:`AxisTask.end_step`). The vehicle's onboard loop
+(sensor faults and noise, FTC, PID with eq 27, actuator faults, mixer, rotor faults, wind, PI observer) runs every
+control period, so :meth:`Physics.step` runs it: each ``control_dt / physics_dt`` physics steps are one period of
+:class:`quadsim.simulation.ClosedLoop`. (An rl.control Task sets the controls once per agent step and the physics
+holds them for ``n_sub_steps``; the vehicle's own 100-Hz loop has to run between those physics steps.)
+
+Spaces
+------
+action
+    ``BoundedArray((1,), float64, -1, 1)``, the normalised virtual acceleration of the task's axis.
+observation
+    An ordered dict of named (1,) float32 arrays: ``measured`` (y of the axis as the controllers see it, m or rad),
+    ``error`` (r - y) and ``integral`` (of the error over the episode, units x s), bounded as QuadFault-v0's.
+
+Reward as QuadFault-v0's (``reward="paper"``: 10 within 0.01 of the set-point, else 1). Discount 0 when the episode
+terminates (crash, flip, fly-away, non-finite state, ``physics.termination``), 1 otherwise; the time limit is
+``episode_steps * agent_dt``.
+"""
+
+from __future__ import annotations
+
+import collections
+from typing import Any
+
+import mujoco
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.rl import control
+from dm_control.suite import base
+from dm_env import specs
+
+from quadsim.envs.axis_task import AxisTask
+from quadsim.faults.sampling import FaultDistribution
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT, build_model
+from quadsim.physics.params import QuadParams
+from quadsim.physics.scene_plant import ScenePlant
+
+__all__ = ["SUITE", "Physics", "QuadFaultTask", "fault_recovery", "hover", "pitch", "roll", "yaw"]
+
+#: Observation names and their column in QuadFault-v0's observation.
+OBSERVATIONS = ("measured", "error", "integral")
+
+
+class Physics(dm_mujoco.Physics):
+    """The vehicle's Physics: :meth:`step` runs the onboard closed loop every control period once a task flies it."""
+
+    _flight: AxisTask | None = None
+
+    def fly(self, task: AxisTask | None) -> None:
+        """Let ``task`` (an :class:`AxisTask` whose plant is this Physics's data) run its control periods in
+        :meth:`step`; None makes :meth:`step` a plain MuJoCo step again."""
+        self._flight = task
+
+    def step(self, nstep: int = 1) -> None:
+        """``nstep`` physics steps; with a task flying, in whole control periods of its closed loop."""
+        task = self._flight
+        if task is None:
+            super().step(nstep)
+            return
+        substeps = task.loop._substeps
+        if nstep % substeps:
+            raise ValueError(
+                f"Physics.step: nstep ({nstep}) must be a whole number of control periods ({substeps} steps each)"
+            )
+        for _ in range(nstep // substeps):
+            if not task.run_period():
+                break
+        mujoco.mj_forward(self.model.ptr, self.data.ptr)  # positions, sensors and contacts of the new state
+
+    @property
+    def termination(self) -> str | None:
+        """Why the vehicle stopped (crash, flip, fly-away, non-finite state), or None while it flies."""
+        return None if self._flight is None else self._flight.loop.terminated[0]
+
+
+class QuadFaultTask(base.Task):
+    """QuadFault-v0's task (keyword arguments of :class:`quadsim.envs.quad_fault.QuadFaultEnv`; module docstring).
+
+    ``random``: an integer seed, a ``numpy.random.RandomState`` or None, as every suite task takes. An integer s
+    seeds the episodes' generator with ``default_rng(s)``, as ``QuadFault-v0``'s ``reset(seed=s)`` does; otherwise
+    the generator is seeded from the RandomState.
+    """
+
+    def __init__(self, *, random: int | np.random.RandomState | None = None, **env_kwargs: Any) -> None:
+        super().__init__(random=random)
+        if isinstance(random, int | np.integer) and not isinstance(random, bool):
+            rng = np.random.default_rng(int(random))
+        else:
+            rng = np.random.default_rng(int(self.random.randint(2**31)))
+        params = env_kwargs.get("params") or QuadParams.preset("paper")
+        physics_dt = env_kwargs.get("physics_dt", DEFAULT_PHYSICS_DT)
+        try:
+            model = build_model(params, timestep=physics_dt)
+        except (TypeError, ValueError) as err:  # the task below names the keyword; the builder may see it first
+            raise ValueError(f"QuadFaultEnv: physics_dt must be a finite number > 0 s, got {physics_dt!r}") from err
+        #: The Physics this task flies (the suite's factories hand it to the Environment).
+        self.physics = Physics.from_model(dm_mujoco.wrapper.MjModel(model))
+        plant = ScenePlant(self.physics.model.ptr, self.physics.data.ptr, params)
+        #: QuadFault-v0's task of one env over :attr:`physics` (validates the keywords as the env does).
+        self.task = AxisTask(n=1, plant=plant, **env_kwargs)
+        self.task.rngs[0] = rng
+        self.physics.fly(self.task)
+        self._obs = np.zeros(3, dtype=np.float32)
+        self._reward = 0.0
+        self._terminated = False
+
+    @property
+    def control_timestep(self) -> float:
+        """The agent's step (s): ``agent_dt``."""
+        return self.task.agent_dt
+
+    def _check(self, physics: Physics) -> AxisTask:
+        if physics is not self.physics:
+            raise ValueError("QuadFaultTask flies the Physics it built (task.physics): give the Environment that one")
+        return self.task
+
+    def initialize_episode(self, physics: Physics) -> None:
+        obs, _ = self._check(physics).reset([0], [None])
+        self._obs, self._reward, self._terminated = obs[0], 0.0, False
+
+    def action_spec(self, physics: Physics) -> specs.BoundedArray:
+        return specs.BoundedArray((1,), np.float64, -1.0, 1.0, name="virtual_acceleration")
+
+    def observation_spec(self, physics: Physics) -> collections.OrderedDict:
+        space = self.task.observation_space
+        return collections.OrderedDict(
+            (name, specs.BoundedArray((1,), np.float32, space.low[i : i + 1], space.high[i : i + 1], name=name))
+            for i, name in enumerate(OBSERVATIONS)
+        )
+
+    def before_step(self, action, physics: Physics) -> None:
+        task = self._check(physics)
+        task.begin_step(task.check_actions(action))
+
+    def after_step(self, physics: Physics) -> None:
+        obs, reward, terminated, _, _ = self.task.end_step()
+        self._obs, self._reward, self._terminated = obs[0], float(reward[0]), bool(terminated[0])
+
+    def get_observation(self, physics: Physics) -> collections.OrderedDict:
+        return collections.OrderedDict((name, self._obs[i : i + 1].copy()) for i, name in enumerate(OBSERVATIONS))
+
+    def get_reward(self, physics: Physics) -> float:
+        return self._reward
+
+    def get_termination(self, physics: Physics) -> float | None:
+        return 0.0 if self._terminated else None
+
+
+def _environment(task: QuadFaultTask, environment_kwargs: dict | None) -> control.Environment:
+    n_sub_steps = round(task.task.agent_dt / task.physics.timestep())
+    time_limit = task.task.episode_steps * task.task.agent_dt
+    kwargs = {"time_limit": time_limit, "n_sub_steps": n_sub_steps, **(environment_kwargs or {})}
+    return control.Environment(task.physics, task, **kwargs)
+
+
+def yaw(random=None, environment_kwargs: dict | None = None, **env_kwargs) -> control.Environment:
+    """The paper's task: the agent drives yaw (psi) to a random set-point while PID holds z, phi and theta."""
+    return _environment(QuadFaultTask(random=random, **{"axis": "psi", **env_kwargs}), environment_kwargs)
+
+
+def roll(random=None, environment_kwargs: dict | None = None, **env_kwargs) -> control.Environment:
+    """Roll (phi) to a random set-point in [-0.3, 0.3] rad."""
+    return _environment(QuadFaultTask(random=random, **{"axis": "phi", **env_kwargs}), environment_kwargs)
+
+
+def pitch(random=None, environment_kwargs: dict | None = None, **env_kwargs) -> control.Environment:
+    """Pitch (theta) to a random set-point in [-0.3, 0.3] rad."""
+    return _environment(QuadFaultTask(random=random, **{"axis": "theta", **env_kwargs}), environment_kwargs)
+
+
+def hover(random=None, environment_kwargs: dict | None = None, **env_kwargs) -> control.Environment:
+    """Hold the hover height (1 m) through the thrust channel (axis z), attitude held by PID."""
+    kwargs = {"axis": "z", "setpoint_range": (HOVER_HEIGHT, HOVER_HEIGHT), **env_kwargs}
+    return _environment(QuadFaultTask(random=random, **kwargs), environment_kwargs)
+
+
+def fault_recovery(random=None, environment_kwargs: dict | None = None, **env_kwargs) -> control.Environment:
+    """Yaw with an actuator fault drawn per episode (:class:`~quadsim.faults.sampling.FaultDistribution`: every
+    episode has one to two bias/gain faults, onset in 10-50 s), observer and FTC on."""
+    kwargs = {"axis": "psi", "faults": FaultDistribution(probability=1.0, onset=(10.0, 50.0)), **env_kwargs}
+    return _environment(QuadFaultTask(random=random, **kwargs), environment_kwargs)
+
+
+#: The domain's tasks by name.
+SUITE = {"yaw": yaw, "roll": roll, "pitch": pitch, "hover": hover, "fault_recovery": fault_recovery}
