@@ -110,6 +110,7 @@ class AxisTask:
         tolerance: float = 0.01,
         integral_limit: float = 100.0,
         nthread: int = 0,
+        plant=None,
         sensors: tuple[str, ...] = PAPER_SENSORS,
         observer_model: str = "paper",
     ) -> None:
@@ -125,7 +126,6 @@ class AxisTask:
             if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
                 raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0 s, got {value!r}")
         ratio = agent_dt / control_dt
-        plant=None,
         if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
                 f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
@@ -194,6 +194,7 @@ class AxisTask:
         self.setpoint = np.zeros(n)
         self.last_obs = np.zeros((n, 3), dtype=np.float32)
         self.fault_names = ["none"] * n
+        self._agent_step: dict[str, Any] | None = None
 
     # ------------------------------------------------------------------ helpers
     def _error(self, y_axis: np.ndarray, rows=slice(None)) -> np.ndarray:
@@ -244,7 +245,6 @@ class AxisTask:
         """(N,) actions from an (N, 1) (or, one env, (1,) or ()) array; NaN, inf or a wrong shape raise."""
         a = np.asarray(actions, dtype=np.float64)
         allowed = ((self.n, 1), (self.n,)) if self.n > 1 else ((1, 1), (1,), ())
-        self._agent_step: dict[str, Any] | None = None
         if a.shape not in allowed:
             want = f"({self.n}, 1)" if self.n > 1 else "(1,) (a value in [-1, 1])"
             raise ValueError(f"QuadFaultEnv.step: action must have shape {want}, got {a.shape}")
@@ -255,6 +255,14 @@ class AxisTask:
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One agent step of every env from its (N,) actions: (obs, reward, terminated, truncated, info) with
         (N, ...) arrays in ``info`` (no reset: the envs decide when)."""
+        self.begin_step(actions)
+        for _ in range(self.control_periods):
+            if not self.run_period():
+                break
+        return self.end_step()
+
+    def begin_step(self, actions: np.ndarray) -> None:
+        """Start an agent step with the (N,) ``actions`` (checked by :meth:`check_actions`)."""
         loop = self.loop
         if not loop.active.all():
             stopped = np.nonzero(~loop.active)[0].tolist()
@@ -333,14 +341,6 @@ class AxisTask:
             "saturated_periods": saturated,
             "termination": termination,
             "t": loop.t.copy(),
-        self.begin_step(actions)
-        for _ in range(self.control_periods):
-            if not self.run_period():
-                break
-        return self.end_step()
-
-    def begin_step(self, actions: np.ndarray) -> None:
-        """Start an agent step with the (N,) ``actions`` (checked by :meth:`check_actions`)."""
             "f_actuator": f_a,
             "f_sensor": f_s,
             "f_hat": f_hat[:, : len(self.estimated)],  # the observer's channels, :attr:`estimated`
