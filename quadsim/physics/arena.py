@@ -37,7 +37,8 @@ DEFAULT_SPACING = 1.0
 def vehicle_spec(params: QuadParams | None = None, **model_kwargs) -> mujoco.MjSpec:
     """The vehicle as an attachable :class:`mujoco.MjSpec`: body ``quad`` (free joint ``root``) with its actuators
     and sensors, filled from ``params`` (keywords of :func:`~quadsim.physics.model.build_spec`). Its own keyframe is
-    removed: a scene defines its own initial state."""
+    removed: a scene defines its own initial state. Give your scene the vehicle's ``option.timestep`` and
+    ``option.integrator`` (RK4) before attaching, or MuJoCo warns of the conflict and keeps the scene's."""
     spec = build_spec(params, **model_kwargs)
     spec.delete(spec.key("hover"))
     return spec

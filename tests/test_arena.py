@@ -1,0 +1,120 @@
+"""The composable vehicle (quadsim.physics.arena) and ScenePlant: N vehicles in one scene, each with its own loop."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from quadsim.faults import preset
+from quadsim.physics.arena import build_arena, vehicle_spec
+from quadsim.physics.model import build_model
+from quadsim.physics.params import QuadParams
+from quadsim.physics.scene_plant import ScenePlant
+from quadsim.simulation import ClosedLoop, SimulationConfig
+
+USER_SCENE = """
+<mujoco model="user arena">
+  <worldbody>
+    <geom name="ground" type="plane" size="5 5 0.1" rgba="0.3 0.5 0.3 1"/>
+    <geom name="wall" type="box" pos="0 2 1" size="2 0.1 1" rgba="0.6 0.3 0.3 1"/>
+  </worldbody>
+</mujoco>
+"""
+
+
+def _vehicle_geoms(model: mujoco.MjModel, prefix: str) -> set[int]:
+    return {g for g in range(model.ngeom) if model.geom(g).name.startswith(prefix)}
+
+
+def test_three_vehicles_hover_each_with_its_own_loop_and_never_touch():
+    arena = build_arena(3)
+    assert arena.prefixes == ("quad0/", "quad1/", "quad2/")
+    configs = [SimulationConfig(duration=5.0, seed=i) for i in range(3)]
+    loop = ClosedLoop(configs, plant=arena.plant())
+    reference = np.array([[1.0, 0.0, 0.0, 0.0], [1.5, 0.0, 0.0, 0.3], [0.8, 0.0, 0.0, -0.3]])
+    touched = set()
+    for _ in range(500):
+        loop.step(reference)
+        for c in arena.data.contact[: arena.data.ncon]:
+            touched.add((int(c.geom1), int(c.geom2)))
+    assert all(r is None for r in loop.terminated)
+    final = loop.plant.qpos
+    np.testing.assert_allclose(final[:, 2], reference[:, 0], atol=0.01)  # each at its own height
+    np.testing.assert_allclose(loop.plant.euler[:, 2], reference[:, 3], atol=0.01)
+    np.testing.assert_allclose(final[:, 0], [0.0, 1.0, 2.0], atol=1e-6)  # where each started
+    assert touched == set()
+
+
+def test_a_users_arena_from_an_mjcf_file_with_a_floor_and_an_obstacle(tmp_path):
+    path = tmp_path / "arena.xml"
+    path.write_text(USER_SCENE)
+    arena = build_arena(positions=[(0.0, 0.0, 1.0), (1.0, -1.0, 1.0)], scene=path)
+    assert arena.model.geom("wall").id >= 0 and arena.model.geom("ground").id >= 0
+    loop = ClosedLoop([SimulationConfig(duration=3.0, seed=i) for i in range(2)], plant=arena.plant())
+    # vehicle 0 pitches towards the wall (+y is -phi) and hits it; vehicle 1 hovers
+    tilt = np.array([[1.0, -0.3, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
+    hit_wall = False
+    wall = arena.model.geom("wall").id
+    mine = _vehicle_geoms(arena.model, "quad0/")
+    for _ in range(300):
+        if not loop.active[0]:
+            break
+        loop.step(tilt)
+        hit_wall |= any(
+            {int(c.geom1), int(c.geom2)} & mine and wall in (c.geom1, c.geom2)
+            for c in arena.data.contact[: arena.data.ncon]
+        )
+    assert hit_wall
+    np.testing.assert_allclose(loop.plant.qpos[1, :3], [1.0, -1.0, 1.0], atol=0.02)
+
+
+def test_a_vehicle_in_a_scene_flies_as_in_the_batch_bit_for_bit():
+    config = SimulationConfig(duration=5.0, faults=preset("paper-1"), sensor_noise_std=(0, 1e-3, 1e-3, 2e-3), seed=3)
+    batch = ClosedLoop(config)
+    model = build_model(config.plant, timestep=config.physics_dt)
+    scene = ClosedLoop(config, plant=ScenePlant(model, mujoco.MjData(model), config.plant))
+    reference = np.array([1.0, 0.0, 0.0, 0.5])
+    for _ in range(1000):
+        a, b = batch.step(reference), scene.step(reference)
+    np.testing.assert_array_equal(batch.plant.qpos, scene.plant.qpos)
+    np.testing.assert_array_equal(a["f_hat"], b["f_hat"])
+
+
+def test_partial_reset_puts_one_vehicle_back_and_leaves_the_others():
+    arena = build_arena(2)
+    loop = ClosedLoop([SimulationConfig(seed=i) for i in range(2)], plant=arena.plant())
+    for _ in range(50):
+        loop.step(np.array([1.5, 0.0, 0.0, 0.0]))
+    before = loop.plant.qpos[1].copy()
+    loop.reset([0])
+    np.testing.assert_array_equal(loop.plant.qpos[0, :3], [0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(loop.plant.qpos[1], before)
+
+
+def test_the_vehicle_spec_attaches_to_a_scene_of_ones_own():
+    scene = mujoco.MjSpec()
+    vehicle = vehicle_spec()
+    scene.option.timestep, scene.option.integrator = vehicle.option.timestep, vehicle.option.integrator
+    frame = scene.worldbody.add_frame(pos=[0.0, 0.0, 2.0])
+    frame.attach_body(vehicle.body("quad"), "mine/", "")
+    model = scene.compile()
+    assert model.joint("mine/root").type == mujoco.mjtJoint.mjJNT_FREE
+    assert model.actuator("mine/rotor1").id == 0 and model.sensor("mine/gyro").id >= 0
+    np.testing.assert_allclose(model.body("mine/quad").mass + model.body("mine/flywheel").mass, QuadParams().m)
+
+
+def test_bad_arenas_and_plants_raise_naming_the_field(tmp_path):
+    with pytest.raises(ValueError, match="positions must be"):
+        build_arena(positions=[(0.0, 1.0)])
+    with pytest.raises(ValueError, match="n must be an integer >= 1"):
+        build_arena(0)
+    with pytest.raises(ValueError, match="cannot read the scene"):
+        build_arena(1, scene=tmp_path / "missing.xml")
+    with pytest.raises(ValueError, match="one gravity"):
+        build_arena(2, params=[QuadParams(), QuadParams(g=9.7)])
+    arena = build_arena(2)
+    with pytest.raises(ValueError, match="no vehicle element"):
+        ScenePlant(arena.model, arena.data, prefixes=("drone0/",))
+    with pytest.raises(ValueError, match="plant must hold the 3 vehicles"):
+        ClosedLoop([SimulationConfig()] * 3, plant=arena.plant())
