@@ -58,6 +58,21 @@ REWARDS = ("paper", "dense")
 #: Bound of y and e in the observation: pi on the angles, the fly-away distance on z (m).
 OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in AXES}
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
+#: At most this many physics steps per control period and control periods per agent step: beyond, one step of the
+#: env would take minutes (a physics_dt of 1e-12 s is accepted by the arithmetic, not by the wall clock).
+MAX_SUBSTEPS = 10_000
+#: Largest ``integral_limit`` (units x s): the bound of a float32 observation, kept far from float32's range.
+MAX_INTEGRAL_LIMIT = 1e9
+
+
+def _is_real(value: Any) -> bool:
+    """A real number (not a bool), finite or not."""
+    return not isinstance(value, bool | np.bool_) and isinstance(value, int | float | np.integer | np.floating)
+
+
+def _is_int(value: Any) -> bool:
+    return not isinstance(value, bool | np.bool_) and isinstance(value, int | np.integer)
+
 
 FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution
 #: The loop signals a step of the task reads.
@@ -114,25 +129,58 @@ class AxisTask:
         sensors: tuple[str, ...] = PAPER_SENSORS,
         observer_model: str = "paper",
     ) -> None:
-        if axis not in AXES:
+        if not (isinstance(axis, str) and axis in AXES):
             raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
-        if reward not in REWARDS:
+        if not (isinstance(reward, str) and reward in REWARDS):
             raise ValueError(f"QuadFaultEnv: reward must be one of {REWARDS}, got {reward!r}")
-        if not (isinstance(episode_steps, int) and episode_steps >= 1):
+        if not isinstance(observer_model, str):
+            raise ValueError(f"QuadFaultEnv: observer_model must be 'paper' or 'full', got {observer_model!r}")
+        if not (_is_int(episode_steps) and episode_steps >= 1):
             raise ValueError(f"QuadFaultEnv: episode_steps must be an integer >= 1, got {episode_steps!r}")
-        if not (isinstance(n, int) and n >= 1):
+        if not (_is_int(n) and n >= 1):
             raise ValueError(f"QuadFaultEnv: num_envs must be an integer >= 1, got {n!r}")
         for name, value in (("agent_dt", agent_dt), ("control_dt", control_dt), ("physics_dt", physics_dt)):
-            if not (isinstance(value, int | float) and np.isfinite(value) and value > 0):
+            if not (_is_real(value) and np.isfinite(value) and value > 0):
                 raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0 s, got {value!r}")
         ratio = agent_dt / control_dt
-        if not (abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
+        if not (abs(ratio - round(ratio)) < 1e-9 and 1 <= round(ratio) <= MAX_SUBSTEPS):
             raise ValueError(
-                f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt})"
+                f"QuadFaultEnv: agent_dt ({agent_dt}) must be a positive multiple of control_dt ({control_dt}), at "
+                f"most {MAX_SUBSTEPS} times it"
+            )
+        if control_dt / physics_dt > MAX_SUBSTEPS:
+            raise ValueError(
+                f"QuadFaultEnv: physics_dt must be >= control_dt / {MAX_SUBSTEPS} = {control_dt / MAX_SUBSTEPS:g} s, "
+                f"got {physics_dt!r}"
             )
         for name, value in (("tolerance", tolerance), ("integral_limit", integral_limit)):
-            if not (np.isfinite(value) and value > 0):
+            if not (_is_real(value) and np.isfinite(value) and value > 0):
                 raise ValueError(f"QuadFaultEnv: {name} must be a finite number > 0, got {value!r}")
+        if integral_limit > MAX_INTEGRAL_LIMIT:  # the observation is float32
+            raise ValueError(f"QuadFaultEnv: integral_limit must be <= {MAX_INTEGRAL_LIMIT:g}, got {integral_limit!r}")
+        for name, value in (("observer", observer), ("ftc", ftc)):
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"QuadFaultEnv: {name} must be True or False, got {value!r}")
+        if params is not None and not isinstance(params, QuadParams):
+            raise ValueError(f"QuadFaultEnv: params must be a QuadParams or None, got {type(params).__name__}")
+        noise_ok = isinstance(sensor_noise_std, Sequence) and not isinstance(sensor_noise_std, str)
+        if not (noise_ok and len(sensor_noise_std) == 4 and all(_is_real(v) for v in sensor_noise_std)):
+            raise ValueError(
+                f"QuadFaultEnv: sensor_noise_std must be 4 numbers >= 0 (m, rad) on [z, phi, theta, psi], "
+                f"got {sensor_noise_std!r}"
+            )
+        if (
+            isinstance(sensors, str)
+            or not isinstance(sensors, Sequence)
+            or not all(isinstance(x, str) for x in sensors)
+        ):
+            raise ValueError(f"QuadFaultEnv: sensors must be a sequence of sensor names, got {sensors!r}")
+        if setpoint_range is not None:
+            pair = isinstance(setpoint_range, Sequence) and not isinstance(setpoint_range, str)
+            if not (pair and len(setpoint_range) == 2 and all(_is_real(v) for v in setpoint_range)):
+                raise ValueError(
+                    f"QuadFaultEnv: setpoint_range must be finite (low, high) with low <= high, got {setpoint_range!r}"
+                )
         self.n = n
         self.axis = axis
         self.axis_index = AXES.index(axis)
@@ -155,7 +203,9 @@ class AxisTask:
         #: The fault channels the observer estimates (the four actuator channels; none without observer).
         self.estimated = ACTUATOR_CHANNELS if observer else ()
         winds = [
-            wind if wind is None or hasattr(wind, "velocity") else wind_from_config(wind, dt=control_dt)
+            wind
+            if wind is None or hasattr(wind, "velocity")
+            else wind_from_config(wind, dt=control_dt, path="QuadFaultEnv: wind")
             for _ in range(n)
         ]
         if n > 1 and wind is not None and hasattr(wind, "velocity"):
@@ -202,8 +252,11 @@ class AxisTask:
         return wrap_angle(e) if self.angle else e
 
     def _observe(self, y_axis: np.ndarray, e: np.ndarray, rows=slice(None)) -> np.ndarray:
+        """[y, e, integral] clipped to the observation space (a sensor fault or noise can put y beyond its bound)."""
         y_obs = wrap_angle(y_axis) if self.angle else y_axis
-        return np.stack([y_obs, e, self.integral[rows]], axis=-1).astype(np.float32)
+        bound = OBSERVATION_BOUND[self.axis]
+        obs = np.stack([np.clip(y_obs, -bound, bound), np.clip(e, -bound, bound), self.integral[rows]], axis=-1)
+        return obs.astype(np.float32)
 
     def reference(self) -> np.ndarray:
         """(N, 4) set-points: hover at 1 m, the episode's set-point on the agent's axis."""
@@ -221,9 +274,10 @@ class AxisTask:
             rng = self.rngs[i]
             opts = opts or {}
             if "setpoint" in opts:
-                value = float(opts["setpoint"])
-                if not np.isfinite(value):
+                value = opts["setpoint"]
+                if not (_is_real(value) and np.isfinite(value)):
                     raise ValueError(f"QuadFaultEnv.reset: options['setpoint'] must be a finite number, got {value!r}")
+                value = float(value)
                 self.setpoint[i] = value
             else:
                 self.setpoint[i] = float(rng.uniform(*self.setpoint_range))
@@ -243,7 +297,13 @@ class AxisTask:
 
     def check_actions(self, actions: Any) -> np.ndarray:
         """(N,) actions from an (N, 1) (or, one env, (1,) or ()) array; NaN, inf or a wrong shape raise."""
-        a = np.asarray(actions, dtype=np.float64)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"QuadFaultEnv.step: action must be real numbers in [-1, 1] (an array like action_space.sample()), "
+                f"got {actions!r}"
+            ) from None
         allowed = ((self.n, 1), (self.n,)) if self.n > 1 else ((1, 1), (1,), ())
         if a.shape not in allowed:
             want = f"({self.n}, 1)" if self.n > 1 else "(1,) (a value in [-1, 1])"

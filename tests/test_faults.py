@@ -56,7 +56,7 @@ def test_invalid_spec_names_the_field(kwargs: dict, field: str) -> None:
 
 
 def test_range_in_message() -> None:
-    with pytest.raises(ValueError, match=r"alpha must lie in \[0, inf\]"):
+    with pytest.raises(ValueError, match=r"alpha must lie in \[0, 1000\]"):
         FaultSpec(target="T", alpha=-1.0)
     with pytest.raises(ValueError, match=r"allowed:.*tau_phi"):
         FaultSpec(target="roll")

@@ -67,7 +67,7 @@ def test_paper_3_scenario_estimates_only_the_actuator_channels():
         ({"reference": {"steps": [{"t": 1.0, "yaw": 1.0}]}}, r"reference\.steps\[0\]\.yaw: unknown key"),
         ({"disturbances": {"wind": {"kind": "tornado"}}}, r"disturbances\.wind"),
         ({"disturbances": {"sensor_noise_std": "loud"}}, r"disturbances\.sensor_noise_std: expected 'default'"),
-        ({"timing": {"control_dt": 0.0105}}, r"scenario: SimulationConfig\.control_dt .* whole multiple"),
+        ({"timing": {"control_dt": 0.0105}}, r"timing.control_dt: SimulationConfig\.control_dt .* whole multiple"),
         ({"seed": "one"}, r"seed: expected int"),
         ({"colour": "red"}, r"colour: unknown key"),
     ],

@@ -130,6 +130,9 @@ _BLOCK_SCHEMA: dict[str, Any] = {
     "duration": _VALUE, "samples": int, **dict.fromkeys(_FAULT_PARAMS, _VALUE),
 }  # fmt: skip
 _METHODS = ("latin_hypercube", "uniform")
+#: Most runs a campaign file may expand to (and points a grid or a sample may hold): a typo such as
+#: ``samples = 100000000`` is an error, not an expansion that fills the memory.
+MAX_RUNS = 1_000_000
 #: Default detection thresholds on the trailing 0.2-s mean of |f_hat| (N, N m, m, rad). Above what a healthy flight
 #: of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of about 2: 0.20 N on T (the
 #: turbulence's vertical drag, which the observer rightly sees as a thrust disturbance), 0.006 / 0.008 / 0.016 N m
@@ -277,10 +280,15 @@ def _points(
     """Grid of the lists times ``samples`` points of the ranges (Latin hypercube or uniform, seeded)."""
     grid = {k: v for k, v in table.items() if isinstance(v, list)}
     ranges = {k: v for k, v in table.items() if isinstance(v, tuple)}
+    if samples is not None and not 1 <= samples <= MAX_RUNS:
+        raise ValueError(f"{where}.samples: must lie in [1, {MAX_RUNS}], got {samples!r}")
     if ranges and not samples:
         raise ValueError(f"{where}.samples: ranges {sorted(ranges)} need samples = N (>= 1) points")
     if samples and not ranges:
         raise ValueError(f"{where}.samples: given, but no axis is a {{low, high}} range")
+    size = math.prod(len(v) for v in grid.values()) * (samples or 1)
+    if size > MAX_RUNS:
+        raise ValueError(f"{where}: the lists and samples give {size} points, more than {MAX_RUNS}")
     sampled: list[dict[str, float]] = [{}]
     if ranges:
         rng = np.random.default_rng(np.random.SeedSequence(seed))
@@ -339,6 +347,8 @@ def _fault_cases(block: Mapping[str, Any], where: str, method: str, seed: int, p
             axes[key] = _values(f"{where}.{key}", block[key], lo=lo)
     axes.setdefault("onset", [0.0])
     points = _points(axes, block.get("samples"), method, [seed, 1, position], where)
+    if len(targets) * len(points) > MAX_RUNS:
+        raise ValueError(f"{where}: {len(targets)} targets x {len(points)} points is more than {MAX_RUNS} cases")
     cases = []
     for target in targets:
         for point in points:
@@ -383,7 +393,10 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     physics_dt = _number("flight.physics_dt", flight.get("physics_dt", DEFAULT_PHYSICS_DT), 1e-5, control_dt)
     fly_away = _number("flight.fly_away", flight.get("fly_away", FLY_AWAY), 0.0, 1e6) or None
     ref = flight.get("reference", {})
-    reference = tuple(float(ref.get(a, HOVER_HEIGHT if a == "z" else 0.0)) for a in ("z", "phi", "theta", "psi"))
+    reference = tuple(
+        _number(f"flight.reference.{a}", ref.get(a, HOVER_HEIGHT if a == "z" else 0.0))
+        for a in ("z", "phi", "theta", "psi")
+    )
 
     names = data.get("controllers", ["pid+ftc"])
     if not names:
@@ -400,7 +413,9 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     method = sampling.get("method", "latin_hypercube")
     if method not in _METHODS:
         raise ValueError(f"sampling.method: unknown method {method!r}; allowed: {list(_METHODS)}")
-    seed = int(sampling.get("seed", 0))
+    seed = sampling.get("seed", 0)
+    if seed < 0:
+        raise ValueError(f"sampling.seed: must be an integer >= 0, got {seed!r}")
 
     metrics_table = data.get("metrics", {})
     band_table = metrics_table.get("band", {})
@@ -433,6 +448,11 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     cases = []
     for i, block in enumerate(blocks):
         cases += _fault_cases(block, f"faults[{i}]", method, seed, i)
+        if len(controllers) * len(cases) * len(points) > MAX_RUNS:
+            raise ValueError(
+                f"faults[{i}]: the campaign expands to more than {MAX_RUNS} runs (controllers x fault cases x axes "
+                "points)"
+            )
 
     runs: list[Run] = []
     where_of: dict[str, int] = {}

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,10 +16,32 @@ import numpy as np
 from quadsim.faults.schedule import FaultSchedule
 from quadsim.faults.spec import Channel, ChannelGroup, FaultSpec
 
-__all__ = ["PAPER_BETA", "FaultDistribution"]
+__all__ = ["MAX_BETA_FRACTION", "PAPER_BETA", "FaultDistribution"]
 
 #: The paper's actuator biases (N, N m), scenarios 1 and 2.
 PAPER_BETA = {"T": 2.0, "tau_phi": 0.3, "tau_theta": 0.15, "tau_psi": 0.1}
+#: Largest ``beta_fraction``: 1000 times the paper's biases (2000 N on T) is far past any vehicle's limits; a bound
+#: keeps every draw a finite FaultSpec.
+MAX_BETA_FRACTION = 1000.0
+
+
+def _real(name: str, value: object, lo: float, hi: float) -> float:
+    """``value`` as a float in [lo, hi]; anything else raises ValueError naming FaultDistribution.``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"FaultDistribution.{name} must be a number in [{lo:g}, {hi:g}], got {value!r}")
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"FaultDistribution.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+def _pair(name: str, value: object, rule: str) -> tuple[float, float]:
+    """``value`` as a finite (low, high) pair; the caller checks ``rule``."""
+    ok = isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2
+    if ok:
+        ok = all(not isinstance(v, bool) and isinstance(v, int | float | np.integer | np.floating) for v in value)
+    if not ok or not all(np.isfinite(v) for v in value):
+        raise ValueError(f"FaultDistribution.{name} must be two finite numbers (low, high) with {rule}, got {value!r}")
+    return float(value[0]), float(value[1])
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,24 +56,38 @@ class FaultDistribution:
     onset: tuple[float, float] = (10.0, 80.0)
 
     def __post_init__(self) -> None:
-        parsed = tuple(Channel.parse(c, field_name="channels") for c in self.channels)
+        if isinstance(self.channels, str) or not isinstance(self.channels, Sequence):
+            raise ValueError(
+                f"FaultDistribution.channels must be a sequence of actuator channels {list(PAPER_BETA)}, "
+                f"got {self.channels!r}"
+            )
+        try:
+            parsed = tuple(Channel.parse(c, field_name="channels") for c in self.channels)
+        except ValueError as exc:
+            raise ValueError(f"FaultDistribution.{str(exc).removeprefix('FaultSpec.')}") from None
         if not parsed or any(c.group is not ChannelGroup.ACTUATOR for c in parsed):
             raise ValueError(
                 f"FaultDistribution.channels must be actuator channels {list(PAPER_BETA)}, got {self.channels}"
             )
+        if len(set(parsed)) != len(parsed):
+            raise ValueError(f"FaultDistribution.channels must not repeat a channel, got {self.channels}")
         object.__setattr__(self, "channels", tuple(c.value for c in parsed))
-        if not 0.0 <= self.probability <= 1.0:
-            raise ValueError(f"FaultDistribution.probability must lie in [0, 1], got {self.probability!r}")
+        object.__setattr__(self, "probability", _real("probability", self.probability, 0.0, 1.0))
+        if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, int | np.integer):
+            raise ValueError(
+                f"FaultDistribution.max_faults must be an integer in [1, {len(parsed)}], got {self.max_faults!r}"
+            )
         if not 1 <= self.max_faults <= len(parsed):
             raise ValueError(f"FaultDistribution.max_faults must lie in [1, {len(parsed)}], got {self.max_faults!r}")
-        lo, hi = self.alpha
+        lo, hi = _pair("alpha", self.alpha, "0 < low <= high < 2")
         if not (0.0 < lo <= hi < 2.0):
             raise ValueError(f"FaultDistribution.alpha must satisfy 0 < low <= high < 2, got {self.alpha}")
-        if not (np.isfinite(self.beta_fraction) and self.beta_fraction >= 0):
-            raise ValueError(f"FaultDistribution.beta_fraction must be finite and >= 0, got {self.beta_fraction!r}")
-        t0, t1 = self.onset
-        if not (0.0 <= t0 <= t1 and np.isfinite(t1)):
+        object.__setattr__(self, "alpha", (lo, hi))
+        object.__setattr__(self, "beta_fraction", _real("beta_fraction", self.beta_fraction, 0.0, MAX_BETA_FRACTION))
+        t0, t1 = _pair("onset", self.onset, "0 <= low <= high (s)")
+        if not (0.0 <= t0 <= t1):
             raise ValueError(f"FaultDistribution.onset must satisfy 0 <= low <= high (s), got {self.onset}")
+        object.__setattr__(self, "onset", (t0, t1))
 
     def sample(self, rng: np.random.Generator) -> FaultSchedule:
         """One schedule drawn with ``rng`` (possibly empty)."""

@@ -13,9 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Channel", "ChannelGroup", "FaultKind", "FaultSpec"]
+__all__ = ["MAX_ALPHA", "MAX_MAGNITUDE", "Channel", "ChannelGroup", "FaultKind", "FaultSpec"]
 
 _TIME_TOL = 1e-9
+#: Bounds of the fault parameters in channel units: a bias, stuck value or noise of 1e6 N or rad (a drift of 1e6 per
+#: second) is far past any vehicle, and keeps alpha u + beta, the drifted value and the observer's estimates finite
+#: in float64 (an alpha of 1e308 turns a 4.6 N thrust into inf).
+MAX_MAGNITUDE = 1e6
+MAX_ALPHA = 1e3
 
 
 class ChannelGroup(enum.Enum):
@@ -133,15 +138,16 @@ class FaultSpec:
     end
         End time (s), > onset, or None (the fault stays).
     alpha
-        Multiplicative part (``bias_gain``, ``intermittent``), finite and >= 0 (alpha = 1: no gain change).
+        Multiplicative part (``bias_gain``, ``intermittent``), in [0, :data:`MAX_ALPHA`] (alpha = 1: no gain change).
     beta
-        Additive part (units of the channel: N, N m, m or rad), finite.
+        Additive part (units of the channel: N, N m, m or rad), |beta| <= :data:`MAX_MAGNITUDE`.
     value
-        ``stuck`` value (channel units), or None to hold the nominal value seen at onset.
+        ``stuck`` value (channel units, |value| <= :data:`MAX_MAGNITUDE`), or None to hold the nominal value
+        seen at onset.
     rate
-        ``drift`` rate (channel units per second), finite.
+        ``drift`` rate (channel units per second), |rate| <= :data:`MAX_MAGNITUDE`.
     sigma
-        ``noise`` standard deviation (channel units), finite and >= 0.
+        ``noise`` standard deviation (channel units), in [0, :data:`MAX_MAGNITUDE`].
     period, duty
         ``intermittent`` period (s, > 0) and the active fraction of each period, in (0, 1].
     effectiveness
@@ -182,12 +188,13 @@ class FaultSpec:
             if end <= self.onset:
                 raise ValueError(f"FaultSpec.end must be > onset = {self.onset:g} s (or None), got {end!r}")
             object.__setattr__(self, "end", end)
-        object.__setattr__(self, "alpha", _finite("alpha", self.alpha, lo=0.0))
-        object.__setattr__(self, "beta", _finite("beta", self.beta))
+        big = MAX_MAGNITUDE
+        object.__setattr__(self, "alpha", _finite("alpha", self.alpha, lo=0.0, hi=MAX_ALPHA))
+        object.__setattr__(self, "beta", _finite("beta", self.beta, lo=-big, hi=big))
         if self.value is not None:
-            object.__setattr__(self, "value", _finite("value", self.value))
-        object.__setattr__(self, "rate", _finite("rate", self.rate))
-        object.__setattr__(self, "sigma", _finite("sigma", self.sigma, lo=0.0))
+            object.__setattr__(self, "value", _finite("value", self.value, lo=-big, hi=big))
+        object.__setattr__(self, "rate", _finite("rate", self.rate, lo=-big, hi=big))
+        object.__setattr__(self, "sigma", _finite("sigma", self.sigma, lo=0.0, hi=big))
         object.__setattr__(self, "period", _finite("period", self.period, lo=0.0, lo_open=True))
         object.__setattr__(self, "duty", _finite("duty", self.duty, lo=0.0, lo_open=True, hi=1.0))
         object.__setattr__(self, "effectiveness", _finite("effectiveness", self.effectiveness, lo=0.0, hi=1.0))

@@ -80,6 +80,19 @@ class QuadParams:
                 f"QuadParams.omega_max must exceed the hover rotor speed {self.hover_omega:.1f} rad/s "
                 f"(sqrt(m g / 4 k)), got {self.omega_max!r}"
             )
+        # Derived quantities overflow for huge (finite) fields: 1e154 rad/s squared is inf, k omega^2 an OverflowError.
+        for name, formula, culprit in (
+            ("thrust_max", "k omega_max^2", "omega_max"), ("thrust_min", "k omega_min^2", "omega_min"),
+            ("yaw_per_thrust", "b / k", "b"), ("hover_thrust", "m g", "m"),
+        ):  # fmt: skip
+            try:
+                derived = getattr(self, name)
+            except OverflowError:
+                derived = math.inf
+            if not math.isfinite(derived):
+                raise ValueError(
+                    f"QuadParams.{culprit} must keep {name} = {formula} finite, got {getattr(self, culprit)!r}"
+                )
         # The gyroscopic flywheel of the MJCF takes I_r/2 from the roll and pitch inertia (model.py).
         if min(self.Ixx, self.Iyy) <= 2 * self.Ir:
             raise ValueError(

@@ -48,6 +48,8 @@ Layout (every table and key optional; unknown keys are errors)::
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,7 +58,8 @@ from typing import Any
 import numpy as np
 
 from quadsim.agents.pid import AXES
-from quadsim.faults import FaultSchedule, FaultSpec, available_presets, preset
+from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec, available_presets, preset
+from quadsim.physics.linear_model import MODELS
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSOR_NOISE_STD, wind_from_config
@@ -80,6 +83,25 @@ _SCHEMA: dict[str, Any] = {
     "ftc": {"enabled": bool},
 }
 _CONTROLLERS = ("pid", "ddpg:PATH", "ddpg:shipped")
+_OBSERVER_METHODS = ("place", "lqr", "kalman")
+#: Allowed [timing] values (s): a day of flight at most, a control period of at most 1 s, and at most
+#: :data:`MAX_SUBSTEPS` physics steps per control period (a physics step far below the control period would make
+#: one period cost minutes of wall time).
+MAX_DURATION = 86_400.0
+MAX_CONTROL_DT = 1.0
+MAX_SUBSTEPS = 10_000
+
+
+def _real(where: str, value: Any, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> float:
+    """A finite number in [lo, hi] (``(lo, hi]`` with ``lo_open``), else ValueError naming ``where``."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"{where}: expected a number, got {value!r}")
+    if not math.isfinite(value) or value < lo or value > hi or (lo_open and value == lo):
+        bounds = [f"{'>' if lo_open else '>='} {lo:g}"] * math.isfinite(lo) + [f"<= {hi:g}"] * math.isfinite(hi)
+        raise ValueError(
+            f"{where}: must be a finite number{' ' if bounds else ''}{' and '.join(bounds)}, got {value!r}"
+        )
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -114,6 +136,26 @@ class Scenario:
         return lambda t: values[int(np.searchsorted(times, t + 1e-12, side="right")) - 1]
 
 
+#: The scenario key of each SimulationConfig field, for the key path of its errors.
+_KEY_OF_FIELD = {
+    "duration": "timing.duration", "physics_dt": "timing.physics_dt", "control_dt": "timing.control_dt",
+    "faults": "faults", "observer": "observer.enabled", "ftc": "ftc.enabled", "observer_channels": "observer.channels",
+    "wind": "disturbances.wind", "sensor_noise_std": "disturbances.sensor_noise_std", "seed": "seed",
+    "sensors": "sensors.extra", "aux_noise_std": "sensors.noise_std", "observer_model": "observer.model",
+    "observer_method": "observer.method",
+}  # fmt: skip
+
+
+def _with_key_path(build: Callable[[], SimulationConfig]) -> SimulationConfig:
+    """``build()``, a ValueError of SimulationConfig prefixed with the scenario key of the field it names."""
+    try:
+        return build()
+    except ValueError as exc:
+        found = re.search(r"SimulationConfig\.(\w+)", str(exc))
+        key = _KEY_OF_FIELD.get(found.group(1), "scenario") if found else "scenario"
+        raise ValueError(f"{key}: {exc}") from None
+
+
 def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed.
 
@@ -125,18 +167,25 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
         "vehicle", lambda: QuadParams.preset(vehicle.get("preset", "paper"), **vehicle.get("overrides", {}))
     )
     timing = data.get("timing", {})
-    control_dt = float(timing.get("control_dt", 0.01))
+    control_dt = _real("timing.control_dt", timing.get("control_dt", 0.01), 0.0, MAX_CONTROL_DT, lo_open=True)
+    # the upper bound and the whole multiple: SimulationConfig
+    physics_dt = _real("timing.physics_dt", timing.get("physics_dt", DEFAULT_PHYSICS_DT), control_dt / MAX_SUBSTEPS)
+    duration = _real("timing.duration", timing.get("duration", 10.0), 0.0, MAX_DURATION, lo_open=True)
+    seed = data.get("seed", 0)
+    if seed < 0:
+        raise ValueError(f"seed: must be an integer >= 0, got {seed!r}")
 
     faults_table = data.get("faults", {})
     if "preset" in faults_table and "list" in faults_table:
         raise ValueError("faults: give either preset or list, not both")
-    shift = float(faults_table.get("time_shift", 0.0))
+    shift = _real("faults.time_shift", faults_table.get("time_shift", 0.0))
     schedule = None
     if "preset" in faults_table:
         name_ = faults_table["preset"]
         if name_ not in available_presets():
             raise ValueError(f"faults.preset: unknown preset {name_!r}; allowed: {list(available_presets())}")
-        schedule = preset(name_, time_shift=shift)
+        schedule = prefixed(f"faults.preset {name_!r} with faults.time_shift = {shift:g}",
+                            lambda: preset(name_, time_shift=shift))  # fmt: skip
     elif "list" in faults_table:
         specs = []
         for i, item in enumerate(faults_table["list"]):
@@ -145,9 +194,9 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
                 raise ValueError(f"{where}: expected a table of FaultSpec fields")
             fields = dict(item)
             if "onset" in fields:
-                fields["onset"] = float(fields["onset"]) + shift
+                fields["onset"] = _real(f"{where}.onset", fields["onset"]) + shift
             if fields.get("end") is not None:
-                fields["end"] = float(fields["end"]) + shift
+                fields["end"] = _real(f"{where}.end", fields["end"]) + shift
             try:
                 specs.append(FaultSpec(**fields))
             except TypeError as exc:
@@ -161,8 +210,9 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
     noise = disturbances.get("sensor_noise_std", (0.0, 0.0, 0.0, 0.0))
     if noise == "default":
         noise = DEFAULT_SENSOR_NOISE_STD
-    elif isinstance(noise, str):
-        raise ValueError(f"disturbances.sensor_noise_std: expected 'default' or 4 numbers, got {noise!r}")
+    elif not isinstance(noise, list | tuple) or len(noise) != 4:
+        raise ValueError(f"disturbances.sensor_noise_std: expected 'default' or 4 numbers >= 0 (m, rad), got {noise!r}")
+    noise = [_real(f"disturbances.sensor_noise_std[{i}]", v, 0.0) for i, v in enumerate(noise)]
 
     policy_axis = policy_path = None
     for axis, controller in data.get("controller", {}).items():
@@ -198,13 +248,22 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
         raise ValueError(f"sensors.noise_std: expected 'default' or a table of {list(AUX_SENSORS)}, got {aux_noise!r}")
     check_keys(aux_noise, dict.fromkeys(AUX_SENSORS, float), "sensors.noise_std")
     observer = data.get("observer", {})
+    if observer.get("model", "paper") not in MODELS:
+        raise ValueError(f"observer.model: must be one of {list(MODELS)}, got {observer['model']!r}")
+    if observer.get("method", "place") not in _OBSERVER_METHODS:
+        raise ValueError(f"observer.method: must be one of {list(_OBSERVER_METHODS)}, got {observer['method']!r}")
+    if data.get("ftc", {}).get("enabled", True) and not observer.get("enabled", True):
+        raise ValueError("observer.enabled: false needs ftc.enabled = false too (FTC uses the observer's estimates)")
     channels = observer.get("channels")
-    config = prefixed(
-        "scenario",
+    for i, channel in enumerate(channels or ()):
+        allowed = [c.value for c in Channel if c.group is not ChannelGroup.ROTOR]
+        if not isinstance(channel, str) or channel not in allowed:
+            raise ValueError(f"observer.channels[{i}]: unknown fault channel {channel!r}; allowed: {allowed}")
+    config = _with_key_path(
         lambda: SimulationConfig(
             params=params,
-            duration=float(timing.get("duration", 10.0)),
-            physics_dt=float(timing.get("physics_dt", DEFAULT_PHYSICS_DT)),
+            duration=duration,
+            physics_dt=physics_dt,
             control_dt=control_dt,
             faults=schedule,
             observer=observer.get("enabled", True),
@@ -212,7 +271,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
             observer_channels=tuple(channels) if channels is not None else None,
             wind=wind,
             sensor_noise_std=tuple(float(x) for x in noise),
-            seed=int(data.get("seed", 0)),
+            seed=seed,
             sensors=PAPER_SENSORS + tuple(extra),
             aux_noise_std=tuple(float(aux_noise.get(name, 0.0)) for name in AUX_SENSORS),
             observer_model=observer.get("model", "paper"),
@@ -221,13 +280,17 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
     )
 
     ref_table = data.get("reference", {})
-    base = np.array([ref_table.get(a, HOVER_HEIGHT if a == "z" else 0.0) for a in AXES], dtype=float)
+    base = np.array(
+        [_real(f"reference.{a}", ref_table.get(a, HOVER_HEIGHT if a == "z" else 0.0)) for a in AXES], dtype=float
+    )
     steps = [(0.0, base)]
     for i, step in enumerate(ref_table.get("steps", [])):
         where = f"reference.steps[{i}]"
         if not isinstance(step, Mapping) or "t" not in step:
             raise ValueError(f"{where}: expected a table with t (s) and some of {list(AXES)}")
         check_keys(step, {"t": float, **dict.fromkeys(AXES, float)}, where)
+        for key, value in step.items():
+            _real(f"{where}.{key}", value)
         if step["t"] <= steps[-1][0]:
             raise ValueError(f"{where}.t: times must increase (after {steps[-1][0]:g} s), got {step['t']!r}")
         value = steps[-1][1].copy()
