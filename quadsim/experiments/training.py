@@ -43,23 +43,39 @@ evaluated model is kept (``best_model.zip``: most runs settled, then the lowest 
 Output folder
 -------------
 ``config.json`` (the exact config, algorithm, axis, seed, versions and the command), ``checkpoint.zip`` +
-``replay_buffer.pkl`` + ``state.json`` (every ``checkpoint_every`` steps, each written to a temporary file and
-moved into place with ``os.replace``), ``best_model.zip``, ``final_model.zip``, ``summary.json`` (training curve:
-episode returns, evaluations, steps and wall time to the spec) and TensorBoard logs under ``tb/``.
-``--resume`` reloads the checkpoint (weights, optimisers, step counter, replay buffer, episode count and
-evaluation history) and trains to the same total; the episode that was running when the run stopped restarts.
+``replay_buffer.pkl`` + ``state.json`` (the latest checkpoint, every ``checkpoint_every`` steps; ``state.json`` is
+the training log: episode returns, evaluations, best model, wall time), ``best_model.zip``, ``final_model.zip``,
+``summary.json`` (training curve: episode returns, evaluations, steps and wall time to the spec), TensorBoard logs
+under ``tb/`` and ``checkpoints/step-<N>/`` (the last :data:`KEEP_CHECKPOINTS` complete checkpoints).
+
+Checkpoints survive ``kill -9``
+-------------------------------
+A checkpoint is written whole into ``checkpoints/.tmp-<N>-<pid>/`` (model, replay buffer, state, the best model so
+far and ``manifest.json`` with every file's size and SHA-256, each file fsynced), then renamed to
+``checkpoints/step-<N>/`` in one step: a folder of that name is always complete. Only then are its files
+published to the top level (hard links, each moved into place with ``os.replace``) and the oldest complete folders
+removed. Every other file (``best_model.zip``, ``final_model.zip``, ``summary.json``, ``config.json``) is written to
+a temporary file and moved into place, so no run ever leaves a half-written file under a final name.
+``--resume`` (:func:`latest_checkpoint`) takes the newest ``step-<N>`` folder whose files match its manifest
+(skipping, with a warning, one that does not), checks that the model's step counter, the state and the replay
+buffer's row count agree, restores the top-level files and ``best_model.zip`` from it (the killed run's later
+best model is dropped with the rest of its steps), removes temporary leftovers, and trains to the same total:
+weights, optimisers, step counter, replay buffer, episode count and evaluation history continue; the episode
+that was running when the run stopped restarts. TensorBoard keeps the killed run's points after the checkpoint.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import logging
 import math
 import os
 import platform
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -69,7 +85,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["CONFIGS", "TrainConfig", "main", "train"]
+__all__ = [
+    "CHECKPOINTS",
+    "CONFIGS",
+    "KEEP_CHECKPOINTS",
+    "CheckpointError",
+    "TrainConfig",
+    "latest_checkpoint",
+    "main",
+    "train",
+    "verify_checkpoint",
+    "write_checkpoint",
+]
 
 log = logging.getLogger(__name__)
 
@@ -155,10 +182,168 @@ def _atomic_model(model: Any, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _atomic_buffer(model: Any, path: Path) -> None:
-    tmp = path.with_name(path.stem + ".tmp.pkl")
-    model.save_replay_buffer(tmp)
-    os.replace(tmp, path)
+#: Folder of the complete checkpoints under a run's output folder, and how many of them are kept.
+CHECKPOINTS = "checkpoints"
+KEEP_CHECKPOINTS = 2
+#: The files of a checkpoint folder besides ``manifest.json`` (``best_model.zip`` only once there is one).
+CHECKPOINT_FILES = ("checkpoint.zip", "replay_buffer.pkl", "state.json")
+#: What published checkpoint files and interrupted writes leave behind in an output folder.
+_LEFTOVERS = ("*.tmp", "*.tmp.zip", "*.tmp.pkl", ".*.publish")
+
+
+class CheckpointError(ValueError):
+    """A training checkpoint is incomplete, corrupt or inconsistent (the message names the folder or file)."""
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path`` (a file or a folder's entries) to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _publish(source: Path, target: Path) -> None:
+    """Make ``target`` a copy of ``source`` (a hard link if the file system has them) in one ``os.replace``."""
+    tmp = target.with_name(f".{target.name}.publish")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.link(source, tmp)
+    except OSError:
+        shutil.copyfile(source, tmp)
+    os.replace(tmp, target)
+
+
+def write_checkpoint(model: Any, model_dir: Path, state: dict) -> Path:
+    """Write a checkpoint of ``model`` (weights, optimisers, replay buffer), ``state`` and the best model so far.
+
+    The folder ``model_dir/checkpoints/step-<N>`` appears complete or not at all; then its files are published to
+    ``model_dir`` and all but the newest :data:`KEEP_CHECKPOINTS` folders are removed (module docstring). A
+    checkpoint at a step that already has one is not rewritten. Returns the folder.
+    """
+    root = model_dir / CHECKPOINTS
+    root.mkdir(exist_ok=True)
+    steps = int(model.num_timesteps)
+    final = root / f"step-{steps:012d}"
+    if not final.is_dir():
+        tmp = root / f".tmp-{steps}-{os.getpid()}"
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir()
+        model.save(tmp / "checkpoint.zip")
+        model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        (tmp / "state.json").write_text(json.dumps(state, indent=1, default=_json_default))
+        best = model_dir / "best_model.zip"
+        if best.is_file():
+            shutil.copyfile(best, tmp / "best_model.zip")
+        names = [p.name for p in sorted(tmp.iterdir())]
+        manifest = {
+            "num_timesteps": steps,
+            "files": {name: {"size": (tmp / name).stat().st_size, "sha256": _sha256(tmp / name)} for name in names},
+        }
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
+        for name in [*names, "manifest.json"]:
+            _fsync(tmp / name)
+        _fsync(tmp)
+        os.rename(tmp, final)
+        _fsync(root)
+    for name in CHECKPOINT_FILES:
+        _publish(final / name, model_dir / name)
+    _fsync(model_dir)
+    for old in sorted(root.glob("step-*"))[:-KEEP_CHECKPOINTS]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def verify_checkpoint(folder: Path) -> dict:
+    """The manifest of checkpoint ``folder`` after checking every file against it (size, SHA-256).
+
+    Raises
+    ------
+    CheckpointError
+        If the manifest is missing or unreadable, a required file is missing, or a file's size or hash differs;
+        the message names the file.
+    """
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        files = manifest["files"]
+        int(manifest["num_timesteps"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CheckpointError(f"checkpoint {folder}: manifest.json is missing or unreadable ({exc})") from exc
+    for name in CHECKPOINT_FILES:
+        if name not in files:
+            raise CheckpointError(f"checkpoint {folder}: manifest.json lists no {name}")
+    for name, expected in files.items():
+        path = folder / name
+        if not path.is_file():
+            raise CheckpointError(f"checkpoint {folder}: {name} is missing")
+        if path.stat().st_size != expected["size"] or _sha256(path) != expected["sha256"]:
+            raise CheckpointError(
+                f"checkpoint file {path} does not match its manifest (size {path.stat().st_size}, expected "
+                f"{expected['size']}): corrupt or changed after it was written"
+            )
+    return manifest
+
+
+def latest_checkpoint(model_dir: Path) -> Path | None:
+    """The newest complete checkpoint folder under ``model_dir`` (:func:`verify_checkpoint`), None if there is none.
+
+    A folder that fails verification is skipped with a warning. Raises :class:`CheckpointError` if there are
+    checkpoint folders and none verifies.
+    """
+    folders = sorted((model_dir / CHECKPOINTS).glob("step-*"), reverse=True)
+    problems = []
+    for folder in folders:
+        try:
+            verify_checkpoint(folder)
+        except CheckpointError as exc:
+            log.warning("skipping a damaged checkpoint: %s", exc)
+            problems.append(str(exc))
+            continue
+        return folder
+    if problems:
+        raise CheckpointError(
+            f"train --resume: no complete checkpoint under {model_dir / CHECKPOINTS}: " + "; ".join(problems)
+        )
+    return None
+
+
+def _remove_leftovers(model_dir: Path) -> None:
+    """Temporary files and folders a killed run left behind (never read: they are not under a final name)."""
+    for pattern in _LEFTOVERS:
+        for path in model_dir.glob(pattern):
+            path.unlink(missing_ok=True)
+    for tmp in (model_dir / CHECKPOINTS).glob(".tmp-*"):
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _check_restored(folder: Path, model: Any, state: dict, manifest: dict) -> None:
+    """The model's step counter, the state's and the manifest's agree; the replay buffer holds those steps (one
+    vector step fewer when the callback stopped the run at that step: SB3 stores a transition after its callback)."""
+    steps = int(model.num_timesteps)
+    if not (steps == int(state.get("num_timesteps", -1)) == int(manifest["num_timesteps"])):
+        raise CheckpointError(
+            f"checkpoint {folder} is inconsistent: model at {steps} env steps, state.json at "
+            f"{state.get('num_timesteps')}, manifest at {manifest['num_timesteps']}"
+        )
+    buffer = model.replay_buffer
+    rows = buffer.buffer_size if buffer.full else buffer.pos
+    expected = min(steps // buffer.n_envs, buffer.buffer_size)
+    if state.get("stopped_at") == steps and not buffer.full:
+        expected -= 1  # the step that stopped the run (episode limit, spec) was counted, never stored
+    if rows != expected:
+        raise CheckpointError(
+            f"checkpoint file {folder / 'replay_buffer.pkl'} holds {rows} rows of {buffer.n_envs} envs, expected "
+            f"{expected} for {steps} env steps"
+        )
 
 
 def make_env(*, axis: str, config: TrainConfig):
@@ -220,6 +405,14 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
             self.t0 = time.perf_counter() - state["wall_time_s"]
             self.last_eval = self.num_timesteps
             self.last_checkpoint = self.num_timesteps
+            self.checkpoint_due = False
+
+        def _on_rollout_start(self) -> None:
+            # SB3 stores a step's transition after the step's callback and trains after the rollout: here, at the
+            # start of the next rollout, the step counter, the replay buffer and the weights agree.
+            if self.checkpoint_due:
+                self.checkpoint_due = False
+                self.checkpoint()
 
         def _wall(self) -> float:
             return time.perf_counter() - self.t0
@@ -241,7 +434,9 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
                 keep_going &= self._evaluate()
             if self.num_timesteps - self.last_checkpoint >= config.checkpoint_every:
                 self.last_checkpoint = self.num_timesteps
-                self.checkpoint()
+                self.checkpoint_due = True
+            if not keep_going:  # SB3 does not store the transition of the step that stops the run
+                state["stopped_at"] = self.num_timesteps
             return keep_going
 
         def _evaluate(self) -> bool:
@@ -269,9 +464,7 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
         def checkpoint(self) -> None:
             state["wall_time_s"] = self._wall()
             state["num_timesteps"] = self.num_timesteps
-            _atomic_model(self.model, model_dir / "checkpoint.zip")
-            _atomic_buffer(self.model, model_dir / "replay_buffer.pkl")
-            _atomic_json(model_dir / "state.json", state)
+            write_checkpoint(self.model, model_dir, state)
 
         def _on_training_end(self) -> None:
             state["wall_time_s"] = self._wall()
@@ -350,20 +543,32 @@ def train(
     env = make_env(axis=axis, config=cfg)
     tb_dir = str(model_dir / "tb") if tensorboard and _has_tensorboard() else None
 
-    checkpoint = model_dir / "checkpoint.zip"
     if resume:
-        if not checkpoint.is_file():
-            raise FileNotFoundError(f"train --resume: no checkpoint at {checkpoint}; start without --resume")
+        folder = latest_checkpoint(model_dir)
+        if folder is None:
+            raise FileNotFoundError(
+                f"train --resume: no checkpoint under {model_dir / CHECKPOINTS}; start without --resume"
+            )
         saved = json.loads((model_dir / "config.json").read_text())
         if saved["algo"] != algo or saved["axis"] != axis:
             raise ValueError(f"train --resume: {model_dir} holds a {saved['algo']} run on {saved['axis']}")
-        model = cls.load(checkpoint, env=env, device="cpu", tensorboard_log=tb_dir)
-        buffer = model_dir / "replay_buffer.pkl"
-        if buffer.is_file():
-            model.load_replay_buffer(buffer)
-        state = json.loads((model_dir / "state.json").read_text())
+        manifest = verify_checkpoint(folder)
+        try:
+            model = cls.load(folder / "checkpoint.zip", env=env, device="cpu", tensorboard_log=tb_dir)
+            model.load_replay_buffer(folder / "replay_buffer.pkl")
+            state = json.loads((folder / "state.json").read_text())
+        except Exception as exc:  # verified bytes that still do not load: another SB3 version, say
+            raise CheckpointError(f"checkpoint {folder} does not load ({type(exc).__name__}: {exc})") from exc
+        _check_restored(folder, model, state, manifest)
+        _remove_leftovers(model_dir)
+        for name in CHECKPOINT_FILES:  # a run killed while publishing left a mix of two checkpoints here
+            _publish(folder / name, model_dir / name)
+        if (folder / "best_model.zip").is_file():
+            _publish(folder / "best_model.zip", model_dir / "best_model.zip")
+        else:
+            (model_dir / "best_model.zip").unlink(missing_ok=True)  # found after the checkpoint by the killed run
         model.set_random_seed(seed + model.num_timesteps)
-        log.info("resumed at %d env steps, %d episodes", model.num_timesteps, state["episodes"])
+        log.info("resumed from %s at %d env steps, %d episodes", folder, model.num_timesteps, state["episodes"])
     else:
         n = env.action_space.shape[0]
         noise = None
@@ -451,6 +656,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--total-steps", type=int, default=None, help="env-step budget (default: the config's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-envs", type=int, default=None, help="envs stepped as one batch (default: the config's)")
+    parser.add_argument(
+        "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: the config's)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -465,7 +673,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         resume=args.resume,
         progress=not args.no_progress,
         command=command,
-        overrides=None if args.n_envs is None else {"n_envs": args.n_envs},
+        overrides={
+            key: value
+            for key, value in (("n_envs", args.n_envs), ("checkpoint_every", args.checkpoint_every))
+            if value is not None
+        }
+        or None,
     )
     brief = {k: summary[k] for k in ("algo", "config", "env_steps", "episodes", "wall_time_s", "spec")}
     print(json.dumps(brief | {"final_evaluation": summary["final_evaluation"]}))
