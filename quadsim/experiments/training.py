@@ -515,7 +515,9 @@ def train(
     total_steps
         Env-step budget (default: the config's); the episode limit and ``stop_on_spec`` may stop earlier.
     resume
-        Continue from ``out/checkpoint.zip`` (step counter, replay buffer, episode count); an error if missing.
+        Continue from the newest complete checkpoint under ``out/checkpoints`` (:func:`latest_checkpoint`: step
+        counter, replay buffer, episode count, evaluations, best model); ``FileNotFoundError`` if there is none,
+        :class:`CheckpointError` if none verifies or its parts disagree.
 
     Returns
     -------
@@ -652,7 +654,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--algo", default="ddpg", choices=("ddpg", "td3", "sac"))
     parser.add_argument("--config", default="paper", choices=sorted(CONFIGS))
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.zip")
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from the newest complete checkpoint under OUT/checkpoints"
+    )
     parser.add_argument("--total-steps", type=int, default=None, help="env-step budget (default: the config's)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-envs", type=int, default=None, help="envs stepped as one batch (default: the config's)")
