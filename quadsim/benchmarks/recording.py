@@ -9,6 +9,11 @@ With ``frame_periods > 0`` the same signals (pose, outputs, faults, thrusts, sat
 ``frame_periods`` periods are also logged frame by frame (``set_time`` + ``log`` per period and entity) and with
 ``send_columns``, both to a file, to show what the columnar API saves (``frame_speedup`` = frame / columns).
 Prints one JSON line.
+
+With ``--batch N``: N vehicles (paper-1's faults at seeds 0 .. N-1, observer and FTC on) fly one
+:func:`~quadsim.simulation.simulate_batch` of ``duration`` s, timed, then
+:func:`~quadsim.simulation.batch_recording.save_batch_rrd` writes all of them (every period, and every 10th), and
+the first 8 alone (what ``quadsim campaign --record-runs 8`` writes); each ratio is to the batch's simulation time.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ import rerun as rr
 
 from quadsim.faults import preset
 from quadsim.physics.rotations import quat_wxyz_to_xyzw
-from quadsim.simulation import Rollout, SimulationConfig, simulate
+from quadsim.simulation import Rollout, SimulationConfig, simulate, simulate_batch
+from quadsim.simulation.batch_recording import save_batch_rrd
 from quadsim.simulation.recording import TIMELINE, fault_events, log_rollout, save_rrd
 
 __all__ = ["main", "run"]
@@ -105,6 +111,37 @@ def run(*, duration: float = 100.0, rounds: int = 3, frame_periods: int = 0) -> 
     return record
 
 
+def run_batch(*, n: int = 256, duration: float = 20.0, rounds: int = 3, chosen: int = 8) -> dict:
+    """Measure and return the batch benchmark record (module docstring)."""
+    schedule = preset("paper-1")
+    configs = [SimulationConfig(duration=duration, faults=schedule, seed=i) for i in range(n)]
+    start = time.perf_counter()
+    rollouts = simulate_batch(configs)
+    simulate_s = time.perf_counter() - start
+    record: dict = {
+        "benchmark": "recording_batch",
+        "vehicles": n,
+        "duration_s": duration,
+        "simulate_s": round(simulate_s, 4),
+    }
+    schedules = [schedule] * n
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, count, every in (("all", n, 1), ("all_every_10", n, 10), (f"first_{chosen}", min(chosen, n), 1)):
+            samples = []
+            for i in range(rounds):
+                start = time.perf_counter()
+                path = save_batch_rrd(
+                    rollouts[:count], Path(tmp) / f"{name}{i}.rrd", schedules=schedules[:count], every=every
+                )
+                samples.append(time.perf_counter() - start)
+            save_s = float(np.median(samples))
+            record[f"{name}_s"] = round(save_s, 4)
+            record[f"{name}_ratio"] = round(save_s / simulate_s, 4)
+            record[f"{name}_bytes"] = path.stat().st_size
+        record["us_per_vehicle_period"] = round(record["all_s"] / (n * rollouts[0].t.size) * 1e6, 3)
+    return record
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(prog="quadsim bench recording", description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=100.0, help="simulated flight (s, default 100)")
@@ -115,8 +152,14 @@ def main(argv: list[str] | None = None) -> dict:
         default=1000,
         help="periods logged frame by frame vs send_columns for comparison (0 = skip, default 1000)",
     )
+    parser.add_argument(
+        "--batch", type=int, default=0, metavar="N", help="the batch benchmark of N vehicles instead (module docstring)"
+    )
     args = parser.parse_args(argv)
-    record = run(duration=args.duration, rounds=args.rounds, frame_periods=args.frame_periods)
+    if args.batch > 0:
+        record = run_batch(n=args.batch, duration=args.duration if args.duration != 100.0 else 20.0, rounds=args.rounds)
+    else:
+        record = run(duration=args.duration, rounds=args.rounds, frame_periods=args.frame_periods)
     print(json.dumps(record))
     return record
 

@@ -3,6 +3,7 @@
 ::
 
     quadsim campaign SPEC.toml --out DIR [--resume] [--backend local|ray] [--address ADDR] [--workers N]
+                     [--record-runs N] [--record-ids ID ...]
     quadsim campaign report DIR [--heatmap X Y]
 """
 
@@ -87,11 +88,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     p = run_parser()
     p.add_argument("spec", help="campaign .toml file (or a shipped campaign's name)")
+    p.add_argument(
+        "--record-runs", type=int, default=0, metavar="N",
+        help="fly the first N runs again with every signal into DIR/recording.rrd (quadsim view opens it)",
+    )  # fmt: skip
+    p.add_argument("--record-ids", nargs="+", default=[], metavar="ID", help="... and/or the runs with these run ids")
     args = p.parse_args(argv)
     try:
         spec = load_campaign(args.spec)
         path = Path(args.spec)
+        recording = args.record_runs or args.record_ids
+        if recording:
+            from quadsim.campaigns.recording import chosen_runs, record_runs
+
+            chosen = {"count": args.record_runs, "run_ids": args.record_ids}
+            chosen_runs(spec, **chosen)  # an unknown id fails before the campaign flies
         run(spec, args, path.read_text() if path.is_file() else None)
+        if recording:
+            print(f"wrote {record_runs(spec, args.out, **chosen, nthread=args.nthread or 0)}; open it: quadsim view")
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         kind = "" if isinstance(exc, (ValueError, CampaignFileError)) else f"{type(exc).__name__}: "
         print(f"error: {kind}{exc}", file=sys.stderr)

@@ -30,7 +30,7 @@ import os
 import subprocess
 import sys
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +53,7 @@ __all__ = [
     "log_rollout",
     "save_rrd",
     "view",
+    "write_rrd",
 ]
 
 #: Name of the timeline every series is logged on (duration, s).
@@ -137,6 +138,8 @@ def log_rollout(
     params: QuadParams | None = None,
     onsets: Sequence[float] = (),
     fault_labels: Sequence[str] | None = None,
+    root: str = "",
+    trail_label: str | None = None,
 ) -> None:
     """Log every signal of ``rollout`` to ``rec`` (entity paths in the module docstring).
 
@@ -153,6 +156,11 @@ def log_rollout(
         are left out. :func:`fault_events` gives them for a schedule.
     fault_labels
         One text per onset (default ``"fault onset at <t> s"``).
+    root
+        Prefix of every entity path (e.g. ``"vehicles/3/"``: :mod:`quadsim.simulation.batch_recording` logs one
+        tree per vehicle), "" for the paths of the module docstring.
+    trail_label
+        Text drawn at the trail in the 3D view (e.g. the vehicle's id and outcome), None for none.
     """
     params = params or QuadParams.preset("paper")
     onsets = tuple(float(t) for t in onsets)
@@ -167,14 +175,14 @@ def log_rollout(
 
     # 3D: static geometry, then the pose, thrust arrows and trail.
     arm = params.L * ROTOR_DIRECTIONS
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(f"{root}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
-        "world/quad/arms",
+        f"{root}world/quad/arms",
         rr.LineStrips3D([[arm[0], arm[2]], [arm[1], arm[3]]], colors=(200, 200, 200), radii=0.008),
         static=True,
     )
     rec.log(
-        "world/quad/rotors",
+        f"{root}world/quad/rotors",
         rr.Boxes3D(
             centers=arm,
             half_sizes=[(0.3 * params.L, 0.3 * params.L, 0.01)] * 4,
@@ -185,7 +193,7 @@ def log_rollout(
         static=True,
     )
     rec.send_columns(
-        "world/quad",
+        f"{root}world/quad",
         indexes=[times],
         columns=rr.Transform3D.columns(
             translation=np.asarray(rollout.position, dtype=float),
@@ -196,26 +204,27 @@ def log_rollout(
     thrusts = np.asarray(rollout.thrusts, dtype=float)
     vectors = np.zeros((k * 4, 3))
     vectors[:, 2] = _THRUST_ARROW_M_PER_N * thrusts.reshape(-1)
-    rec.log("world/quad/thrust", rr.Arrows3D.from_fields(origins=arm, colors=(255, 170, 0)), static=True)
+    rec.log(f"{root}world/quad/thrust", rr.Arrows3D.from_fields(origins=arm, colors=(255, 170, 0)), static=True)
     rec.send_columns(
-        "world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
+        f"{root}world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
     )
-    rec.log("world/trail", rr.LineStrips3D([rollout.position], colors=(80, 160, 255), radii=0.004), static=True)
+    trail = rr.LineStrips3D([rollout.position], colors=(80, 160, 255), radii=0.004, labels=trail_label)
+    rec.log(f"{root}world/trail", trail, static=True)
 
     # Time series.
     for i, (name, unit) in enumerate(_OUTPUTS):
         for key, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
             label = f"{name} {what} ({unit})"
-            _series(rec, f"plots/outputs/{name}/{what}", times, getattr(rollout, key)[:, i], label, _COLORS[what])
+            _series(rec, f"{root}plots/outputs/{name}/{what}", times, getattr(rollout, key)[:, i], label, _COLORS[what])
     for j, channel in enumerate(rollout.channels):
         unit = _FAULT_UNITS.get(channel, "?")
         for what, values in (("true", rollout.f_true[:, j]), ("estimated", rollout.f_hat[:, j])):
             label = f"{channel} fault {what} ({unit})"
-            _series(rec, f"plots/faults/{channel}/{what}", times, values, label, _COLORS[what])
+            _series(rec, f"{root}plots/faults/{channel}/{what}", times, values, label, _COLORS[what])
     saturated = (np.abs(np.asarray(rollout.saturation, dtype=float)) > 0).astype(float)
     for i in range(4):
-        _series(rec, f"plots/thrusts/rotor{i + 1}", times, thrusts[:, i], f"rotor {i + 1} thrust (N)")
-        _series(rec, f"plots/saturation/rotor{i + 1}", times, saturated[:, i], f"rotor {i + 1} clipped (1 = yes)")
+        _series(rec, f"{root}plots/thrusts/rotor{i + 1}", times, thrusts[:, i], f"rotor {i + 1} thrust (N)")
+        _series(rec, f"{root}plots/saturation/rotor{i + 1}", times, saturated[:, i], f"rotor {i + 1} clipped (1 = yes)")
 
     # Events.
     keep = [i for i, onset in enumerate(onsets) if t[0] <= onset <= t[-1]]
@@ -228,7 +237,7 @@ def log_rollout(
         levels.append("ERROR")
     if texts:
         rec.send_columns(
-            "events/faults",
+            f"{root}events/faults",
             indexes=[_time_column(np.array(event_times))],
             columns=rr.TextLog.columns(text=texts, level=levels),
         )
@@ -278,14 +287,30 @@ def save_rrd(
     Path
         ``path``.
     """
+    rec_id = _recording_id(rollout, application_id)
+    log = lambda rec: log_rollout(rec, rollout, params=params, onsets=onsets, fault_labels=fault_labels)  # noqa: E731
+    return write_rrd(path, log, application_id=application_id, recording_id=rec_id, default_blueprint=blueprint())
+
+
+def write_rrd(
+    path: str | Path,
+    log: Callable[[rr.RecordingStream], None],
+    *,
+    application_id: str,
+    recording_id: str,
+    default_blueprint: rrb.Blueprint,
+) -> Path:
+    """Write what ``log(rec)`` logs to the ``.rrd`` file ``path`` (its folder created), atomically: into a temporary
+    file beside it that replaces ``path`` only once complete (``os.replace``), so a failed or killed save leaves an
+    existing file untouched. Returns ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.rrd")
-    rec = rr.RecordingStream(application_id, recording_id=_recording_id(rollout, application_id))
-    rec.save(tmp, default_blueprint=blueprint())
+    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    rec.save(tmp, default_blueprint=default_blueprint)
     try:
         try:
-            log_rollout(rec, rollout, params=params, onsets=onsets, fault_labels=fault_labels)
+            log(rec)
         finally:
             rec.flush()
             rec.disconnect()  # closes the file sink: the footer is written
