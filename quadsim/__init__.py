@@ -13,16 +13,20 @@ import os
 import sys
 
 import quadsim.envs  # noqa: F401  registers QuadFault-v0 with Gymnasium
+from quadsim.envs.rendering import import_mujoco
 
 # Headless offscreen rendering: MuJoCo picks its OpenGL back-end when it is first imported, so choose EGL before
 # that when nothing else was chosen and there is no display (set MUJOCO_GL yourself to override).
 if sys.platform.startswith("linux") and "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from quadsim import _flat_names
-from quadsim.physics.mixer import Mixer, MixResult, Saturation
-from quadsim.physics.params import PRESETS, QuadParams
-from quadsim.physics.plant import QuadPlant
+import_mujoco()  # a MUJOCO_GL back-end that cannot load: one line (the quadsim command exits 2), not a traceback
+# the imports below load MuJoCo: after MUJOCO_GL is chosen and checked
+
+from quadsim import _flat_names  # noqa: E402
+from quadsim.physics.mixer import Mixer, MixResult, Saturation  # noqa: E402
+from quadsim.physics.params import PRESETS, QuadParams  # noqa: E402
+from quadsim.physics.plant import QuadPlant  # noqa: E402
 
 _flat_names.install()
 

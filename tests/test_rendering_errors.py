@@ -140,11 +140,6 @@ def test_missing_gl_backend_in_a_library_raises_gl_backend_error():
     assert "libosmesa6" in result.stdout
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="quadsim/__init__.py imports MuJoCo before any of quadsim.cli runs; it must call "
-    "quadsim.envs.rendering.import_mujoco() first (one line, after it chooses MUJOCO_GL); remove this mark then",
-)
 def test_quadsim_command_with_unknown_gl_backend_prints_one_line():
     result = subprocess.run(
         [str(Path(sys.executable).with_name("quadsim")), "params"],
