@@ -14,6 +14,9 @@ SHORT_ARGS = {
     "fault_scenario.py": ["--duration", "3"],
     "env_random_agent.py": ["--steps", "20"],
     "record_scenario.py": ["--duration", "2"],
+    "dm_env_yaw.py": ["--steps", "10"],
+    "arena_three_vehicles.py": ["--duration", "2"],
+    "batch_to_rerun.py": ["--vehicles", "3", "--duration", "2"],
 }
 
 
@@ -26,7 +29,7 @@ def test_example_runs(name, tmp_path):
     args = [*SHORT_ARGS[name]]
     if name == "fault_scenario.py":
         args += ["--out", str(tmp_path / "rollout.npz")]
-    if name == "record_scenario.py":
+    if name in ("record_scenario.py", "batch_to_rerun.py"):
         args += ["--out", str(tmp_path)]
     done = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -36,3 +39,9 @@ def test_example_runs(name, tmp_path):
         assert (tmp_path / "rollout.npz").is_file()
     if name == "record_scenario.py":
         assert (tmp_path / "recording.rrd").stat().st_size > 0
+    if name == "batch_to_rerun.py":
+        assert (tmp_path / "batch.rrd").stat().st_size > 0 and "3 vehicles" in done.stdout
+    if name == "arena_three_vehicles.py":
+        assert done.stdout.count("flying") == 3 and "contacts now: 0" in done.stdout
+    if name == "dm_env_yaw.py":
+        assert "over 10 steps of 0.1 s" in done.stdout
