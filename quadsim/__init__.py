@@ -5,7 +5,8 @@ layers: :mod:`quadsim.physics` (parameters, the MJCF model, plants for one and f
 equations), :mod:`quadsim.faults`, :mod:`quadsim.control` (protocols, feedback linearisation, the augmented
 system), :mod:`quadsim.agents` (PID, PI observer, FTC, learned policies), :mod:`quadsim.simulation` (the one closed
 loop for N vehicles, disturbances, scenarios, metrics, recordings), :mod:`quadsim.envs` (QuadFault-v0, single and
-vector), :mod:`quadsim.experiments` (reproduction, training, evaluation) and :mod:`quadsim.benchmarks`. The former
+vector), :mod:`quadsim.suite` (the dm_env task suite), :mod:`quadsim.experiments` (reproduction, training,
+evaluation), :mod:`quadsim.campaigns` and :mod:`quadsim.benchmarks`. The former
 flat module names (``quadsim.params``, ``quadsim.recording``, ...) still import (:mod:`quadsim._flat_names`).
 """
 
