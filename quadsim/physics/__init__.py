@@ -5,7 +5,8 @@
 and single-model work), :mod:`~quadsim.physics.batch_plant` (N vehicles in one ``mujoco.batch.Batch``, what the
 closed loop steps by default), :mod:`~quadsim.physics.scene_plant` (N vehicles in one shared MjData: arenas, a
 ``dm_control`` Physics), both on :mod:`~quadsim.physics.vehicle_arrays`, :mod:`~quadsim.physics.arena` (the vehicle
-as an attachable MjSpec, scenes of N vehicles), :mod:`~quadsim.physics.mixer` (eqs 8 and 26), :mod:`~quadsim.physics.rotations`,
+as an attachable MjSpec, scenes of N vehicles), :mod:`~quadsim.physics.mixer` (eqs 8 and 26),
+:mod:`~quadsim.physics.rotations`,
 :mod:`~quadsim.physics.reference` (the paper's equations, integrated independently),
 :mod:`~quadsim.physics.linear_model` (the linearisation the observer is designed on) and
 :mod:`~quadsim.physics.validation` (MuJoCo against the reference; the physics-step sweep).
