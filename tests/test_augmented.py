@@ -50,12 +50,21 @@ def test_blocks_of_eq30_with_erratum4() -> None:
 
 @pytest.mark.parametrize("m", [0.1, 0.5, 1.5])
 def test_filter_has_unit_dc_gain(m: float) -> None:
-    """z_{k+1} = (I - M) z_k + M y_k follows a constant y exactly (the printed M(y - z) would not)."""
-    M = m * np.eye(4)
-    z, y = np.zeros(4), np.array([1.0, -0.2, 0.3, 0.05])
+    """PIObserver's own output filter (eq 29 with erratum 4), z_{k+1} = (I - M) z_k + M y_k, follows a constant y
+    exactly (the printed M(y - z) would settle at y M / (1 + M), not y); its first step is that formula."""
+    from quadsim.agents.pi_observer import PIObserver, design_pi_observer
+
+    plant = stable_plant()
+    sys = augment(plant, sensor_channels=["z", "psi"], filter_gain=m)
+    observer = PIObserver(design_pi_observer(sys))
+    z0 = observer._z.copy()  # the filter at rest: C x0 = 0
+    np.testing.assert_array_equal(z0, np.zeros(4))
+    u, y = np.asarray(plant.u_trim, dtype=float), np.array([1.0, -0.2, 0.3, 0.05])
+    observer.update(u, y)
+    np.testing.assert_allclose(observer._z, (1 - m) * z0 + m * y, rtol=1e-12)
     for _ in range(400):
-        z = (np.eye(4) - M) @ z + M @ y
-    np.testing.assert_allclose(z, y, atol=1e-9)
+        observer.update(u, y)
+    np.testing.assert_allclose(observer._z, y, atol=1e-9)
 
 
 def test_actuator_only_uses_eq32() -> None:
@@ -150,3 +159,4 @@ def test_checks_agree_with_the_rank_conditions(act: list[str], sen: list[str]) -
         n = sys.n
         rosen = np.block([[sys.A_o - np.eye(n), sys.E_o], [sys.C_o, np.zeros((4, r))]])
         assert np.linalg.matrix_rank(rosen) == n + r
+        assert np.linalg.matrix_rank(control.obsv(sys.A_bar, sys.C_bar)) == n + r  # the pair is observable

@@ -164,8 +164,9 @@ def test_shipped_policy_meets_the_yaw_spec():
 def test_yaw_policy_settles_roll_and_pitch_with_the_matched_scale(axis):
     """The yaw policy on roll or pitch (NOTES item 12), without retraining: with its action scaled so that one unit
     gives the axis the steady rate it gives yaw (the damping ratio, `action_scale`), a 0.1-rad step settles into
-    |e| < 0.01 rad within 5 s and stays, with no limit cycle. With the axis' own limit ("limit", the former
-    scaling) it cycles about +-0.04 rad and never enters the band."""
+    |e| < 0.01 rad within 5 s and stays, with no limit cycle (its |e| varies by less than 0.002 rad after 5 s).
+    With the axis' own limit ("limit", the former scaling) it keeps cycling: after 3 s |e| swings into the band
+    and out again, and it never settles in it."""
     i = AXES.index(axis)
     ref = np.array([HOVER_HEIGHT, 0.0, 0.0, 0.0])
     ref[i] = 0.1

@@ -123,11 +123,21 @@ def test_ftc_restores_fault_free_tracking(name: str) -> None:
 
 def test_paper3_ftc_restores_actuator_axes_but_not_sensor_faults() -> None:
     """Paper-3's sensor faults (theta, psi) are not estimable on the sub-model, so FTC cannot remove them: the
-    actuator-faulted axes (z, phi) recover, theta keeps the 0.15 rad bias (the paper's claim does not hold there)."""
+    actuator-faulted axes (z, phi) recover, theta and psi keep their sensor biases (0.15 and 0.01 rad) as a
+    tracking offset against the fault-free run (the paper's claim does not hold there)."""
     r = tracking_ratios("paper-3")
     assert np.all(np.abs(r["ftc"][:2] - 1.0) <= 0.05), r
     assert np.all(r["no_ftc"][:2] > 1.05), r
     assert r["ftc"][2] > 1.05, r
+    schedule = preset("paper-3", time_shift=SHIFT)
+    biases = {f.target.value: f.beta for f in schedule.faults if f.target.group is ChannelGroup.SENSOR}
+    design = design_for(tuple(c.value for c in schedule.channels(ChannelGroup.ACTUATOR)))
+    k = round((max(schedule.onsets) + SETTLE) / PLANT.dt)
+    offset = run(design, schedule).tracking_error[k:] - run(design, None).tracking_error[k:]
+    # the controller tracks the biased measurement: the true output sits the bias away, for the whole window
+    np.testing.assert_allclose(offset[:, 2], biases["theta"], atol=1e-3 * biases["theta"])
+    np.testing.assert_allclose(offset[:, 3], biases["psi"], atol=1e-3 * biases["psi"])
+    np.testing.assert_allclose(offset[:, :2], 0.0, atol=1e-9)  # z and phi: the actuator faults compensated
 
 
 # ---------------------------------------------------------------------- the multiplicative part
