@@ -313,6 +313,7 @@ campaign_document = maybe(
 @settings(max_examples=examples(150), suppress_health_check=[HealthCheck.too_slow])
 @given(document=campaign_document, named=st.booleans())
 @example(document={"axes": {"seed": [0.0, 0.0]}}, named=True)  # identical runs: named by their index
+@example(document={"flight": {"control_dt": 0.03125}}, named=True)  # accepted; SimulationConfig raised per run
 @example(document={"flight": {"reference": {"psi": math.nan}}}, named=True)  # was accepted: a NaN set-point
 @example(document={"sampling": {"seed": -1}}, named=True)  # SeedSequence's error, no key path
 @example(document={"axes": {"vehicle.mass": {"low": 0.0, "high": 0.1}, "samples": 10**9}}, named=True)  # no hang
@@ -348,7 +349,9 @@ def test_fault_spec_builds_or_names_the_field(fields: dict, target: Any) -> None
         assert names and names[0] in {"target", "kind", *fields}, exc
         assert ALLOWED.search(str(exc)) or "lie in" in str(exc) or "real number" in str(exc), exc
         return
-    for name in ("onset", "alpha", "beta", "rate", "sigma", "period", "duty", "effectiveness", "delay"):
+    for name in ("onset", "period", "delay"):  # times: finite, not bounded
+        assert math.isfinite(getattr(spec, name))
+    for name in ("alpha", "beta", "rate", "sigma", "duty", "effectiveness"):
         assert math.isfinite(getattr(spec, name)) and abs(getattr(spec, name)) <= 1e6
     assert isinstance(spec.is_active(spec.onset), bool)
 
@@ -374,6 +377,7 @@ def test_fault_spec_builds_or_names_the_field(fields: dict, target: Any) -> None
 @example(kwargs={"max_faults": 1.5}, seed=0)  # was accepted
 @example(kwargs={"beta_fraction": 1e308, "probability": 1.0}, seed=0)  # OverflowError in sample()
 @example(kwargs={"channels": ["T", "T"], "max_faults": 2, "probability": 1.0}, seed=0)  # two faults on one channel
+@example(kwargs={"beta_fraction": -0.0, "probability": 1.0}, seed=0)  # sample(): uniform(-0.0, 0.0) raised
 def test_fault_distribution_builds_and_samples_or_names_the_field(kwargs: dict, seed: int) -> None:
     """A FaultDistribution either raises ValueError naming its field, or every draw is a valid schedule."""
     try:

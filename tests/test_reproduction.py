@@ -52,3 +52,19 @@ def test_reruns_give_identical_numbers(runs):
 def test_bad_config():
     with pytest.raises(ValueError, match="seeds must be >= 1"):
         ReproductionConfig(seeds=0)
+
+
+def test_ftc_on_survives_and_ftc_off_is_lost(runs):
+    """The reproduction's own numbers (Fig. 5) on paper-1, whose faults the shortened run flies (6 s after the
+    onset): with FTC every run flies to the end and tracks after the faults as before them (RMSE of a few mrad,
+    below 1 cm / 0.01 rad); without it the vehicle is lost: errors of the order of the set-point itself (z, phi
+    RMSE above 0.1 m and 0.1 rad, a hundred times the FTC run's) even where it has not yet hit the floor."""
+    out, _, _ = runs
+    rows = [r for r in csv.DictReader((out / "numbers.csv").open()) if r["table"] == "tracking"]
+    after = {(r["ftc"], r["quantity"]): float(r["after_faults"].split()[0]) for r in rows if r["scenario"] == "paper-1"}
+    lost = {r["ftc"]: r["terminated_runs"] for r in rows if r["scenario"] == "paper-1"}
+    assert lost["True"] == "0/1"
+    for axis in ("z", "phi", "theta", "psi"):
+        assert after[("True", f"RMSE {axis}")] <= 0.01, after
+    for axis in ("z", "phi"):
+        assert after[("False", f"RMSE {axis}")] >= max(0.1, 100 * after[("True", f"RMSE {axis}")]), after

@@ -391,6 +391,12 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     duration = _number("flight.duration", flight.get("duration", 20.0), 0.01, 3600.0)
     control_dt = _number("flight.control_dt", flight.get("control_dt", 0.01), 1e-4, 1.0)
     physics_dt = _number("flight.physics_dt", flight.get("physics_dt", DEFAULT_PHYSICS_DT), 1e-5, control_dt)
+    substeps = control_dt / physics_dt
+    if abs(substeps - round(substeps)) > 1e-9:
+        raise ValueError(
+            f"flight.physics_dt: control_dt ({control_dt:g} s) must be a whole multiple of physics_dt, "
+            f"got {physics_dt:g}"
+        )
     fly_away = _number("flight.fly_away", flight.get("fly_away", FLY_AWAY), 0.0, 1e6) or None
     ref = flight.get("reference", {})
     reference = tuple(

@@ -31,7 +31,7 @@ def _real(name: str, value: object, lo: float, hi: float) -> float:
         raise ValueError(f"FaultDistribution.{name} must be a number in [{lo:g}, {hi:g}], got {value!r}")
     if not (np.isfinite(value) and lo <= value <= hi):
         raise ValueError(f"FaultDistribution.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
-    return float(value)
+    return float(value) + 0.0  # -0.0 -> 0.0: uniform(-0.0, 0.0) is an error
 
 
 def _pair(name: str, value: object, rule: str) -> tuple[float, float]:
