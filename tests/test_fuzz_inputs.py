@@ -39,7 +39,7 @@ PARAM_FIELDS = [f.name for f in dataclasses.fields(QuadParams)]
 FAULT_FIELDS = [f.name for f in dataclasses.fields(FaultSpec)]
 #: Words of a message that says what is allowed.
 ALLOWED = re.compile(
-    r"allowed|must|expected|needs|required|unknown|give |more than|shorter|not both|no policy file|already|repeats"
+    r"allowed|must|expected|needs?|required|unknown|give |more than|shorter|not both|no policy file|already|repeats"
 )
 
 # ---------------------------------------------------------------------- value strategies
@@ -313,6 +313,7 @@ campaign_document = maybe(
 @settings(max_examples=examples(150), suppress_health_check=[HealthCheck.too_slow])
 @given(document=campaign_document, named=st.booleans())
 @example(document={"axes": {"seed": [0.0, 0.0]}}, named=True)  # identical runs: named by their index
+@example(document={"axes": {"vehicle.mass": {"low": 0.0, "high": 0.0}}}, named=True)  # "need samples"
 @example(document={"flight": {"control_dt": 0.03125}}, named=True)  # accepted; SimulationConfig raised per run
 @example(document={"flight": {"reference": {"psi": math.nan}}}, named=True)  # was accepted: a NaN set-point
 @example(document={"sampling": {"seed": -1}}, named=True)  # SeedSequence's error, no key path
