@@ -313,8 +313,10 @@ def _file_errors() -> tuple[type[BaseException], ...]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one subcommand. A missing, truncated or foreign input file (:data:`FILE_ERRORS`, ``FileNotFoundError``)
-    is printed as one line, ``error: <message naming the file>``, and the exit status is 2."""
+    """Run one subcommand. Bad input is printed as one line and the exit status is 2: a missing, truncated or
+    foreign input file (:data:`FILE_ERRORS`, ``FileNotFoundError``), ``error: <message naming the file>``, and a
+    bad value (``ValueError``, which quadsim raises naming the field and its allowed range), ``error: <message>``;
+    with ``--verbose`` a bad value's traceback is shown instead."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         if argv and argv[0] in DELEGATED:
@@ -324,7 +326,8 @@ def main(argv: list[str] | None = None) -> int:
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
         return args.func(args)
     except (ValueError, OSError) as exc:
-        if not isinstance(exc, _file_errors()):
+        bad_value = isinstance(exc, ValueError) and "--verbose" not in argv
+        if not (bad_value or isinstance(exc, _file_errors())):
             raise
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -12,8 +12,3 @@ import hypothesis_profiles  # noqa: F401  registers and loads the "ci" or "explo
 @pytest.fixture(scope="session")
 def params() -> QuadParams:
     return QuadParams.preset("paper")
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    # Until pyproject.toml registers it: tests that fly an hour of simulated time (about a minute of wall time).
-    config.addinivalue_line("markers", "slow: a long-run test (about a minute); deselect with -m 'not slow'")

@@ -113,11 +113,6 @@ BAD_NUMBERS = [
 ]
 
 
-@pytest.mark.xfail(
-    raises=ValueError, strict=True,
-    reason="quadsim train/evaluate/reproduce let the ValueError of a bad number escape as a traceback "
-    "(quadsim/cli.py, quadsim/experiments/training.py, evaluation.py): remove this mark once they exit with 2",
-)  # fmt: skip
 @pytest.mark.parametrize(("argv", "name"), BAD_NUMBERS)
 def test_a_bad_number_exits_with_a_one_line_error(argv, name, tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:

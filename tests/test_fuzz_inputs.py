@@ -558,11 +558,6 @@ def test_nothing_non_finite_leaves_the_env_under_extreme_valid_faults(faults, ax
     env.close()
 
 
-@pytest.mark.xfail(
-    raises=TypeError, strict=True,
-    reason="found by fuzzing, in quadsim/simulation/disturbances.py (_one looks the kind up in a dict): an "
-    "unhashable kind raises TypeError; remove this mark when it raises ValueError",
-)  # fmt: skip
 def test_unhashable_wind_kind_is_a_value_error() -> None:
     from quadsim.simulation.disturbances import wind_from_config
 

@@ -735,7 +735,7 @@ def _one(mapping: Any, path: str, dt: float, seed: int | None) -> WindModel | No
     if "kind" not in mapping:
         raise ValueError(f"{path}.kind is missing; allowed: {', '.join(WIND_KINDS)}")
     kind = mapping["kind"]
-    if kind not in _KIND_KEYS:
+    if not isinstance(kind, str) or kind not in _KIND_KEYS:
         raise ValueError(f"{path}.kind: unknown kind {kind!r}; allowed: {', '.join(WIND_KINDS)}")
     allowed = _KIND_KEYS[kind]
     for key in mapping:

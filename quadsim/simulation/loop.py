@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.agents.altitude_filter import AltitudeFilter
+from quadsim.agents.altitude_filter import AltitudeFilter, altitude_estimate_std
 from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
 from quadsim.agents.pid import AttitudeAltitudePID
@@ -85,6 +85,10 @@ _WIND_STREAM = 1
 #: noise, SeedSequence([seed, 3]) (the paper's four keep default_rng(seed), whatever else the batch flies).
 _ACCEL_STREAM = 2
 _AUX_STREAM = 3
+#: At most this many physics steps per control period, and control periods per run (a 1e-12 s step or a 1e300 s
+#: duration is valid arithmetic but would never finish).
+MAX_SUBSTEPS = 10_000
+MAX_PERIODS = 1e9
 #: The reason simulate_batch gives a vehicle that flew its whole duration, so that it is no longer stepped.
 _DONE = "flew its duration"
 #: The paper's measured outputs y = [z, phi, theta, psi], and the optional sensors after them: a horizontal position
@@ -169,10 +173,21 @@ class SimulationConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"SimulationConfig.{name} must be a finite number > 0 s, got {value!r}")
         ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        if abs(ratio - round(ratio)) > 1e-9 or not 1 <= round(ratio) <= MAX_SUBSTEPS:
             raise ValueError(
                 f"SimulationConfig.control_dt ({self.control_dt}) must be a whole multiple of physics_dt "
-                f"({self.physics_dt})"
+                f"({self.physics_dt}), at most {MAX_SUBSTEPS} times it"
+            )
+        if self.duration / self.control_dt > MAX_PERIODS:
+            raise ValueError(
+                f"SimulationConfig.duration must be at most {MAX_PERIODS:g} control periods "
+                f"({MAX_PERIODS * self.control_dt:g} s), got {self.duration!r}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or self.seed < 0:
+            raise ValueError(f"SimulationConfig.seed must be an integer >= 0, got {self.seed!r}")
+        if not isinstance(self.observer_model, str):
+            raise ValueError(
+                f"SimulationConfig.observer_model must be one of {list(MODELS)}, got {self.observer_model!r}"
             )
         if len(self.sensor_noise_std) != 4 or any(not (np.isfinite(s) and s >= 0) for s in self.sensor_noise_std):
             raise ValueError(f"SimulationConfig.sensor_noise_std must be 4 numbers >= 0, got {self.sensor_noise_std}")
@@ -536,8 +551,12 @@ class ClosedLoop:
             self.channels.append(act + sen)
             if c.observer:
                 noise = c.observer_noise if c.observer_method == "kalman" else None
+                if noise is not None and z_noise[i] > 0 and Channel.Z not in sen:  # fed the altitude estimate
+                    noise = (altitude_estimate_std(first.control_dt, float(z_noise[i])), *noise[1:])
                 key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise)
                 groups.setdefault(key, []).append(i)
+        #: Vehicles whose observer is fed the altitude filter's estimate of z (end_period), not the measured z.
+        self._fed_z = (z_noise > 0) & np.array([Channel.Z not in ch for ch in self.channels])
         self._groups = []
         for (params, act, sen, ftc, model, outputs, method, noise), rows in groups.items():
             design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
@@ -839,6 +858,9 @@ class ClosedLoop:
         if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
             noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
             self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
+        if self._fed_z.any():  # the observers see the altitude the controllers see: the filter's estimate
+            y_f = y_f.copy()
+            y_f[self._fed_z, 0] = y_c[self._fed_z, 0]
         for g in self._groups:
             y_o = (
                 y_f if g.outputs is None and self.width == 4 else y_f[:, g.outputs if g.outputs is not None else _PAPER]
