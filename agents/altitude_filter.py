@@ -21,9 +21,11 @@ the measured z        3.05             0.025            204 of 1500
 the filter's z_hat    0.21             0.0047           0
 ====================  ===============  ===============  ==================
 
-A 75 % loss of effectiveness on all four actuator channels at 5 s (FTC on, pole-placement observer) is flown
-through either way (428 and 423 saturated periods in 25 s: the observer, not the altitude, saturates the thrust
-there).
+The PI observer is fed the same estimate (:class:`quadsim.simulation.ClosedLoop`; its Kalman design assumes the
+filter's own error on z, :func:`altitude_estimate_std`). A 75 % loss of effectiveness on all four actuator channels
+at 5 s (FTC on, pole-placement observer, 25 s, seed 0) saturates the rotors in 4 periods so, and in 428 with
+``altitude_filter=False``, where the observer differentiates the raw z and its thrust-fault estimate, not the z PID,
+saturates them.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import functools
 import control
 import numpy as np
 
-__all__ = ["ACCEL_NOISE_STD", "AltitudeFilter", "altitude_filter_gain"]
+__all__ = ["ACCEL_NOISE_STD", "AltitudeFilter", "altitude_estimate_std", "altitude_filter_gain"]
 
 #: White noise of the period-mean vertical acceleration from the IMU's delta-velocity (m/s^2): an MPU-6000-class
 #: accelerometer (about 400 ug/sqrt(Hz), 0.04 m/s^2 over 100 Hz) with rotor vibration, taken as 0.1 m/s^2.
@@ -57,6 +59,25 @@ def altitude_filter_gain(
     if not np.all(np.abs(poles) < 1):
         raise ValueError(f"altitude filter is unstable: poles {poles}")
     return A, B, np.asarray(L)[:, 0]
+
+
+@functools.lru_cache(maxsize=64)
+def altitude_estimate_std(
+    dt: float, sigma_z: float, sigma_a: float = ACCEL_NOISE_STD, bias_rate: float = 1e-4
+) -> float:
+    """Stationary standard deviation (m) of the filter's height error z_hat - z (the estimate of a period, made from
+    the earlier ones): sqrt(P_zz) of P = F P F^T + G W G^T + L sigma_z^2 L^T with F = A - L C, the exact error
+    covariance of the predictor as implemented. 4.9 mm for 3 cm of altitude noise at 10 ms: the noise the PI
+    observer's Kalman design assumes on z when it is fed this estimate (:class:`quadsim.simulation.ClosedLoop`)."""
+    import scipy.linalg
+
+    A, _, L = altitude_filter_gain(dt, sigma_z, sigma_a, bias_rate)
+    h = dt * dt / 2
+    G = np.array([[h, 0.0], [dt, 0.0], [0.0, 1.0]])
+    F = A - np.outer(L, [1.0, 0.0, 0.0])
+    W = G @ np.diag([sigma_a**2, bias_rate**2]) @ G.T + np.outer(L, L) * sigma_z**2
+    P = scipy.linalg.solve_discrete_lyapunov(F, W)
+    return float(np.sqrt(P[0, 0]))
 
 
 class AltitudeFilter:

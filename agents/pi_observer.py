@@ -19,6 +19,7 @@ fault is seen one period later than an actuator fault's effect.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -26,8 +27,18 @@ import control
 import numpy as np
 
 from quadsim.control.augmented import AugmentedSystem
+from quadsim.faults import Channel
 
-__all__ = ["NOISE_FLOOR", "PIObserver", "PIObserverDesign", "default_poles", "design_pi_observer", "kalman_weights"]
+__all__ = [
+    "DEFAULT_FAULT_RATE",
+    "FAULT_RATE",
+    "NOISE_FLOOR",
+    "PIObserver",
+    "PIObserverDesign",
+    "default_poles",
+    "design_pi_observer",
+    "kalman_weights",
+]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -88,18 +99,49 @@ def default_poles(order: int, *, fastest: float = 0.50, slowest: float = 0.75) -
 #: Floor of the measurement noise of the Kalman design (m, rad): a noise-free output is trusted this much.
 NOISE_FLOOR = 1e-3
 
+#: Fault random walk of the Kalman design (channel units per period) on each channel it names; every other channel
+#: has :data:`DEFAULT_FAULT_RATE`. The thrust's is fast: a 75-80 % loss of effectiveness on the thrust drops the
+#: vehicle at 7-8 m/s^2, and its estimate must reach the lost thrust (about 14-18 N) within a few tenths of a
+#: second, before the vehicle falls its metre to the floor. Measured on the MuJoCo plant with 3-cm altitude noise and
+#: the altitude filter's estimate as the observer's z (onset at 50 s): 0.01 per period loses a 75 % loss (seed 0),
+#: 0.15 an 80 % one (seeds 0-4); 0.2 flies the 80 % loss through with its lowest point 0.23-0.29 m (seeds 0-4), 0.3
+#: with 0.42-0.46 m (seeds 0-2); faster, the thrust-fault estimate gets noisier (mean error on paper-3's 5 N bias
+#: 1.1 % at 0.01, 2.9-3.3 % at 0.3). The torque channels, seen through the
+#: attitude, are fast at 0.01 already (0.16 s to 5 % on roll) and keep it (README, "Altitude noise").
+FAULT_RATE: dict[str, float] = {"T": 0.3}
+DEFAULT_FAULT_RATE = 1e-2
+
 
 def kalman_weights(
-    system: AugmentedSystem, noise_std, *, state_rate: float = 1e-4, fault_rate: float = 1e-2
+    system: AugmentedSystem,
+    noise_std,
+    *,
+    state_rate: float = 1e-4,
+    fault_rate: float | Mapping[str, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(Q, R) of the dual LQR for the sensor noise ``noise_std`` (one per output of the plant, m and rad): the
     steady-state Kalman predictor for white noise of that size (floored at :data:`NOISE_FLOOR`), process noise of
-    ``state_rate`` on the states and a fault random walk of ``fault_rate`` per period (channel units)."""
+    ``state_rate`` on the states and a fault random walk per period (channel units) on each fault channel.
+
+    ``fault_rate``: one number for every channel, or a mapping from channel names (``"T"``, ``"tau_phi"``, ...,
+    ``"theta"``) to rates, the channels it does not name at :data:`DEFAULT_FAULT_RATE`; default :data:`FAULT_RATE`
+    (fast on the thrust, slow elsewhere)."""
     sigma = np.maximum(np.asarray(noise_std, dtype=float), NOISE_FLOOR)
     p = system.plant.p
     if sigma.shape != (p,):
         raise ValueError(f"noise_std: need one value per output ({p}), got shape {sigma.shape}")
-    Q = np.diag(np.r_[state_rate**2 * np.ones(system.n), fault_rate**2 * np.ones(system.r)])
+    if fault_rate is None:
+        fault_rate = FAULT_RATE
+    if isinstance(fault_rate, Mapping):
+        unknown = sorted(set(fault_rate) - {c.value for c in Channel})
+        if unknown:
+            raise ValueError(f"fault_rate: unknown fault channels {unknown}; channels are {[c.value for c in Channel]}")
+        rates = np.array([float(fault_rate.get(c.value, DEFAULT_FAULT_RATE)) for c in system.channels])
+    else:
+        rates = np.full(system.r, float(fault_rate))
+    if not np.all(np.isfinite(rates) & (rates > 0)):
+        raise ValueError(f"fault_rate: every rate must be a finite number > 0, got {rates.tolist()}")
+    Q = np.diag(np.r_[state_rate**2 * np.ones(system.n), rates**2])
     return Q, np.diag(sigma**2)
 
 

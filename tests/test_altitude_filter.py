@@ -50,8 +50,9 @@ def test_filtered_altitude_keeps_the_thrust_off_its_limits() -> None:
 
 
 def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise() -> None:
-    """Paper-3's 5 N thrust bias (onsets 45 s earlier) with the default noise on every output, z included: the
-    pole-placement observer's estimate is swamped, the Kalman-weighted one within 5 %."""
+    """Paper-3's 5 N thrust bias (onsets 45 s earlier) with the default noise on every output, z included, both
+    observers fed the filter's altitude estimate: the Kalman-weighted one within 5 %, pole placement (too fast for
+    the noise) at about 5 %, well above it."""
     errors = {}
     for method in ("place", "kalman"):
         config = SimulationConfig(
@@ -63,4 +64,4 @@ def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise(
         errors[method] = np.mean(np.abs(ro.f_hat[late, 0] - ro.f_true[late, 0]))
         if method == "kalman":
             assert np.count_nonzero(np.any(ro.saturation != 0, axis=1)) < 0.01 * len(ro.t)
-    assert errors["kalman"] < 0.05 * 5.0 < errors["place"]
+    assert errors["kalman"] < 0.05 * 5.0 and errors["place"] > 1.4 * errors["kalman"]

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.agents.altitude_filter import AltitudeFilter
+from quadsim.agents.altitude_filter import AltitudeFilter, altitude_estimate_std
 from quadsim.agents.ftc import FaultTolerantCompensator
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
 from quadsim.agents.pid import AttitudeAltitudePID
@@ -551,8 +551,12 @@ class ClosedLoop:
             self.channels.append(act + sen)
             if c.observer:
                 noise = c.observer_noise if c.observer_method == "kalman" else None
+                if noise is not None and z_noise[i] > 0 and Channel.Z not in sen:  # fed the altitude estimate
+                    noise = (altitude_estimate_std(first.control_dt, float(z_noise[i])), *noise[1:])
                 key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise)
                 groups.setdefault(key, []).append(i)
+        #: Vehicles whose observer is fed the altitude filter's estimate of z (end_period), not the measured z.
+        self._fed_z = (z_noise > 0) & np.array([Channel.Z not in ch for ch in self.channels])
         self._groups = []
         for (params, act, sen, ftc, model, outputs, method, noise), rows in groups.items():
             design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
@@ -854,6 +858,9 @@ class ClosedLoop:
         if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
             noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
             self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
+        if self._fed_z.any():  # the observers see the altitude the controllers see: the filter's estimate
+            y_f = y_f.copy()
+            y_f[self._fed_z, 0] = y_c[self._fed_z, 0]
         for g in self._groups:
             y_o = (
                 y_f if g.outputs is None and self.width == 4 else y_f[:, g.outputs if g.outputs is not None else _PAPER]
