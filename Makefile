@@ -11,7 +11,7 @@ OUT ?= out
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,video]"
 	touch $@
 
 demo: $(BIN)/.installed
@@ -35,6 +35,7 @@ bench: $(BIN)/.installed
 	$(BIN)/quadsim bench batch
 	$(BIN)/quadsim bench vector_env
 	$(BIN)/quadsim bench recording
+	$(BIN)/quadsim bench live_rerun
 	$(BIN)/quadsim bench campaign
 
 lint: $(BIN)/.installed

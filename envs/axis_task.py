@@ -367,6 +367,9 @@ class AxisTask:
             for key in _KEEP:
                 last[key] = np.where(gone.reshape(-1, *([1] * (record[key].ndim - 1))), frozen[key], record[key])
         y_c, f_a, f_s, f_hat = last["y_control"], last["f_actuator"], last["f_sensor"], last["f_hat"]
+        #: The last flown control period's signals of every env ((N, ...) arrays: y_control, f_actuator, f_sensor,
+        #: f_hat, saturation), for wrappers that log a step (quadsim.envs.live_rerun).
+        self.last_signals = last
         termination = loop.terminated.copy()
         done = ~np.equal(termination, None)
         self.steps += 1

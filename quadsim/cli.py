@@ -33,7 +33,9 @@ __all__ = ["main"]
 
 log = logging.getLogger("quadsim")
 
-BENCHMARKS = ("physics", "observer", "closed_loop", "batch", "vector_env", "recording", "training", "campaign")
+BENCHMARKS = (
+    "physics", "observer", "closed_loop", "batch", "vector_env", "recording", "live_rerun", "training", "campaign",
+)  # fmt: skip
 #: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
 DELEGATED = {
     "train": "quadsim.experiments.training",

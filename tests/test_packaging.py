@@ -57,8 +57,14 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/assets/campaigns/quadsim-ftc-v1.toml",
         "quadsim/assets/policies/psi_td3.zip",
         "quadsim/assets/policies/psi_sac.zip",
+        "quadsim/suite/quadfault.py",
+        "quadsim/physics/scene_plant.py",
+        "quadsim/envs/live_rerun.py",
     ):
         assert required in names, required
+    # Every package of the source tree is in the wheel (pyproject.toml lists them one by one).
+    for init in (ROOT / "quadsim").glob("*/__init__.py"):
+        assert f"quadsim/{init.parent.name}/__init__.py" in names, init.parent.name
     # Nothing installs under generic top-level names.
     assert not {n.split("/")[0] for n in names} & {"envs", "agents", "assets", "tests", "examples"}
 

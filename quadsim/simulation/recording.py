@@ -126,8 +126,11 @@ def _series(
     values: np.ndarray,
     label: str,
     color: tuple[int, int, int] | None = None,
+    *,
+    style: bool = True,
 ) -> None:
-    rec.log(path, rr.SeriesLines(names=label, colors=color), static=True)
+    if style:
+        rec.log(path, rr.SeriesLines(names=label, colors=color), static=True)
     rec.send_columns(path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)))
 
 
@@ -174,24 +177,7 @@ def log_rollout(
     times = _time_column(t)
 
     # 3D: static geometry, then the pose, thrust arrows and trail.
-    arm = params.L * ROTOR_DIRECTIONS
-    rec.log(f"{root}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log(
-        f"{root}world/quad/arms",
-        rr.LineStrips3D([[arm[0], arm[2]], [arm[1], arm[3]]], colors=(200, 200, 200), radii=0.008),
-        static=True,
-    )
-    rec.log(
-        f"{root}world/quad/rotors",
-        rr.Boxes3D(
-            centers=arm,
-            half_sizes=[(0.3 * params.L, 0.3 * params.L, 0.01)] * 4,
-            colors=_ROTOR_COLORS,
-            labels=[f"rotor {i + 1}" for i in range(4)],
-            fill_mode="solid",
-        ),
-        static=True,
-    )
+    log_vehicle_geometry(rec, params, root=root)
     rec.send_columns(
         f"{root}world/quad",
         indexes=[times],
@@ -200,14 +186,8 @@ def log_rollout(
             quaternion=quat_wxyz_to_xyzw(rollout.quat),
         ),
     )
-    k = t.size
     thrusts = np.asarray(rollout.thrusts, dtype=float)
-    vectors = np.zeros((k * 4, 3))
-    vectors[:, 2] = _THRUST_ARROW_M_PER_N * thrusts.reshape(-1)
-    rec.log(f"{root}world/quad/thrust", rr.Arrows3D.from_fields(origins=arm, colors=(255, 170, 0)), static=True)
-    rec.send_columns(
-        f"{root}world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
-    )
+    send_thrust_arrows(rec, times, thrusts, root=root)
     trail = rr.LineStrips3D([rollout.position], colors=(80, 160, 255), radii=0.004, labels=trail_label)
     rec.log(f"{root}world/trail", trail, static=True)
 
@@ -241,6 +221,39 @@ def log_rollout(
             indexes=[_time_column(np.array(event_times))],
             columns=rr.TextLog.columns(text=texts, level=levels),
         )
+
+
+def log_vehicle_geometry(rec: rr.RecordingStream, params: QuadParams, *, root: str = "") -> None:
+    """The static part of a vehicle's tree under ``root``: view coordinates, arms, rotors, thrust-arrow origins."""
+    arm = params.L * ROTOR_DIRECTIONS
+    rec.log(f"{root}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log(
+        f"{root}world/quad/arms",
+        rr.LineStrips3D([[arm[0], arm[2]], [arm[1], arm[3]]], colors=(200, 200, 200), radii=0.008),
+        static=True,
+    )
+    rec.log(
+        f"{root}world/quad/rotors",
+        rr.Boxes3D(
+            centers=arm,
+            half_sizes=[(0.3 * params.L, 0.3 * params.L, 0.01)] * 4,
+            colors=_ROTOR_COLORS,
+            labels=[f"rotor {i + 1}" for i in range(4)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
+    rec.log(f"{root}world/quad/thrust", rr.Arrows3D.from_fields(origins=arm, colors=(255, 170, 0)), static=True)
+
+
+def send_thrust_arrows(rec: rr.RecordingStream, times: rr.TimeColumn, thrusts: np.ndarray, *, root: str = "") -> None:
+    """The rotor thrust arrows (body z, :data:`_THRUST_ARROW_M_PER_N` m per N) of (K, 4) ``thrusts`` at ``times``."""
+    k = len(thrusts)
+    vectors = np.zeros((k * 4, 3))
+    vectors[:, 2] = _THRUST_ARROW_M_PER_N * np.asarray(thrusts, dtype=float).reshape(-1)
+    rec.send_columns(
+        f"{root}world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
+    )
 
 
 def _recording_id(rollout: Rollout, application_id: str) -> str:

@@ -1,0 +1,228 @@
+"""Live episodes in Rerun: wrappers that stream every step of ``QuadFault-v0`` (single or vector) to a recording.
+
+:class:`RerunLive` wraps the single env, :class:`RerunLiveVector` the native vector env; both log with the entity
+layout of the offline recordings (:mod:`quadsim.simulation.recording`), the single env at the root, env i of a
+vector env under ``vehicles/{i}/`` as in a batch recording (:mod:`quadsim.simulation.batch_recording`)::
+
+    world/quad                   pose at each agent step; world/quad/thrust the rotor thrust arrows
+    plots/outputs/<y>/...        reference, true (fault-free) and measured output
+    plots/faults/<c>/...         true and estimated actuator fault of each estimated channel
+    plots/thrusts/rotor<i>       rotor thrust (N)
+    events/faults                each episode's start (its set-point and faults) and its end (termination)
+
+Time: the timeline ``sim_time`` runs on across episodes (agent steps x ``agent_dt``), and the timeline
+``episode`` numbers them. Where it goes: a ``rerun.RecordingStream`` of your own (``recording=``, e.g. one that
+``rr.serve_grpc``/``connect_grpc``/``spawn`` feeds a viewer), or a file (``path=``), or a viewer this wrapper spawns
+(``spawn=True``). Rows are buffered and sent every ``flush_every`` agent steps (and at each reset and close) with
+``send_columns``: a logging call per entity and step would cost more than the step itself
+(``quadsim bench live_rerun``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import rerun as rr
+
+from quadsim.physics.rotations import quat_wxyz_to_xyzw
+from quadsim.simulation.batch_recording import batch_blueprint
+from quadsim.simulation.recording import (
+    _COLORS,
+    _FAULT_UNITS,
+    _OUTPUTS,
+    _series,
+    _time_column,
+    blueprint,
+    log_vehicle_geometry,
+    send_thrust_arrows,
+)
+
+__all__ = ["DEFAULT_FLUSH_EVERY", "LiveLogger", "RerunLive", "RerunLiveVector"]
+
+#: Agent steps buffered between sends (10 = 1 s of the paper's task).
+DEFAULT_FLUSH_EVERY = 10
+
+
+def _stream(recording, path, spawn, application_id, default_blueprint) -> rr.RecordingStream:
+    if recording is not None:
+        if path is not None or spawn:
+            raise ValueError("RerunLive: give recording, or path / spawn, not both")
+        return recording
+    rec = rr.RecordingStream(application_id)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        rec.save(path, default_blueprint=default_blueprint)
+    elif spawn:
+        rec.spawn(default_blueprint=default_blueprint)
+    else:
+        raise ValueError("RerunLive: give a recording, a path (a .rrd file) or spawn=True (a viewer)")
+    return rec
+
+
+class LiveLogger:
+    """What both wrappers share: the rows of every env of an :class:`~quadsim.envs.axis_task.AxisTask`, buffered and
+    sent to ``rec`` under ``roots[i]``."""
+
+    def __init__(self, task, rec: rr.RecordingStream, roots: list[str], flush_every: int) -> None:
+        if not (isinstance(flush_every, int) and flush_every >= 1):
+            raise ValueError(f"flush_every must be an integer >= 1 (agent steps), got {flush_every!r}")
+        self.task, self.rec, self.roots, self.flush_every = task, rec, roots, flush_every
+        self.steps = 0
+        self.episodes = np.zeros(task.n, dtype=np.int64)
+        self._rows: list[dict[str, np.ndarray]] = []
+        self._styled = False
+        for root in roots:
+            log_vehicle_geometry(rec, task.params, root=root)
+
+    @property
+    def time(self) -> float:
+        return self.steps * self.task.agent_dt
+
+    def event(self, i: int, text: str, level: str) -> None:
+        self.rec.set_time("sim_time", duration=self.time)
+        self.rec.set_time("episode", sequence=int(self.episodes[i]))
+        self.rec.log(f"{self.roots[i]}events/faults", rr.TextLog(text, level=level))
+
+    def started(self, ids) -> None:
+        """Envs ``ids`` began an episode (after its reset)."""
+        self.flush()
+        for i in np.atleast_1d(ids).tolist():
+            self.episodes[i] += 1
+            setpoint, faults = self.task.setpoint[i], self.task.fault_names[i]
+            self.event(i, f"episode {self.episodes[i]}: set-point {setpoint:+.3f}, faults {faults}", "INFO")
+
+    def stepped(self) -> None:
+        """An agent step of every env ended: buffer its row; ended episodes get an event."""
+        self.steps += 1
+        task, loop = self.task, self.task.loop
+        y_true, y_meas, _ = loop.measure()
+        signals = getattr(task, "last_signals", {})
+        qpos = loop.plant.qpos
+        self._rows.append({
+            "t": np.full(task.n, self.time), "position": qpos[:, 0:3].copy(), "quat": qpos[:, 3:7].copy(),
+            "reference": task.reference(), "y_true": y_true[:, :4].copy(), "y_meas": y_meas[:, :4].copy(),
+            "thrusts": loop.plant.thrusts, "f_true": signals["f_actuator"][:, : len(task.estimated)].copy(),
+            "f_hat": signals["f_hat"][:, : len(task.estimated)].copy(),
+        })  # fmt: skip
+        for i in np.nonzero(~np.equal(loop.terminated, None))[0].tolist():
+            self.event(i, f"episode {self.episodes[i]} ended: {loop.terminated[i]}", "ERROR")
+        if len(self._rows) >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the buffered rows (one ``send_columns`` per entity and env)."""
+        if not self._rows:
+            return
+        rows = {key: np.stack([r[key] for r in self._rows], axis=1) for key in self._rows[0]}  # (N, K, ...)
+        self._rows = []
+        style = not self._styled
+        self._styled = True
+        for i, root in enumerate(self.roots):
+            times = _time_column(rows["t"][i])
+            rec = self.rec
+            rec.send_columns(f"{root}world/quad", indexes=[times], columns=rr.Transform3D.columns(
+                translation=rows["position"][i], quaternion=quat_wxyz_to_xyzw(rows["quat"][i])))  # fmt: skip
+            send_thrust_arrows(rec, times, rows["thrusts"][i], root=root)
+            for j, (name, unit) in enumerate(_OUTPUTS):
+                for key, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
+                    _series(rec, f"{root}plots/outputs/{name}/{what}", times, rows[key][i][:, j],
+                            f"{name} {what} ({unit})", _COLORS[what], style=style)  # fmt: skip
+            for j, channel in enumerate(self.task.estimated):
+                unit = _FAULT_UNITS[channel]
+                for key, what in (("f_true", "true"), ("f_hat", "estimated")):
+                    _series(rec, f"{root}plots/faults/{channel}/{what}", times, rows[key][i][:, j],
+                            f"{channel} fault {what} ({unit})", _COLORS[what], style=style)  # fmt: skip
+            for r in range(4):
+                _series(rec, f"{root}plots/thrusts/rotor{r + 1}", times, rows["thrusts"][i][:, r],
+                        f"rotor {r + 1} thrust (N)", style=style)  # fmt: skip
+
+
+def _finish(wrapper) -> None:
+    """Send what is buffered; a stream the wrapper made is disconnected (a file gets its footer)."""
+    wrapper.logger.flush()
+    wrapper.rec.flush()
+    if wrapper._own:
+        wrapper.rec.disconnect()
+
+
+class RerunLive(gym.Wrapper):
+    """Stream every step of a ``QuadFault-v0`` env to Rerun (module docstring).
+
+    Parameters
+    ----------
+    env
+        ``gym.make("quadsim:QuadFault-v0", ...)`` (any wrapping; its ``unwrapped`` is a QuadFaultEnv).
+    recording, path, spawn
+        Where the stream goes: a ``rerun.RecordingStream``, a ``.rrd`` file, or a viewer spawned here.
+    flush_every
+        Agent steps buffered between sends.
+    """
+
+    def __init__(self, env: gym.Env, *, recording: rr.RecordingStream | None = None, path: str | Path | None = None,
+                 spawn: bool = False, flush_every: int = DEFAULT_FLUSH_EVERY) -> None:  # fmt: skip
+        super().__init__(env)
+        task = getattr(env.unwrapped, "task", None)
+        if task is None or task.n != 1:
+            raise ValueError("RerunLive wraps a QuadFault-v0 env (gym.make('quadsim:QuadFault-v0')); for a vector "
+                             "env use RerunLiveVector")  # fmt: skip
+        self.rec = _stream(recording, path, spawn, "quadsim-live", blueprint())
+        self._own = recording is None  # a stream made here is closed here (a file's footer is written then)
+        self.logger = LiveLogger(task, self.rec, [""], flush_every)
+
+    def reset(self, **kwargs) -> tuple[Any, dict]:
+        out = self.env.reset(**kwargs)
+        self.logger.started([0])
+        return out
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.logger.stepped()
+        return out
+
+    def close(self) -> None:
+        _finish(self)
+        super().close()
+
+
+class RerunLiveVector(gym.vector.VectorWrapper):
+    """Stream every step of the native vector env (``gym.make_vec("quadsim:QuadFault-v0", num_envs=N,
+    vectorization_mode="vector_entry_point")``) to Rerun, env i under ``vehicles/{i}/`` (same arguments as
+    :class:`RerunLive`). With its SAME_STEP autoreset, an env that ends an episode logs the end and the next
+    episode's start in the same step."""
+
+    def __init__(self, env: gym.vector.VectorEnv, *, recording: rr.RecordingStream | None = None,
+                 path: str | Path | None = None, spawn: bool = False,
+                 flush_every: int = DEFAULT_FLUSH_EVERY) -> None:  # fmt: skip
+        super().__init__(env)
+        task = getattr(env.unwrapped, "task", None)
+        if task is None:
+            raise ValueError("RerunLiveVector wraps QuadFault-v0's native vector env (vector_entry_point)")
+        ids = [str(i) for i in range(task.n)]
+        self.rec = _stream(recording, path, spawn, "quadsim-live", batch_blueprint(ids))
+        self._own = recording is None
+        self.logger = LiveLogger(task, self.rec, [f"vehicles/{i}/" for i in ids], flush_every)
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        mask = (kwargs.get("options") or {}).get("reset_mask")
+        self.logger.started(np.arange(self.num_envs) if mask is None else np.nonzero(mask)[0])
+        return out
+
+    def step(self, actions):
+        out = self.env.step(actions)
+        _, _, terminated, truncated, info = out
+        self.logger.stepped()
+        ended = np.nonzero(np.asarray(terminated) | np.asarray(truncated))[0]
+        if ended.size:  # SAME_STEP: reset within this step, so the loop already flies their next episode
+            reasons = info.get("final_info", {}).get("termination", np.full(self.num_envs, None))
+            for i in ended.tolist():
+                self.logger.event(i, f"episode {self.logger.episodes[i]} ended: {reasons[i] or 'time limit'}", "ERROR")
+            self.logger.started(ended)
+        return out
+
+    def close(self, **kwargs) -> None:
+        _finish(self)
+        super().close(**kwargs)
