@@ -18,7 +18,10 @@ observation
     ``[y_axis, e, integral of e]`` (float32), y the measurement the controllers see (after FTC), e = r - y
     (angles wrapped to [-pi, pi)), the integral over the episode (units x s). Symmetric bounds (NOTES item 6):
     y in [-pi, pi] (z: [-50, 50] m), e in [-pi, pi] (z: [-50, 50] m), integral in +-``integral_limit``;
-    the integral is clipped there and ``info["integral_clipped"]`` says so.
+    the integral is clipped there and ``info["integral_clipped"]`` says so. With ``observation="estimate"``
+    (default ``"measurement"``, the paper's) y is instead the :class:`AxisEstimator`'s estimate of the axis, a
+    Kalman filter at the control period over the measurement and the agent's own virtual acceleration, and e and
+    the integral are taken from it: what :class:`quadsim.agents.ddpg.PolicyController` feeds a policy trained so.
 
 Reward
 ------
@@ -34,6 +37,7 @@ Episodes (NOTES item 8)
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -42,6 +46,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
+from quadsim.control.feedback_linearization import channel_damping
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
@@ -51,7 +56,16 @@ from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
 from quadsim.simulation.disturbances import WindModel, wind_from_config
 from quadsim.simulation.loop import PAPER_SENSORS
 
-__all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "AxisTask"]
+__all__ = [
+    "ACTUATOR_CHANNELS",
+    "DEFAULT_SETPOINT_RANGE",
+    "ESTIMATOR_PROCESS_NOISE",
+    "OBSERVATIONS",
+    "OBSERVATION_BOUND",
+    "REWARDS",
+    "AxisEstimator",
+    "AxisTask",
+]
 
 DEFAULT_SETPOINT_RANGE = {"z": (0.5, 2.0), "phi": (-0.3, 0.3), "theta": (-0.3, 0.3), "psi": (-np.pi / 2, np.pi / 2)}
 REWARDS = ("paper", "dense")
@@ -93,6 +107,96 @@ def parse_faults(faults: FaultsArg) -> FaultSchedule | FaultDistribution | None:
     )
 
 
+#: What the agent observes of its axis (``observation`` keyword): the measurement y the controllers see (the paper's
+#: x_r, default) or the :class:`AxisEstimator`'s estimate of it.
+OBSERVATIONS = ("measurement", "estimate")
+#: Process noise of :class:`AxisEstimator` per control period, in units of the measurement-noise variance: on the
+#: channel's acceleration and on the random walk of its disturbance.
+ESTIMATOR_PROCESS_NOISE = (1e-2, 1e-3)
+
+
+@functools.lru_cache(maxsize=64)
+def _estimator_design(damping: float, dt: float, q_accel: float, q_disturbance: float):
+    """(A, B, L) of :class:`AxisEstimator`: the ZOH model and the steady-state Kalman gain (read-only arrays)."""
+    from scipy.linalg import solve_discrete_are
+    from scipy.signal import cont2discrete
+
+    a_c = np.array([[0.0, 1.0, 0.0], [0.0, -damping, 1.0], [0.0, 0.0, 0.0]])
+    b_c = np.array([[0.0], [1.0], [0.0]])
+    a_d, b_d, *_ = cont2discrete((a_c, b_c, np.eye(3), np.zeros((3, 1))), dt, method="zoh")
+    c = np.array([[1.0, 0.0, 0.0]])
+    prior = solve_discrete_are(a_d.T, c.T, np.diag([0.0, q_accel, q_disturbance]), np.eye(1))
+    gain = (prior @ c.T / (c @ prior @ c.T + 1.0)).ravel()
+    out = (a_d, b_d.ravel(), gain)
+    for array in out:
+        array.setflags(write=False)
+    return out
+
+
+class AxisEstimator:
+    """Kalman estimate of one axis from its measurement and its virtual acceleration: the ``"estimate"`` observation.
+
+    A flight controller does not act on a raw attitude sample; it acts on an estimate that fuses the measurement with
+    what the vehicle was commanded to do. Here, per control period ``dt`` and per vehicle, the channel after eq (27),
+    ``s_ddot = -a s_dot + v + d`` (a = :func:`~quadsim.control.feedback_linearization.channel_damping` of the axis,
+    v the virtual acceleration applied, d an unknown slowly varying disturbance: model error, FTC residue), is
+    discretised with a zero-order hold and estimated by a steady-state Kalman filter on x = [s, s_dot, d]:
+
+        correct:  x <- x + L (y - s_hat)      (y the measurement of the period; wrapped to [-pi, pi) on angles)
+        predict:  x <- A x + B v              (v the virtual acceleration of the period)
+
+    L solves the filter's Riccati equation with measurement noise 1 and process noise
+    :data:`ESTIMATOR_PROCESS_NOISE` (acceleration, disturbance; per period, in units of the measurement-noise
+    variance), so the design is the same for every axis relative to its sensor: on the measurement's white noise the
+    estimate's error std is about 0.07 of the noise's on yaw and 0.06 on roll and pitch, and the d state removes the
+    bias a constant model error would leave, slowly (its mode takes about 10 s: the price of the filtering). Without
+    noise the estimate follows the measurement (the innovation is the model error only). :attr:`estimate` is s_hat
+    after the last correction.
+
+    Parameters
+    ----------
+    damping
+        a of the channel (1/s).
+    dt
+        Control period (s).
+    n
+        Number of vehicles (rows).
+    angle
+        Wrap the innovation (angles).
+    """
+
+    def __init__(self, *, damping: float, dt: float, n: int = 1, angle: bool = True) -> None:
+        if not (_is_real(damping) and np.isfinite(damping) and damping >= 0):
+            raise ValueError(f"AxisEstimator: damping must be a finite number >= 0 (1/s), got {damping!r}")
+        if not (_is_real(dt) and np.isfinite(dt) and dt > 0):
+            raise ValueError(f"AxisEstimator: dt must be a finite number > 0 s, got {dt!r}")
+        self.A, self.B, self.L = _estimator_design(float(damping), float(dt), *ESTIMATOR_PROCESS_NOISE)
+        self.angle = bool(angle)
+        self.x = np.zeros((n, 3))
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """(N,) s_hat of every vehicle."""
+        return self.x[:, 0]
+
+    def reset(self, rows, y: np.ndarray) -> None:
+        """Start vehicles ``rows`` at rest at their measurement ``y``: x = [y, 0, 0]."""
+        self.x[rows] = 0.0
+        self.x[rows, 0] = y
+
+    def correct(self, y: np.ndarray, rows=slice(None)) -> np.ndarray:
+        """Fold the measurement ``y`` of the period into rows ``rows``; returns their s_hat."""
+        innovation = y - self.x[rows, 0]
+        if self.angle:
+            innovation = wrap_angle(innovation)
+        self.x[rows] += innovation[:, None] * self.L
+        return self.x[rows, 0].copy()
+
+    def predict(self, v: np.ndarray, rows=slice(None)) -> None:
+        """Advance rows ``rows`` over the period under their virtual acceleration ``v``."""
+        self.x[rows] = self.x[rows] @ self.A.T + np.asarray(v, dtype=float)[:, None] * self.B
+
+
 class AxisTask:
     """The QuadFault task of ``n`` envs over one :class:`~quadsim.simulation.ClosedLoop` (module docstring).
 
@@ -128,11 +232,14 @@ class AxisTask:
         plant=None,
         sensors: tuple[str, ...] = PAPER_SENSORS,
         observer_model: str = "paper",
+        observation: str = "measurement",
     ) -> None:
         if not (isinstance(axis, str) and axis in AXES):
             raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
         if not (isinstance(reward, str) and reward in REWARDS):
             raise ValueError(f"QuadFaultEnv: reward must be one of {REWARDS}, got {reward!r}")
+        if not (isinstance(observation, str) and observation in OBSERVATIONS):
+            raise ValueError(f"QuadFaultEnv: observation must be one of {OBSERVATIONS}, got {observation!r}")
         if not isinstance(observer_model, str):
             raise ValueError(f"QuadFaultEnv: observer_model must be 'paper' or 'full', got {observer_model!r}")
         if not (_is_int(episode_steps) and episode_steps >= 1):
@@ -199,6 +306,14 @@ class AxisTask:
             )
         self.setpoint_range = (float(lo), float(hi))
         self.action_scale = float(default_limits(self.params)[axis][1])
+        self.observation = observation
+        #: The estimate the agent observes (``observation="estimate"``), else None.
+        self.estimator = (
+            AxisEstimator(damping=float(channel_damping(self.params)[self.axis_index]), dt=control_dt, n=n,
+                          angle=self.angle)
+            if observation == "estimate"
+            else None
+        )  # fmt: skip
         self.fault_source = parse_faults(faults)
         #: The fault channels the observer estimates (the four actuator channels; none without observer).
         self.estimated = ACTUATOR_CHANNELS if observer else ()
@@ -290,6 +405,9 @@ class AxisTask:
         self.integral[ids] = 0.0
         self.loop.reset(ids, seeds=seeds, faults=schedules)
         y_axis = self.loop.controller_view()[ids, self.axis_index]
+        if self.estimator is not None:
+            self.estimator.reset(ids, y_axis)
+            y_axis = self.estimator.correct(y_axis, ids)
         obs = self._observe(y_axis, self._error(y_axis, ids), ids)
         self.last_obs[ids] = obs
         infos = [{"setpoint": float(self.setpoint[i]), "faults": self.fault_names[i]} for i in ids.tolist()]
@@ -336,6 +454,7 @@ class AxisTask:
             "saturated": np.zeros(self.n, dtype=np.int64),
             "frozen": {},  # rows of the envs that stopped before the agent step's last period
             "record": None,
+            "periods": 0,
         }
 
     def run_period(self) -> bool:
@@ -344,6 +463,11 @@ class AxisTask:
         flying = loop.active
         record = loop.step(state["reference"], override=state["override"], keep=_KEEP)
         state["record"] = record
+        if self.estimator is not None:  # the first period's measurement was folded in when it was observed
+            if state["periods"] > 0:
+                self.estimator.correct(record["y_control"][:, self.axis_index])
+            self.estimator.predict(state["override"][self.axis_index])
+        state["periods"] += 1
         sat = record["saturation"]
         state["saturated"] += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
         if not loop.all_active:  # rare: keep each stopped env's last flown period
@@ -376,6 +500,8 @@ class AxisTask:
         # After a termination the state may be non-finite: observe the last flown period's measurement instead.
         y_now = loop.controller_view() if not done.all() else y_c
         y_obs = np.where(done[:, None], y_c, y_now)[:, self.axis_index]
+        if self.estimator is not None:
+            y_obs = self.estimator.correct(y_obs)
         e = self._error(y_obs)
         finite = np.isfinite(e) & np.isfinite(y_obs)
         raw_integral = np.where(finite, self.integral + e * self.agent_dt, self.integral)

@@ -16,6 +16,7 @@ from quadsim.envs.axis_task import (
     ACTUATOR_CHANNELS,
     DEFAULT_SETPOINT_RANGE,
     OBSERVATION_BOUND,
+    OBSERVATIONS,
     REWARDS,
     AxisTask,
     FaultsArg,
@@ -26,7 +27,14 @@ from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import WindModel
 from quadsim.simulation.loop import PAPER_SENSORS
 
-__all__ = ["ACTUATOR_CHANNELS", "DEFAULT_SETPOINT_RANGE", "OBSERVATION_BOUND", "REWARDS", "QuadFaultEnv"]
+__all__ = [
+    "ACTUATOR_CHANNELS",
+    "DEFAULT_SETPOINT_RANGE",
+    "OBSERVATIONS",
+    "OBSERVATION_BOUND",
+    "REWARDS",
+    "QuadFaultEnv",
+]
 
 RENDER_MODES = ("rgb_array", "human")
 
@@ -67,6 +75,10 @@ class QuadFaultEnv(gym.Env):
         What the vehicle measures and the observer's linear model (``SimulationConfig.sensors`` and
         ``observer_model``): e.g. ``sensors=("z", "phi", "theta", "psi", "x", "y"), observer_model="full"`` flies the
         12-state observer with a horizontal position fix; default the paper's four outputs and 8-state model.
+    observation
+        What the agent observes of its axis: ``"measurement"`` (default, the paper's [y, e, integral e] of the
+        measurement) or ``"estimate"`` (the same from :class:`quadsim.envs.axis_task.AxisEstimator`'s Kalman
+        estimate of the axis, which filters sensor noise as a flight controller's estimator would).
     render_mode
         None, ``"rgb_array"`` (offscreen MuJoCo; headless through EGL: ``MUJOCO_GL=egl`` is set if unset and
         there is no display) or ``"human"`` (the MuJoCo viewer; without a usable display the constructor raises
@@ -95,6 +107,7 @@ class QuadFaultEnv(gym.Env):
         integral_limit: float = 100.0,
         sensors: tuple[str, ...] = PAPER_SENSORS,
         observer_model: str = "paper",
+        observation: str = "measurement",
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
@@ -108,7 +121,7 @@ class QuadFaultEnv(gym.Env):
             control_dt=control_dt, physics_dt=physics_dt, episode_steps=episode_steps,
             setpoint_range=setpoint_range, sensor_noise_std=sensor_noise_std, wind=wind, params=params,
             tolerance=tolerance, integral_limit=integral_limit, nthread=1, sensors=sensors,
-            observer_model=observer_model,
+            observer_model=observer_model, observation=observation,
         )  # fmt: skip
         task = self.task
         self.loop = task.loop
