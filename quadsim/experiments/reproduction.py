@@ -1,10 +1,11 @@
 """The paper's experiments (§VI, Figs. 4-5) as figures and numbers: ``quadsim reproduce --out DIR``.
 
 Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
-hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on the attitude at the default levels
-of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (so that the seeds differ) and none on z: with
-3-cm altitude noise the altitude filter keeps the thrust off its limits, but no observer design here both estimates
-the thrust fault within 5 % and lets the compensation save the large losses of Fig. 4a (REPRODUCTION.md).
+hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on every output at the default levels
+of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (3 cm on z; so that the seeds differ). The
+controllers and the PI observer see the altitude filter's estimate of z (README, "Altitude noise"), and the observer
+is the noise-weighted Kalman design (``observer_method="kalman"``, :data:`OBSERVER_METHOD`: a fast fault walk on the
+thrust, which must catch the large losses of Fig. 4a, slow ones elsewhere).
 Scenario 3 is flown twice: on the paper's 8-state model (``paper-3``: its sensor biases cannot be estimated, the
 observer takes the actuator channels) and on the full 12-state model with a horizontal position fix and a
 magnetometer (``paper-3-full``, :data:`FULL_SENSORS`, with their default noise and the noise-weighted observer
@@ -64,8 +65,11 @@ SWEEP_AFTER = 20.0  # s flown after the onset in the sweep
 #: Convergence of a noisy estimate: within 5 % of the fault, on a 0.5-s trailing mean of the error.
 CONVERGENCE = {"tolerance": 0.05, "smooth": 0.5}
 PSI_SETPOINT = 0.5  # rad
-#: Sensor noise of every run (m, rad): the default attitude levels, none on z (module docstring).
-NOISE = (0.0, *DEFAULT_SENSOR_NOISE_STD[1:])
+#: Sensor noise of every run (m, rad): the default levels on every output, z included (module docstring).
+NOISE = DEFAULT_SENSOR_NOISE_STD
+#: The PI observer's design in every run with one: weighted by the sensor noise. Pole placement, the paper model's
+#: default, is too fast for it: 4.9 % off paper-3's 5 N thrust bias, the Kalman design 3.0 % (README "Altitude noise").
+OBSERVER_METHOD = "kalman"
 STEP_AXES = ("phi", "theta", "psi")
 STEP_SIZE = {"phi": 0.2, "theta": 0.2, "psi": 0.5}  # rad
 
@@ -130,12 +134,13 @@ def _run(job: dict) -> dict:
         else:
             schedule = _loss_schedule(job["alpha"], 50.0 + job["time_shift"])
             channels = None
-        config = dataclasses.replace(base, faults=schedule, ftc=job["ftc"], observer_channels=channels)
+        config = dataclasses.replace(
+            base, faults=schedule, ftc=job["ftc"], observer_channels=channels, observer_method=OBSERVER_METHOD
+        )
         if job.get("scenario") == "paper-3-full":
             config = dataclasses.replace(
-                config, sensors=FULL_SENSORS, observer_model="full", aux_noise_std=DEFAULT_AUX_NOISE_STD,
-                observer_method="kalman",
-            )  # fmt: skip
+                config, sensors=FULL_SENSORS, observer_model="full", aux_noise_std=DEFAULT_AUX_NOISE_STD
+            )
 
         def reference(t):
             return reference_value
