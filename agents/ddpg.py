@@ -36,6 +36,8 @@ import stable_baselines3 as sb3
 from stable_baselines3.common.utils import FloatSchedule, update_learning_rate
 
 from quadsim.agents.pid import ANGLE_AXES, AXES, AttitudeAltitudePID, default_limits
+from quadsim.control.feedback_linearization import channel_damping
+from quadsim.envs.axis_task import OBSERVATIONS, AxisEstimator
 from quadsim.envs.quad_fault import OBSERVATION_BOUND
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
@@ -52,6 +54,7 @@ __all__ = [
     "check_policy_archive",
     "load_policy",
     "trained_axis_of",
+    "trained_observation_of",
 ]
 
 log = logging.getLogger(__name__)
@@ -135,6 +138,34 @@ def trained_axis_of(path: Path) -> str:
     except (OSError, ValueError):
         axis = "psi"
     return axis if axis in AXES else "psi"
+
+
+def trained_observation_of(path: Path) -> str:
+    """The env's ``observation`` a policy was trained with: ``config.observation`` (or ``observation``) of the JSON
+    beside it (``NAME.json`` for ``NAME.zip``, as shipped), else of the ``config.json`` of its folder (a ``quadsim
+    train`` output folder); ``"measurement"`` (the paper's) if there is none or it has none.
+
+    Raises
+    ------
+    PolicyLoadError
+        If the JSON names an observation that is not one of :data:`~quadsim.envs.axis_task.OBSERVATIONS`.
+    """
+    sidecar = path.with_suffix(".json")
+    if not sidecar.is_file():
+        sidecar = path.with_name("config.json")
+    try:
+        data = json.loads(sidecar.read_text()) if sidecar.is_file() else {}
+    except (OSError, ValueError):
+        data = {}
+    config = data.get("config") if isinstance(data, dict) else None
+    value = (config.get("observation") if isinstance(config, dict) else None) or (
+        data.get("observation") if isinstance(data, dict) else None
+    )
+    if value is None:
+        return "measurement"
+    if value not in OBSERVATIONS:
+        raise PolicyLoadError(f"{sidecar}: observation must be one of {OBSERVATIONS}, got {value!r}")
+    return value
 
 
 def _algorithm_of(path: Path) -> str:
@@ -237,8 +268,6 @@ def action_scale(params: QuadParams, axis: str, trained_axis: str = "psi", scali
     channels ``s_ddot = -a s_dot + v`` then look alike to it. On the trained axis both are its limit. Capped at
     the axis' limit.
     """
-    from quadsim.control.feedback_linearization import channel_damping
-
     limits = default_limits(params)
     if scaling == "limit" or axis == trained_axis:
         return float(limits[axis][1])
@@ -260,6 +289,12 @@ class PolicyController:
     cycle, with the matched scale it settles (README, "Learning-oriented control"). The integral is not reset when
     the set-point changes (the env has one set-point an episode).
 
+    With ``observation="estimate"`` (a policy trained with ``QuadFault-v0(observation="estimate")``) y in that
+    observation is the :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate of the axis, updated every control
+    period from the measurement and the virtual acceleration applied, exactly as the env computes it; the PID on
+    the other axes still sees the measurement. :meth:`from_path` takes the observation from the policy's JSON
+    (:func:`trained_observation_of`), so a policy flies with the observation it was trained with.
+
     Parameters
     ----------
     model
@@ -272,6 +307,11 @@ class PolicyController:
         Control period of the loop and the policy's period (s); agent_dt a multiple of control_dt.
     integral_limit
         Clip of the observed error integral (units x s), as the env's.
+    trained_axis, action_scaling
+        Axis the policy was trained on and how its action is scaled here (:func:`action_scale`).
+    observation
+        ``"measurement"`` (default, the paper's) or ``"estimate"``: what the policy was trained to observe
+        (:data:`~quadsim.envs.axis_task.OBSERVATIONS`).
     """
 
     def __init__(
@@ -285,6 +325,7 @@ class PolicyController:
         integral_limit: float = 100.0,
         trained_axis: str = "psi",
         action_scaling: str = "matched",
+        observation: str = "measurement",
     ) -> None:
         if axis not in AXES:
             raise ValueError(f"PolicyController: axis must be one of {AXES}, got {axis!r}")
@@ -294,6 +335,8 @@ class PolicyController:
             raise ValueError(
                 f"PolicyController: action_scaling must be one of {ACTION_SCALINGS}, got {action_scaling!r}"
             )
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"PolicyController: observation must be one of {OBSERVATIONS}, got {observation!r}")
         ratio = agent_dt / control_dt
         if not (agent_dt > 0 and control_dt > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1):
             raise ValueError(
@@ -310,6 +353,9 @@ class PolicyController:
         self.integral_limit = float(integral_limit)
         self._angle = axis in ANGLE_AXES
         self._bound = OBSERVATION_BOUND[axis]
+        self.observation_mode = observation
+        self.control_dt = float(control_dt)
+        self.estimator: AxisEstimator | None = None  # built on the first measurement (its number of rows)
         self.reset()
 
     @classmethod
@@ -323,13 +369,17 @@ class PolicyController:
         agent_dt: float = 0.1,
         algo: str | None = None,
         action_scaling: str = "matched",
+        observation: str | None = None,
     ) -> PolicyController:
         """Load ``path`` (:func:`load_policy`, clear error if missing or corrupt) and wrap it for ``axis``; the
-        axis it was trained on is the ``axis`` of the JSON beside it (psi if there is none)."""
+        axis it was trained on is the ``axis`` of the JSON beside it (psi if there is none), and so is the
+        observation (:func:`trained_observation_of`) unless ``observation`` is given."""
         model = load_policy(path, algo=algo)
         log.debug("loaded policy %s for axis %s", path, axis)
+        observation = observation or trained_observation_of(Path(path))
         return cls(model, axis=axis, params=params, control_dt=control_dt, agent_dt=agent_dt,
-                   trained_axis=trained_axis_of(Path(path)), action_scaling=action_scaling)  # fmt: skip
+                   trained_axis=trained_axis_of(Path(path)), action_scaling=action_scaling,
+                   observation=observation)  # fmt: skip
 
     def reset(self, ids: np.ndarray | None = None) -> None:
         """New flight (of vehicles ``ids``; default all): PID state, the error integral and the held action cleared.
@@ -339,7 +389,10 @@ class PolicyController:
         self.pid.reset(ids)
         if ids is None or self.integral is None:
             self._k = self.integral = self.action = self.observation = None
+            self.estimator = None
             return
+        if self.estimator is not None:
+            self._fresh[ids] = True  # the estimate restarts at the vehicle's next measurement
         self._k[ids] = 0
         self.integral[ids] = 0.0
         self.action[ids] = 0.0
@@ -361,10 +414,20 @@ class PolicyController:
             self._k = np.zeros(n, dtype=np.int64)
             self.integral, self.action = np.zeros(n), np.zeros(n)
             self.observation = np.zeros((n, 3), dtype=np.float32)
+            if self.observation_mode == "estimate":
+                damping = float(channel_damping(self.params)[self.axis_index])
+                self.estimator = AxisEstimator(damping=damping, dt=self.control_dt, n=n, angle=self._angle)
+                self._fresh = np.ones(n, dtype=bool)
         i = self.axis_index
+        y_seen = y2[:, i]
+        if self.estimator is not None:  # as the env: start at the measurement, then correct every period
+            if self._fresh.any():
+                self.estimator.reset(self._fresh, y_seen[self._fresh])
+                self._fresh[:] = False
+            y_seen = self.estimator.correct(y_seen)
         due = self._k % self.hold == 0
         if due.any():
-            y_axis = y2[due, i]
+            y_axis = y_seen[due]
             e = self._wrap(r2[due, i] - y_axis)
             # the env adds e * agent_dt after each agent step, not at reset
             grown = np.clip(self.integral[due] + e * self.agent_dt, -self.integral_limit, self.integral_limit)
@@ -375,6 +438,8 @@ class PolicyController:
             action, _ = self.model.predict(obs, deterministic=True)
             self.action[due] = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
         self._k += 1
+        if self.estimator is not None:
+            self.estimator.predict(self.action * self.action_scale)
         if v.ndim == 1:
             v[i] = self.action[0] * self.action_scale
         else:
