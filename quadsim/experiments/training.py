@@ -30,6 +30,12 @@ Configs (:data:`CONFIGS`)
     ``fast`` on 8 envs stepped as one batch (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`), 8 gradient
     steps per vector step: the replay ratio of ``fast`` (one update per transition), with the simulation's cost
     shared by 8 envs. ``--n-envs N`` sets the number of envs of any config.
+``noise``
+    ``batch`` for flights with sensor noise: the envs fly with
+    :data:`~quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` on y, the agent observes the
+    :class:`~quadsim.envs.axis_task.AxisEstimator`'s Kalman estimate of its axis instead of the raw measurement
+    (``observation="estimate"``, recorded in ``config.json`` so that ``PolicyController.from_path`` feeds the policy
+    the same), and the in-training evaluation flies with that noise too: the spec it stops on is the spec with noise.
 
 Evaluation during training
 --------------------------
@@ -130,10 +136,18 @@ class TrainConfig:
     stop_on_spec: bool = False
     checkpoint_every: int = 5000
     n_envs: int = 1  # envs stepped as one batch (QuadFaultVecEnv); train_freq counts vector steps of n_envs each
+    observation: str = "measurement"  # the env's observation keyword: "measurement" (paper) or "estimate"
+    sensor_noise: bool = False  # train with DEFAULT_SENSOR_NOISE_STD on y (else no noise)
+    eval_noise: bool = False  # the in-training evaluation flies with DEFAULT_SENSOR_NOISE_STD
+    band_bonus: float = 0.0  # added to the reward of a step whose observed |e| < the env's tolerance (0.01)
 
     def __post_init__(self) -> None:
         if self.noise not in ("gaussian", "ou", "none"):
             raise ValueError(f"TrainConfig.noise must be 'gaussian', 'ou' or 'none', got {self.noise!r}")
+        from quadsim.envs.axis_task import OBSERVATIONS
+
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"TrainConfig.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
         for name in ("batch_size", "episode_steps", "total_steps", "eval_every", "checkpoint_every", "n_envs"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
@@ -158,6 +172,13 @@ CONFIGS: dict[str, TrainConfig] = {
 #: ``batch``: ``fast`` with 8 envs stepped as one batch and 8 gradient steps per vector step (replay ratio 1, as
 #: ``fast``): the same learning per env step, the simulation 8 envs at a time (README, "Training to spec").
 CONFIGS["batch"] = dataclasses.replace(CONFIGS["fast"], name="batch", n_envs=8, gradient_steps=8)
+#: ``noise``: ``batch`` with the default sensor noise in training and in the in-training evaluation, and the
+#: :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate as the observation (README, "Learning-oriented
+#: control"): the policy for flights with sensor noise, on yaw as trained and on roll and pitch.
+CONFIGS["noise"] = dataclasses.replace(
+    CONFIGS["batch"], name="noise", observation="estimate", sensor_noise=True, eval_noise=True
+)
+CONFIGS["noise-band"] = dataclasses.replace(CONFIGS["noise"], name="noise-band", band_bonus=0.1)
 
 
 def _atomic_json(path: Path, data: Any) -> None:
@@ -349,35 +370,56 @@ def _check_restored(folder: Path, model: Any, state: dict, manifest: dict) -> No
 def make_env(*, axis: str, config: TrainConfig):
     """The training env: ``config.n_envs`` envs of ``QuadFault-v0`` on ``axis`` in one batch
     (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`, env i seeded seed + i by SB3) with the config's reward and
-    episode length, no fault; :class:`~stable_baselines3.common.vec_env.VecMonitor` records the episodes."""
+    episode length, observation and sensor noise, no fault; :class:`~stable_baselines3.common.vec_env.VecMonitor`
+    records the episodes."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     from quadsim.envs.sb3_vec_env import QuadFaultVecEnv
+    from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
 
-    return VecMonitor(
-        QuadFaultVecEnv(
-            config.n_envs,
-            axis=axis,
-            reward=config.reward,
-            episode_steps=config.episode_steps,
-            agent_dt=config.agent_dt,
-            observer=config.observer,
-            ftc=config.observer,
-        )
+    env = QuadFaultVecEnv(
+        config.n_envs,
+        axis=axis,
+        reward=config.reward,
+        episode_steps=config.episode_steps,
+        agent_dt=config.agent_dt,
+        observer=config.observer,
+        ftc=config.observer,
+        observation=config.observation,
+        sensor_noise_std=DEFAULT_SENSOR_NOISE_STD if config.sensor_noise else (0.0, 0.0, 0.0, 0.0),
     )
+    return VecMonitor(_with_band_bonus(env, config.band_bonus) if config.band_bonus else env)
+
+
+def _with_band_bonus(venv, bonus: float):
+    """``venv`` with ``bonus`` added to the reward of every env whose step ended with |e| < tolerance (the env's
+    ``info["in_tolerance"]``): the paper reward's band on top of the dense reward's slope (``band_bonus``)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class BandBonus(VecEnvWrapper):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, reward, done, infos = self.venv.step_wait()
+            in_band = np.asarray(self.venv.last_info["in_tolerance"], dtype=np.float32)
+            return obs, reward + np.float32(bonus) * in_band, done, infos
+
+    return BandBonus(venv)
 
 
 def evaluate_in_training(model: Any, *, axis: str, config: TrainConfig) -> dict[str, Any]:
-    """Fly ``config.eval_setpoints`` with the deterministic policy (no noise, no fault): spec met, RMSE."""
+    """Fly ``config.eval_setpoints`` with the deterministic policy (no fault; sensor noise if ``config.eval_noise``):
+    spec met, RMSE."""
     from quadsim.agents.ddpg import PolicyController
     from quadsim.experiments.evaluation import EvalSettings, score_controller
 
     settings = EvalSettings(duration=config.eval_duration)
     runs = score_controller(
-        lambda: PolicyController(model, axis=axis, agent_dt=config.agent_dt),
+        lambda: PolicyController(model, axis=axis, agent_dt=config.agent_dt, observation=config.observation),
         axis=axis,
         setpoints=config.eval_setpoints,
-        noise=False,
+        noise=config.eval_noise,
         seed=0,
         settings=settings,
     )
