@@ -179,23 +179,28 @@ def evaluate(
     -------
     dict
         ``results[axis][noise]["pid" | "policy"]`` with ``summary`` (mean and std over the seeds), ``per_seed``
-        and ``runs``; ``spec`` (the yaw spec: every noise-free psi run of the policy settled within 5 s).
+        and ``runs``; ``spec`` (the yaw spec: every noise-free psi run of the policy settled within 5 s) and
+        ``spec_noise`` (the same with sensor noise; None when that level was not flown); ``observation``, what the
+        policy observes (:func:`~quadsim.agents.ddpg.trained_observation_of`).
     """
     from tqdm import tqdm
 
-    from quadsim.agents.ddpg import PolicyController, load_policy
+    from quadsim.agents.ddpg import PolicyController, load_policy, trained_observation_of
 
     settings = settings or EvalSettings()
     params = params or QuadParams.preset("paper")
     policy_path = Path(policy) if policy is not None else default_policy_path()
     model = load_policy(policy_path)
+    observation = trained_observation_of(policy_path)  # what the policy was trained to observe (its JSON)
     unknown = [a for a in axes if a not in AXES]
     if unknown or seeds < 1 or setpoints < 1:
         raise ValueError(f"evaluate: axes among {AXES} (got {list(axes)}), seeds >= 1 and setpoints >= 1")
     controllers = {
         "pid": lambda axis: lambda: AttitudeAltitudePID(params, settings.control_dt),
         "policy": lambda axis: (
-            lambda: PolicyController(model, axis=axis, params=params, control_dt=settings.control_dt)
+            lambda: PolicyController(
+                model, axis=axis, params=params, control_dt=settings.control_dt, observation=observation
+            )
         ),
     }
     jobs = [(a, n, s) for a in axes for n in noise_levels for s in range(seeds)]
@@ -216,24 +221,29 @@ def evaluate(
         for slot in axis_results.values():
             for entry in slot.values():
                 entry["summary"] = _summary(entry["per_seed"])
-    spec = None
-    if "psi" in results and "clean" in results["psi"]:
-        runs = results["psi"]["clean"]["policy"]["runs"]
-        spec = {
+
+    def yaw_spec(level: str) -> dict[str, Any] | None:
+        if "psi" not in results or level not in results["psi"]:
+            return None
+        runs = results["psi"][level]["policy"]["runs"]
+        return {
             "met": all(r["settled_5s"] == 1.0 for r in runs),
             "runs": len(runs),
             "settled_within_5s": int(sum(r["settled_5s"] for r in runs)),
             "worst_settling_time": max(r["settling_time"] for r in runs),
         }
+
     return {
         "policy": str(policy_path),
+        "observation": observation,
         "axes": list(axes),
         "seeds": seeds,
         "setpoints_per_seed": setpoints,
         "settings": settings.__dict__,
         "sensor_noise_std": list(DEFAULT_SENSOR_NOISE_STD),
         "results": results,
-        "spec": spec,
+        "spec": yaw_spec("clean"),
+        "spec_noise": yaw_spec("noise"),
         "wall_time_s": time.perf_counter() - start,
     }
 
@@ -248,7 +258,8 @@ def _fmt(stat: dict[str, float], scale: float = 1.0, digits: int = 3) -> str:
 def markdown_table(report: dict[str, Any]) -> str:
     """The report as a Markdown table: one row per axis, noise level and controller (mean ± std over seeds)."""
     lines = [
-        f"Policy `{report['policy']}`; {report['seeds']} seeds x {report['setpoints_per_seed']} step responses "
+        f"Policy `{report['policy']}` (observation: {report.get('observation', 'measurement')}); "
+        f"{report['seeds']} seeds x {report['setpoints_per_seed']} step responses "
         f"from hover, {report['settings']['duration']:g} s each; mean ± std over the seeds.",
         "",
         "| axis | sensor noise | controller | RMSE (rad) | settling time to 0.01 (s) | settled <= 5 s | "
@@ -264,14 +275,15 @@ def markdown_table(report: dict[str, Any]) -> str:
                     f"{_fmt(s['settling_time'])} | {s['settled_5s']['mean'] * 100:.0f} % | "
                     f"{_fmt(s['steady_error'])} | {_fmt(s['noise_meas'])} | {_fmt(s['noise_true'])} |"
                 )
-    if report.get("spec"):
-        spec = report["spec"]
-        lines += [
-            "",
-            f"Yaw spec (every noise-free psi run settles to |e| < 0.01 rad within 5 s and stays): "
-            f"{'met' if spec['met'] else 'NOT met'} ({spec['settled_within_5s']}/{spec['runs']} runs, worst "
-            f"settling time {spec['worst_settling_time']:.2f} s).",
-        ]
+    for key, which in (("spec", "noise-free"), ("spec_noise", "with sensor noise")):
+        spec = report.get(key)
+        if spec:
+            lines += [
+                "",
+                f"Yaw spec, {which} (every psi run settles to |e| < 0.01 rad within 5 s and stays): "
+                f"{'met' if spec['met'] else 'NOT met'} ({spec['settled_within_5s']}/{spec['runs']} runs, worst "
+                f"settling time {spec['worst_settling_time']:.2f} s).",
+            ]
     return "\n".join(lines) + "\n"
 
 
