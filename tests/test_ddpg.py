@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -11,7 +12,7 @@ import pytest
 import torch
 
 from quadsim.agents.ddpg import ALGORITHMS, DDPG, PolicyController, PolicyLoadError, load_policy
-from quadsim.agents.pid import AXES
+from quadsim.agents.pid import AXES, AttitudeAltitudePID
 from quadsim.envs.quad_fault import QuadFaultEnv
 from quadsim.experiments.evaluation import (
     EvalSettings,
@@ -181,6 +182,35 @@ def test_yaw_policy_settles_roll_and_pitch_with_the_matched_scale(axis):
     assert np.ptp(results["matched"][t >= 5.0]) < 0.002  # steady: no cycle
     assert np.min(results["limit"][t >= 3.0]) < 0.01 < np.max(results["limit"][t >= 3.0])  # it cycles through
     assert settling_time(t, results["limit"], 0.01) == math.inf
+
+
+def test_noise_policy_flies_with_the_estimate_it_was_trained_on():
+    """The shipped noise policy (psi_ddpg_noise.zip, trained with sensor noise on the "estimate" observation): its
+    JSON names the observation, from_path feeds it that one, and with the default sensor noise it settles a yaw
+    step and a roll step (no retraining) to |e| < 0.01 rad within 5 s, its output steadier than PID's."""
+    from quadsim.experiments.training import CONFIGS
+
+    path = default_policy_path().with_name("psi_ddpg_noise.zip")
+    assert path.stat().st_size < 1_000_000
+    sidecar = json.loads(path.with_suffix(".json").read_text())
+    assert sidecar["config"]["observation"] == "estimate" and sidecar["config_name"] == "noise-band"
+    # the config it was trained with is the noise-band config of this commit (JSON has lists for tuples)
+    assert sidecar["config"] == json.loads(json.dumps(dataclasses.asdict(CONFIGS["noise-band"])))
+    for axis, setpoint in (("psi", -1.2), ("phi", 0.25)):
+        controller = PolicyController.from_path(path, axis=axis)
+        assert controller.observation_mode == "estimate"
+        runs = {
+            name: score_controller(
+                factory, axis=axis, setpoints=(setpoint,), noise=True, seed=0, settings=EvalSettings(duration=8.0)
+            )[0]
+            for name, factory in (
+                ("policy", lambda controller=controller: controller),  # one flight: one fresh controller
+                ("pid", lambda: AttitudeAltitudePID(QuadParams.preset("paper"))),
+            )
+        }
+        assert runs["policy"]["terminated"] is None
+        assert runs["policy"]["settling_time"] <= 5.0, runs["policy"]
+        assert runs["policy"]["noise_true"] < runs["pid"]["noise_true"], runs
 
 
 def test_action_scale_is_the_limit_on_the_trained_axis_and_matched_elsewhere():

@@ -119,6 +119,27 @@ def test_noise_config_trains_on_the_estimate_with_noise():
     assert CONFIGS["batch"].observation == "measurement" and not CONFIGS["batch"].sensor_noise
 
 
+def test_band_bonus_is_added_inside_the_band():
+    """``noise-band``'s reward: the dense reward plus band_bonus on the steps that end with |e| < tolerance."""
+    import dataclasses
+
+    from quadsim.experiments.training import make_env
+
+    cfg = dataclasses.replace(CONFIGS["noise-band"], n_envs=2, episode_steps=5)
+    env = make_env(axis="psi", config=cfg)
+    inner = env.venv.venv  # VecMonitor(BandBonus(QuadFaultVecEnv))
+    inner.set_options([{"setpoint": 0.0}, {"setpoint": 1.0}])
+    env.seed(0)  # the noise of each env's measurement
+    env.reset()
+    _, reward, _, _ = env.step(np.zeros((2, 1), dtype=np.float32))
+    info = inner.last_info
+    assert info["in_tolerance"].tolist() == [True, False]
+    expected = info["reward_terms"]["tracking"] + info["reward_terms"]["action"] + 0.1 * info["in_tolerance"]
+    np.testing.assert_allclose(reward, expected, rtol=1e-6)
+    with pytest.raises(ValueError, match="band_bonus"):
+        TrainConfig(name="x", band_bonus=-1.0)
+
+
 def test_from_path_takes_the_observation_from_the_policy_json(tmp_path, model):
     """The observation a policy was trained with is read from its JSON (shipped NAME.json, or a training folder's
     config.json); none means the paper's measurement; an unknown one is refused."""
