@@ -36,6 +36,12 @@ Configs (:data:`CONFIGS`)
     :class:`~quadsim.envs.axis_task.AxisEstimator`'s Kalman estimate of its axis instead of the raw measurement
     (``observation="estimate"``, recorded in ``config.json`` so that ``PolicyController.from_path`` feeds the policy
     the same), and the in-training evaluation flies with that noise too: the spec it stops on is the spec with noise.
+``noise-band``
+    ``noise`` with ``band_bonus`` 0.1: the reward of a step that ends inside the 0.01-rad band gets 0.1 on top of
+    the dense -|e| (the paper reward's band, its slope kept). With the dense reward alone the policies kept
+    steady-state errors of 0.008-0.009 rad on some set-points (the slope there is 100 times smaller than at 1 rad)
+    and crept into the band after 5 s; with the bonus they settle to about 0.001 rad (README, "Learning-oriented
+    control").
 
 Evaluation during training
 --------------------------
@@ -148,6 +154,8 @@ class TrainConfig:
 
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"TrainConfig.observation must be one of {OBSERVATIONS}, got {self.observation!r}")
+        if not (math.isfinite(self.band_bonus) and self.band_bonus >= 0):
+            raise ValueError(f"TrainConfig.band_bonus must be a finite number >= 0, got {self.band_bonus!r}")
         for name in ("batch_size", "episode_steps", "total_steps", "eval_every", "checkpoint_every", "n_envs"):
             if getattr(self, name) < 1:
                 raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)!r}")
