@@ -40,8 +40,8 @@ Configs (:data:`CONFIGS`)
     ``noise`` with ``band_bonus`` 0.1: the reward of a step that ends inside the 0.01-rad band gets 0.1 on top of
     the dense -|e| (the paper reward's band, its slope kept). With the dense reward alone the policies kept
     steady-state errors of 0.008-0.009 rad on some set-points (the slope there is 100 times smaller than at 1 rad)
-    and crept into the band after 5 s; with the bonus they settle to about 0.001 rad (README, "Learning-oriented
-    control").
+    and crept into the band after 5 s; with the bonus, seeds 0, 1 and 2 settled to 0.001-0.003 rad on average and
+    met every target of ``quadsim evaluate --noise`` (README, "Learning-oriented control").
 
 Evaluation during training
 --------------------------
