@@ -19,7 +19,12 @@ controllers see       thrust std (N)   true z std (m)   saturated periods
 ====================  ===============  ===============  ==================
 the measured z        3.05             0.025            204 of 1500
 the filter's z_hat    0.21             0.0047           0
+... and climb rate    0.049            0.0051           0
 ====================  ===============  ===============  ==================
+
+The last row gives the z PID its rate term from the filter's climb rate (:meth:`AltitudeFilter.climb_rate`,
+``SimulationConfig.altitude_rate``, off by default): a 4x quieter thrust for a slightly noisier height (README,
+"Altitude noise").
 
 The PI observer is fed the same estimate (:class:`quadsim.simulation.ClosedLoop`; its Kalman design assumes the
 filter's own error on z, :func:`altitude_estimate_std`). A 75 % loss of effectiveness on all four actuator channels
@@ -119,6 +124,13 @@ class AltitudeFilter:
         self._fresh[:] = False
         self._innovation = z - self.x[:, 0]
         return np.where(self.active, self.x[:, 0], z)
+
+    def climb_rate(self) -> np.ndarray:
+        """w_hat (N,) (m/s), the climb rate of the period of the last :meth:`estimate` (predicted with z_hat); NaN
+        for vehicles without a filter. What the z PID's derivative term uses in place of the differentiated height
+        with ``SimulationConfig.altitude_rate`` (:class:`quadsim.simulation.ClosedLoop`, the ``rates`` of the
+        Controller protocol)."""
+        return np.where(self.active, self.x[:, 1], np.nan)
 
     def update(self, a: np.ndarray) -> None:
         """Predict the next period with the measured mean vertical acceleration ``a`` (N,) (m/s^2) of this one."""

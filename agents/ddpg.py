@@ -401,13 +401,17 @@ class PolicyController:
     def _wrap(self, value: np.ndarray) -> np.ndarray:
         return wrap_angle(value) if self._angle else value
 
-    def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def virtual_acceleration(
+        self, reference: np.ndarray, y: np.ndarray, *, rates: np.ndarray | None = None
+    ) -> np.ndarray:
         """v = [v_z, v_phi, v_theta, v_psi] (m/s^2, rad/s^2): PID's, the policy's on :attr:`axis`; (4,) or (N, 4).
 
         Every ``hold`` periods of a vehicle the policy sees its observation (all such vehicles in one ``predict``
-        call) and its action is held until the next agent step.
+        call) and its action is held until the next agent step. ``rates`` (the Controller protocol's optional
+        estimated rates, NaN where none) go to the PID's derivative terms, as for
+        :meth:`AttitudeAltitudePID.virtual_acceleration`; the policy's observation does not change.
         """
-        v = np.array(self.pid.virtual_acceleration(reference, y), dtype=float)
+        v = np.array(self.pid.virtual_acceleration(reference, y, rates=rates), dtype=float)
         y2, r2 = np.atleast_2d(y), np.broadcast_to(np.atleast_2d(reference), np.atleast_2d(y).shape)
         n = y2.shape[0]
         if self.integral is None:

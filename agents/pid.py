@@ -6,7 +6,12 @@ Each channel sees, after :func:`quadsim.control.feedback_linearization.generalis
     v_k = Kp e_k + Ki I_k - Kd d_k,     e = r - y,     I_{k+1} = I_k + e_k dt
 
 * derivative on measurement: d_k is the filtered rate of the *measurement* (first-order filter, time constant
-  ``derivative_tau``), so a set-point step does not kick the output;
+  ``derivative_tau``), so a set-point step does not kick the output; or, where the caller has an estimate of the
+  rate (``update(..., rate=)``, e.g. the climb rate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter`),
+  that estimate, as a flight controller takes its rate term from its estimator rather than from a differentiated
+  noisy output. :func:`design_pid` places the poles of state feedback on [s, s_dot, xi], so a rate that equals the
+  true one realises the design exactly; the differentiated measurement only approximates it (a lag of about
+  ``derivative_tau`` + dt / 2);
 * anti-windup by conditional integration: the integral does not grow while the output sits at a limit and
   the error pushes further into it;
 * output limits on v (m/s^2 or rad/s^2), chosen inside what the rotors can deliver at hover.
@@ -98,7 +103,9 @@ def default_limits(params: QuadParams) -> dict[str, tuple[float, float]]:
 class PID:
     """Discrete PID with derivative on measurement, conditional-integration anti-windup and limits.
 
-    ``update(reference, measurement)`` once per control period ``dt`` returns the virtual acceleration. Gains,
+    ``update(reference, measurement, rate=None)`` once per control period ``dt`` returns the virtual acceleration.
+    ``rate`` (same shape as the measurement, or None) replaces the differentiated measurement in the derivative term
+    where it is finite (NaN: no estimate there, the differentiated measurement is used). Gains,
     limits, references and measurements may be numbers (one channel) or arrays of one shape (many channels or
     vehicles, e.g. (N, 4)): every operation is elementwise, so each element follows the scalar law exactly.
     ``angle`` (a bool, or a bool array broadcasting to that shape) wraps the error and the measured increment
@@ -129,7 +136,7 @@ class PID:
         for state in (self.integral, self.rate, self._last, self._started, self.saturated):
             state[ids] = 0
 
-    def update(self, reference, measurement):
+    def update(self, reference, measurement, rate=None):
         g, dt = self.gains, self.dt
         measurement = np.asarray(measurement, dtype=float)
         if self.integral is None:
@@ -142,7 +149,11 @@ class PID:
         self._last = measurement.copy() if same else np.broadcast_to(measurement, self._last.shape).copy()
         self._started[...] = True
         error = self._wrap(np.asarray(reference, dtype=float) - measurement)
-        unclipped = g.kp * error + g.ki * self.integral - g.kd * self.rate
+        derivative = self.rate
+        if rate is not None:  # an estimated rate where one is given (finite), the differentiated measurement elsewhere
+            rate = np.asarray(rate, dtype=float)
+            derivative = np.where(np.isfinite(rate), rate, self.rate)
+        unclipped = g.kp * error + g.ki * self.integral - g.kd * derivative
         out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)
         self.saturated = out != unclipped
         # Conditional integration: integrate unless the output is at a limit and the error pushes further.
@@ -201,13 +212,22 @@ class AttitudeAltitudePID:
         """Clear the state of vehicles ``ids`` (default: all)."""
         self.pid.reset(ids)
 
-    def virtual_acceleration(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2), (4,) or (N, 4)."""
-        return self.pid.update(reference, y)
+    def virtual_acceleration(
+        self, reference: np.ndarray, y: np.ndarray, *, rates: np.ndarray | None = None
+    ) -> np.ndarray:
+        """v = [v_z, v_phi, v_theta, v_psi] of the four PIDs (m/s^2, rad/s^2), (4,) or (N, 4).
 
-    def update(self, reference: np.ndarray, y: np.ndarray) -> np.ndarray:
+        ``rates`` (shape of ``y``, optional): estimated rates [z_dot, phi_dot, theta_dot, psi_dot] (m/s, rad/s) for
+        the derivative terms, NaN where there is none (that channel differentiates its measurement). The closed loop
+        passes the altitude filter's climb rate on z where the altitude is noisy and ``SimulationConfig.altitude_rate``
+        is set (the Controller protocol).
+        """
+        return self.pid.update(reference, y, rate=rates)
+
+    def update(self, reference: np.ndarray, y: np.ndarray, *, rates: np.ndarray | None = None) -> np.ndarray:
         """u = [T, tau_phi, tau_theta, tau_psi] (N, N m) for set-point ``reference`` and measurement ``y``."""
-        return generalised_input(self.virtual_acceleration(reference, y), np.asarray(y)[..., 1:4], self.params)
+        v = self.virtual_acceleration(reference, y, rates=rates)
+        return generalised_input(v, np.asarray(y)[..., 1:4], self.params)
 
 
 @functools.lru_cache(maxsize=256)

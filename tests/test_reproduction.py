@@ -68,3 +68,12 @@ def test_ftc_on_survives_and_ftc_off_is_lost(runs):
         assert after[("True", f"RMSE {axis}")] <= 0.01, after
     for axis in ("z", "phi"):
         assert after[("False", f"RMSE {axis}")] >= max(0.1, 100 * after[("True", f"RMSE {axis}")]), after
+
+
+def test_altitude_rate_reaches_every_run(tmp_path):
+    """ReproductionConfig.altitude_rate (off by default) is passed to every flight's SimulationConfig."""
+    from quadsim.experiments import reproduction
+
+    for flag in (False, True):
+        jobs = reproduction._jobs(ReproductionConfig(seeds=1, sweep=False, altitude_rate=flag), tmp_path)
+        assert jobs and all(job["altitude_rate"] is flag for job in jobs)

@@ -5,11 +5,12 @@ Only what the loop calls is specified; any object with these methods fits (no in
 
 from __future__ import annotations
 
+import inspect
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "Estimator"]
+__all__ = ["Controller", "Estimator", "accepts_rates"]
 
 
 @runtime_checkable
@@ -37,6 +38,11 @@ class Controller(Protocol):
     It returns virtual accelerations v (m/s^2 for z, rad/s^2 for the angles); the loop turns them into
     u = [T, tau] with eq (27) (:func:`quadsim.control.feedback_linearization.generalised_input`), so a PID, a learned
     policy on one axis, or a mix of them all plug in the same way (:class:`quadsim.simulation.ClosedLoop`).
+
+    Optional: a ``virtual_acceleration`` with a keyword parameter named ``rates`` also receives the loop's estimated
+    rates (N, 4) of [z, phi, theta, psi] (m/s, rad/s), NaN where the loop has none; today the altitude filter's
+    climb rate on z where the altitude is noisy and ``SimulationConfig.altitude_rate`` is set, NaN elsewhere
+    (:func:`accepts_rates` detects it; controllers without the parameter are called as before).
     """
 
     def reset(self, ids: np.ndarray | None = None) -> None:
@@ -48,3 +54,14 @@ class Controller(Protocol):
         """v (N, 4) for the set-points ``reference`` and the measurements ``y`` (N, 4) the controllers see (m, rad),
         one row per vehicle of the loop."""
         ...
+
+
+def accepts_rates(controller: object) -> bool:
+    """Whether ``controller.virtual_acceleration`` takes the optional ``rates`` keyword of :class:`Controller`
+    (a parameter of that name, keyword-passable); False where its signature cannot be read."""
+    try:
+        parameters = inspect.signature(controller.virtual_acceleration).parameters
+    except (AttributeError, TypeError, ValueError):
+        return False
+    rates = parameters.get("rates")
+    return rates is not None and rates.kind in (rates.POSITIONAL_OR_KEYWORD, rates.KEYWORD_ONLY)

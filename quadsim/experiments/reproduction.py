@@ -82,7 +82,9 @@ def default_policy() -> Path | None:
 
 @dataclass(frozen=True, kw_only=True)
 class ReproductionConfig:
-    """What to run. ``time_shift`` moves the paper's fault onsets (50-80 s) for short runs (tests)."""
+    """What to run. ``time_shift`` moves the paper's fault onsets (50-80 s) for short runs (tests).
+    ``altitude_rate``: the z PID's rate term from the altitude filter's climb rate (``SimulationConfig.altitude_rate``,
+    off as there; README, "Altitude noise")."""
 
     seeds: int = 5
     duration: float = 100.0
@@ -91,6 +93,7 @@ class ReproductionConfig:
     policy: str | None = None
     workers: int = 2
     sweep: bool = True
+    altitude_rate: bool = False
 
     def __post_init__(self) -> None:
         if self.seeds < 1:
@@ -124,7 +127,9 @@ def _run(job: dict) -> dict:
     """One flight; returns the series the figures need and the numbers."""
     kind, seed = job["kind"], job["seed"]
     noise = NOISE if job.get("noise", True) else (0.0, 0.0, 0.0, 0.0)
-    base = SimulationConfig(duration=job["duration"], sensor_noise_std=noise, seed=seed)
+    base = SimulationConfig(
+        duration=job["duration"], sensor_noise_std=noise, seed=seed, altitude_rate=job.get("altitude_rate", False)
+    )
     reference_value = np.array([1.0, 0.0, 0.0, PSI_SETPOINT])
     controller_axis = "psi"
     if kind in ("scenario", "loss"):
@@ -201,7 +206,8 @@ def _run(job: dict) -> dict:
 
 # ---------------------------------------------------------------------- the whole reproduction
 def _jobs(cfg: ReproductionConfig, out: Path) -> list[dict]:
-    common = {"duration": cfg.duration, "time_shift": cfg.time_shift, "policy": cfg.policy}
+    common = {"duration": cfg.duration, "time_shift": cfg.time_shift, "policy": cfg.policy,
+              "altitude_rate": cfg.altitude_rate}  # fmt: skip
     jobs = []
     for scenario in SCENARIOS:
         for ftc in (True, False):
@@ -333,7 +339,8 @@ def _write_numbers(rows: list[dict], out: Path, cfg: ReproductionConfig, wall: f
         "# Reproduction of the paper's experiments",
         "",
         f"{cfg.seeds} seeds, {cfg.duration:g}-s flights (fault onsets shifted by {cfg.time_shift:g} s), "
-        f"policy: {cfg.policy or 'none (PID on psi)'}; wall time {wall:.1f} s. Mean ± std over the seeds.",
+        f"policy: {cfg.policy or 'none (PID on psi)'}; wall time {wall:.1f} s. Mean ± std over the seeds."
+        + (" z PID's rate term from the altitude filter's climb rate (altitude_rate)." if cfg.altitude_rate else ""),
     ]
     titles = {
         "tracking": "Tracking RMSE (m, rad) before the faults and from 5 s after the last onset",

@@ -47,6 +47,7 @@ from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
 from quadsim.control.feedback_linearization import generalised_input
+from quadsim.control.protocols import accepts_rates
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule
 from quadsim.faults.bank import FaultBank
 from quadsim.physics.batch_plant import BatchPlant
@@ -140,7 +141,10 @@ class SimulationConfig:
     ``altitude_filter``: where the altitude noise (``sensor_noise_std[0]``) is > 0, the controllers see the
     estimate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` (the altitude sensor fused with the IMU's
     vertical acceleration, its own noise seeded by ``SeedSequence([seed, 2])``) in place of the measured z (False:
-    the raw measurement, which the z PID differentiates).
+    the raw measurement, which the z PID differentiates). ``altitude_rate`` (off by default) also hands the filter's
+    climb rate to controllers whose ``virtual_acceleration`` takes ``rates`` (the Controller protocol; the PID and
+    the PID inside a policy controller) for the z PID's rate term, in place of the differentiated estimate: the
+    thrust command 4x quieter, the true height's noise about 17 % larger (README, "Altitude noise").
 
     ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
     there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
@@ -166,6 +170,7 @@ class SimulationConfig:
     observer_method: str | None = None
     hold_position: tuple[float, float] | None = None
     altitude_filter: bool = True
+    altitude_rate: bool = False
 
     def __post_init__(self) -> None:
         for name in ("duration", "physics_dt", "control_dt"):
@@ -519,6 +524,10 @@ class ClosedLoop:
         z_noise = np.array([c.sensor_noise_std[0] if c.altitude_filter else 0.0 for c in configs])
         self.altitude = AltitudeFilter(first.control_dt, z_noise) if z_noise.any() else None
         self._accel_noise = NormalStreams(n, 1) if self.altitude is not None else None
+        # ... and its climb rate for the z PID's rate term (altitude_rate), to controllers taking `rates` (Controller
+        # protocol)
+        self._climb = np.array([c.altitude_rate for c in configs]) & (z_noise > 0)
+        self._rates = bool(self._climb.any()) and accepts_rates(self.controller)
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -783,7 +792,11 @@ class ClosedLoop:
             tilt = self.position_hold.tilt_reference(target, y_c[:, 4:6])
             r = r.copy()
             r[self._holding, 1:3] = tilt[self._holding]
-        v = np.asarray(self.controller.virtual_acceleration(r, y_c4), dtype=float).reshape(n, 4)
+        rates = {}
+        if self._rates:  # z's rate term from the filter's climb rate; NaN: the controller differentiates y there
+            rates = {"rates": np.full((n, 4), np.nan)}
+            rates["rates"][self._climb, 0] = self.altitude.climb_rate()[self._climb]
+        v = np.asarray(self.controller.virtual_acceleration(r, y_c4, **rates), dtype=float).reshape(n, 4)
         if override:
             v = v.copy()
             for i, value in override.items():
