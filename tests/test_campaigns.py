@@ -340,3 +340,13 @@ def test_quick_benchmark_and_leaderboard(tmp_path) -> None:
     assert rates == sorted(rates, reverse=True)
     assert (tmp_path / "b" / "leaderboard.md").is_file() and (tmp_path / "b" / "report.md").is_file()
     assert set(table.column("outcome").to_pylist()) <= {"survived", "crash", "flip", "fly_away", "non_finite"}
+
+
+def test_a_policy_controller_flies_with_the_observation_it_was_trained_with():
+    from quadsim.campaigns.controllers import parse_controller
+    from quadsim.physics.params import QuadParams
+
+    policies = Path(__file__).resolve().parents[1] / "assets" / "policies"
+    noise = parse_controller(f"ddpg:{policies / 'psi_ddpg_noise.zip'}").build(QuadParams(), 0.01, 2)
+    paper = parse_controller("ddpg:shipped").build(QuadParams(), 0.01, 2)
+    assert (noise.observation_mode, paper.observation_mode) == ("estimate", "measurement")

@@ -67,11 +67,14 @@ class ControllerSpec:
         if self.kind == "pid":
             return None
         if self.kind == "policy":
-            from quadsim.agents.ddpg import PolicyController, trained_axis_of
+            from quadsim.agents.ddpg import PolicyController, trained_axis_of, trained_observation_of
 
             model = _load_model(self.policy, self.algo)
-            trained = trained_axis_of(Path(self.policy))
-            return PolicyController(model, axis=self.axis, params=params, control_dt=control_dt, trained_axis=trained)
+            path = Path(self.policy)
+            return PolicyController(
+                model, axis=self.axis, params=params, control_dt=control_dt, trained_axis=trained_axis_of(path),
+                observation=trained_observation_of(path),  # the observation it was trained with
+            )  # fmt: skip
         module_name, _, attr = self.factory.partition(":")
         try:
             factory = getattr(importlib.import_module(module_name), attr)
