@@ -35,7 +35,9 @@ def test_save_video_writes_a_readable_mp4(rollout, tmp_path):
 
 def test_gymnasium_record_video_works_through_the_extra(tmp_path):
     env = gym.make("quadsim:QuadFault-v0", render_mode="rgb_array", episode_steps=3, width=64, height=48)
-    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda episode: True, disable_logger=True)
+    env = gym.wrappers.RecordVideo(
+        env, str(tmp_path / "videos"), episode_trigger=lambda episode: True, disable_logger=True
+    )
     env.reset(seed=0)
     done = False
     while not done:
@@ -44,3 +46,21 @@ def test_gymnasium_record_video_works_through_the_extra(tmp_path):
     env.close()
     (video,) = (tmp_path / "videos").glob("*.mp4")
     assert iio.get_reader(str(video)).count_frames() == 4  # the reset frame and three steps
+
+
+def test_quadsim_evaluate_writes_a_video_and_a_recording_per_episode(tmp_path, monkeypatch):
+    from quadsim.experiments.evaluation import main as evaluate_main
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
+    argv = ["--axes", "psi", "--seeds", "1", "--setpoints", "1", "--duration", "1", "--out", str(tmp_path / "out"),
+            "--video", str(tmp_path / "videos"), "--rerun", str(tmp_path / "episodes.rrd")]  # fmt: skip
+    assert evaluate_main(argv) == 0
+    videos = sorted(p.name for p in (tmp_path / "videos").glob("*.mp4"))
+    assert videos == ["psi-clean-pid-s0-0.mp4", "psi-clean-policy-s0-0.mp4"]
+    assert iio.get_reader(str(tmp_path / "videos" / videos[0])).count_frames() == 10  # 1 s at 10 fps
+    import rerun as rr
+
+    roots = {c.entity_path.split("/")[2] for c in rr.chunk.RrdReader(tmp_path / "episodes.rrd").stream().to_chunks()
+             if c.entity_path.startswith("/vehicles/")}  # fmt: skip
+    assert roots == {"psi-clean-pid-s0-0", "psi-clean-policy-s0-0"}

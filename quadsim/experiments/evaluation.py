@@ -109,8 +109,10 @@ def score_controller(
     seed: int,
     params: QuadParams | None = None,
     settings: EvalSettings | None = None,
+    on_rollout: Callable[[int, Any], None] | None = None,
 ) -> list[dict[str, float]]:
-    """Fly one step response per set-point with a fresh ``make_controller()``; return the metrics of each run."""
+    """Fly one step response per set-point with a fresh ``make_controller()``; return the metrics of each run
+    (``on_rollout(j, rollout)`` sees each flown rollout, j its set-point's index)."""
     settings = settings or EvalSettings()
     params = params or QuadParams.preset("paper")
     i = AXES.index(axis)
@@ -126,6 +128,8 @@ def score_controller(
             seed=seed * 1000 + j,
         )
         roll = simulate(config, lambda _t, ref=ref: ref, controller=make_controller())
+        if on_rollout is not None:
+            on_rollout(j, roll)
         metrics = run_metrics(
             roll.t, roll.y_true[:, i], roll.y_meas[:, i], float(r), angle=axis != "z", settings=settings
         )
@@ -159,6 +163,7 @@ def evaluate(
     settings: EvalSettings | None = None,
     params: QuadParams | None = None,
     progress: bool = False,
+    on_rollout: Callable[[str, Any], None] | None = None,
 ) -> dict[str, Any]:
     """Score PID and the policy on every axis, seed and noise level (module docstring).
 
@@ -174,6 +179,9 @@ def evaluate(
         Step responses per seed and axis.
     noise_levels
         False: no sensor noise; True: :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`.
+    on_rollout
+        Called with each evaluated episode's id (``{axis}-{clean|noise}-{pid|policy}-s{seed}-{k}``) and its
+        :class:`~quadsim.simulation.Rollout` (``quadsim evaluate --video / --rerun``).
 
     Returns
     -------
@@ -211,9 +219,14 @@ def evaluate(
         targets = rng.uniform(*SETPOINT_RANGE[axis], size=setpoints).tolist()
         slot = results.setdefault(axis, {}).setdefault("noise" if noise else "clean", {})
         for name, factory in controllers.items():
+            level = "noise" if noise else "clean"
+            keep = None if on_rollout is None else (
+                lambda j, roll, tag=f"{axis}-{level}-{name}-s{seed}": on_rollout(f"{tag}-{j}", roll)
+            )  # fmt: skip
             runs = score_controller(
-                factory(axis), axis=axis, setpoints=targets, noise=noise, seed=seed, params=params, settings=settings
-            )
+                factory(axis), axis=axis, setpoints=targets, noise=noise, seed=seed, params=params, settings=settings,
+                on_rollout=keep,
+            )  # fmt: skip
             entry = slot.setdefault(name, {"runs": [], "per_seed": []})
             entry["runs"].extend({"seed": seed, **r} for r in runs)
             entry["per_seed"].append({m: float(np.mean([r[m] for r in runs])) for m in METRICS})
@@ -308,6 +321,11 @@ def _atomic_text(path: Path, text: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
+#: Frames per second of ``quadsim evaluate --video``, and the control periods per row of ``--rerun`` (10 Hz).
+VIDEO_FPS = 10
+RERUN_EVERY = 10
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``quadsim evaluate``: PID vs the policy on each axis; writes ``evaluation.json`` and ``evaluation.md``."""
     parser = argparse.ArgumentParser(prog="quadsim evaluate", description=main.__doc__)
@@ -318,8 +336,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=15.0, help="seconds per step response (default 15)")
     parser.add_argument("--noise", action="store_true", help="also score with the default sensor noise on")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--video", type=Path, metavar="DIR",
+        help="an mp4 of each evaluated episode into DIR (the video extra; rendering is slow on the CPU: a 15-s "
+        "episode is 150 frames at 10 fps, so keep --seeds and --setpoints small)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--rerun", type=Path, metavar="FILE",
+        help="every evaluated episode into one Rerun recording (a tree per episode, 10 Hz), for quadsim view",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    episodes: dict[str, Any] = {}
+    on_rollout = None
+    if args.video is not None or args.rerun is not None:
+        if args.video is not None:
+            from quadsim.simulation.video import _imageio
+
+            _imageio()  # the extra is missing: say so before flying anything
+
+        def on_rollout(name: str, rollout) -> None:
+            if args.video is not None:
+                from quadsim.simulation.video import save_video
+
+                save_video(rollout, args.video / f"{name}.mp4", fps=VIDEO_FPS, width=160, height=120)
+            if args.rerun is not None:
+                from quadsim.simulation.batch_recording import thinned
+
+                episodes[name] = thinned(rollout, RERUN_EVERY)
+
     report = evaluate(
         policy=args.policy,
         axes=args.axes,
@@ -328,12 +373,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         noise_levels=(False, True) if args.noise else (False,),
         settings=EvalSettings(duration=args.duration),
         progress=True,
+        on_rollout=on_rollout,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     _atomic_text(args.out / "evaluation.json", json.dumps(_json_safe(report), indent=1))
     table = markdown_table(report)
     _atomic_text(args.out / "evaluation.md", table)
     print(table)
+    if args.video is not None:
+        print(f"wrote {len(list(args.video.glob('*.mp4')))} videos into {args.video}")
+    if args.rerun is not None:
+        from quadsim.simulation.batch_recording import save_batch_rrd
+
+        path = save_batch_rrd(list(episodes.values()), args.rerun, ids=list(episodes))
+        print(f"wrote {path} ({len(episodes)} episodes); open it: quadsim view {path}")
     return 0
 
 
