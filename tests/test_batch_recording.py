@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun as rr
 
 from quadsim.campaigns.command import main as campaign_main
 from quadsim.campaigns.recording import chosen_runs
@@ -19,7 +15,8 @@ from quadsim.faults import preset
 from quadsim.simulation import SimulationConfig, simulate_batch
 from quadsim.simulation.batch_recording import batch_blueprint, save_batch_rrd, thinned
 
-RERUN = Path(sys.executable).with_name("rerun")
+from rerun_checks import entity_chunks, verified
+
 CAMPAIGN = """
 name = "tiny"
 controllers = ["pid+ftc"]
@@ -47,19 +44,6 @@ def rerun_home(tmp_path, monkeypatch):
     return env
 
 
-def _verified(path: Path) -> bool:
-    cmd = [str(RERUN)] if RERUN.is_file() else [sys.executable, "-m", "rerun"]
-    done = subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
-    return done.returncode == 0 and "1 file verified" in done.stdout + done.stderr
-
-
-def _entities(path: Path) -> dict[str, list]:
-    by_entity: dict[str, list] = {}
-    for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
-        by_entity.setdefault(chunk.entity_path, []).append(chunk)
-    return by_entity
-
-
 @pytest.fixture(scope="module")
 def batch():
     configs = [
@@ -73,8 +57,8 @@ def batch():
 def test_one_recording_holds_a_tree_per_vehicle_and_verifies(batch, tmp_path):
     configs, rollouts = batch
     path = save_batch_rrd(rollouts, tmp_path / "batch.rrd", ids=["a", "b", "c"], schedules=[c.faults for c in configs])
-    assert _verified(path)
-    entities = _entities(path)
+    assert verified(path)
+    entities = entity_chunks(path)
     for name in ("a", "b", "c"):
         for leaf in ("world/quad", "world/trail", "plots/outputs/z/true", "plots/thrusts/rotor1", "summary"):
             assert f"/vehicles/{name}/{leaf}" in entities, leaf
@@ -131,8 +115,8 @@ def test_campaign_records_the_chosen_runs(tmp_path, capsys):
                           "--record-runs", "1", "--record-ids", last]) == 0  # fmt: skip
     assert "recording.rrd" in capsys.readouterr().out
     path = out / "recording.rrd"
-    assert _verified(path)
-    entities = _entities(path)
+    assert verified(path)
+    entities = entity_chunks(path)
     assert f"/vehicles/{last}/world/quad" in entities and f"/vehicles/{spec.runs[0].run_id}/world/quad" in entities
     assert len({e.split("/")[2] for e in entities if e.startswith("/vehicles/")}) == 2
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -14,19 +12,13 @@ import rerun as rr
 import quadsim  # noqa: F401  registers QuadFault-v0
 from quadsim.envs.live_rerun import RerunLive, RerunLiveVector
 
-RERUN = Path(sys.executable).with_name("rerun")
+from rerun_checks import verified
 
 
 @pytest.fixture(autouse=True)
 def rerun_home(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
-
-
-def _verified(path: Path) -> bool:
-    cmd = [str(RERUN)] if RERUN.is_file() else [sys.executable, "-m", "rerun"]
-    done = subprocess.run([*cmd, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
-    return done.returncode == 0 and "1 file verified" in done.stdout + done.stderr
 
 
 def _temporal_rows(path: Path) -> dict[str, int]:
@@ -56,7 +48,7 @@ def test_single_env_streams_every_step_and_does_not_change_the_env(tmp_path):
             steps += 1
             done = term or trunc
     live.close()
-    assert _verified(tmp_path / "live.rrd")
+    assert verified(tmp_path / "live.rrd")
     rows = _temporal_rows(tmp_path / "live.rrd")
     assert rows["/world/quad"] == steps == 24
     assert rows["/plots/outputs/psi/measured"] == steps and rows["/plots/faults/T/estimated"] == steps
@@ -70,7 +62,7 @@ def test_vector_env_streams_each_env_under_its_vehicle_tree(tmp_path):
     for _ in range(10):
         live.step(np.zeros((3, 1), dtype=np.float32))
     live.close()
-    assert _verified(tmp_path / "vec.rrd")
+    assert verified(tmp_path / "vec.rrd")
     rows = _temporal_rows(tmp_path / "vec.rrd")
     for i in range(3):
         assert rows[f"/vehicles/{i}/world/quad"] == 10
