@@ -54,7 +54,7 @@ from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
 from quadsim.simulation.disturbances import WindModel, wind_from_config
-from quadsim.simulation.loop import PAPER_SENSORS
+from quadsim.simulation.loop import MAX_SUBSTEPS, PAPER_SENSORS
 
 __all__ = [
     "ACTUATOR_CHANNELS",
@@ -72,9 +72,8 @@ REWARDS = ("paper", "dense")
 #: Bound of y and e in the observation: pi on the angles, the fly-away distance on z (m).
 OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in AXES}
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
-#: At most this many physics steps per control period and control periods per agent step: beyond, one step of the
-#: env would take minutes (a physics_dt of 1e-12 s is accepted by the arithmetic, not by the wall clock).
-MAX_SUBSTEPS = 10_000
+#: At most MAX_SUBSTEPS (quadsim.simulation.loop) physics steps per control period and control periods per agent
+#: step: beyond, one step of the env would take minutes (a physics_dt of 1e-12 s is valid arithmetic, not wall time).
 #: Largest ``integral_limit`` (units x s): the bound of a float32 observation, kept far from float32's range.
 MAX_INTEGRAL_LIMIT = 1e9
 
@@ -384,6 +383,7 @@ class AxisTask:
         """Start a new episode in envs ``ids`` with their current generators (:attr:`rngs`; the caller seeds
         them); returns their observations (len(ids), 3) and one info dict each."""
         ids = np.asarray(ids, dtype=int)
+        self._agent_step = None  # an agent step interrupted before its end is dropped
         seeds, schedules = [], []
         for i, opts in zip(ids.tolist(), options, strict=True):
             rng = self.rngs[i]
@@ -464,9 +464,10 @@ class AxisTask:
         record = loop.step(state["reference"], override=state["override"], keep=_KEEP)
         state["record"] = record
         if self.estimator is not None:  # the first period's measurement was folded in when it was observed
+            rows = slice(None) if flying.all() else np.nonzero(flying)[0]  # an env that stopped keeps its estimate
             if state["periods"] > 0:
-                self.estimator.correct(record["y_control"][:, self.axis_index])
-            self.estimator.predict(state["override"][self.axis_index])
+                self.estimator.correct(record["y_control"][rows, self.axis_index], rows)
+            self.estimator.predict(state["override"][self.axis_index][rows], rows)
         state["periods"] += 1
         sat = record["saturation"]
         state["saturated"] += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)

@@ -99,7 +99,7 @@ class LiveLogger:
         self.steps += 1
         task, loop = self.task, self.task.loop
         y_true, y_meas, _ = loop.measure()
-        signals = getattr(task, "last_signals", {})
+        signals = task.last_signals
         qpos = loop.plant.qpos
         self._rows.append({
             "t": np.full(task.n, self.time), "position": qpos[:, 0:3].copy(), "quat": qpos[:, 3:7].copy(),

@@ -118,3 +118,32 @@ def test_bad_arenas_and_plants_raise_naming_the_field(tmp_path):
         ScenePlant(arena.model, arena.data, prefixes=("drone0/",))
     with pytest.raises(ValueError, match="plant must hold the 3 vehicles"):
         ClosedLoop([SimulationConfig()] * 3, plant=arena.plant())
+
+
+def test_a_full_reset_clears_a_scene_instability():
+    arena = build_arena(2)
+    loop = ClosedLoop([SimulationConfig(seed=i) for i in range(2)], plant=arena.plant())
+    arena.data.qvel[0] = np.nan  # MuJoCo resets the whole scene on its next step and counts a warning
+    loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert loop.plant.failed().all() and set(loop.terminated) == {"non-finite state"}
+    loop.reset()
+    assert not loop.plant.failed().any() and all(r is None for r in loop.terminated)
+    loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert loop.active.all()
+
+
+def test_a_users_scene_keeps_its_angle_unit(tmp_path):
+    path = tmp_path / "degrees.xml"  # MJCF's default angle unit is the degree
+    path.write_text('<mujoco><worldbody><geom name="ground" type="plane" size="5 5 0.1"/>'
+                    '<body name="post" pos="2 2 0.5" euler="0 0 90"><geom type="box" size="0.1 0.2 0.5"/></body>'
+                    "</worldbody></mujoco>")  # fmt: skip
+    arena = build_arena(1, scene=path)
+    np.testing.assert_allclose(arena.model.body("post").quat, [np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)], atol=1e-12)
+
+
+def test_reset_drops_a_period_begun_and_not_ended():
+    loop = ClosedLoop(SimulationConfig())
+    loop.begin_period(np.array([1.0, 0.0, 0.0, 0.0]))  # e.g. a step interrupted between its halves
+    loop.reset()
+    loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert loop.k[0] == 1

@@ -54,14 +54,17 @@ def record_runs(
     runs = chosen_runs(spec, count=count, run_ids=run_ids)
     if not runs:
         raise ValueError("record-runs / record-ids: no run chosen to record")
+    configs = {run.run_id: spec.config(run) for run in runs}
     rollouts = {}
     for name in dict.fromkeys(run.controller for run in runs):  # one batch per controller
         group = [run for run in runs if run.controller == name]
         controller = spec.controller(name).build(spec.params, spec.control_dt, len(group))
-        configs = [spec.config(run) for run in group]
-        flown = simulate_batch(configs, constant_reference(*spec.reference), controller=controller, nthread=nthread)
+        flown = simulate_batch(
+            [configs[run.run_id] for run in group], constant_reference(*spec.reference), controller=controller,
+            nthread=nthread,
+        )  # fmt: skip
         rollouts.update({run.run_id: rollout for run, rollout in zip(group, flown, strict=True)})
-    configs = [spec.config(run) for run in runs]
+    configs = [configs[run.run_id] for run in runs]
     return save_batch_rrd(
         [rollouts[run.run_id] for run in runs],
         Path(out) / RECORDING_FILE,

@@ -348,6 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     episodes: dict[str, Any] = {}
+    videos: list[Path] = []
     on_rollout = None
     if args.video is not None or args.rerun is not None:
         if args.video is not None:
@@ -359,7 +360,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.video is not None:
                 from quadsim.simulation.video import save_video
 
-                save_video(rollout, args.video / f"{name}.mp4", fps=VIDEO_FPS, width=160, height=120)
+                videos.append(save_video(rollout, args.video / f"{name}.mp4", fps=VIDEO_FPS, width=160, height=120))
             if args.rerun is not None:
                 from quadsim.simulation.batch_recording import thinned
 
@@ -381,7 +382,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _atomic_text(args.out / "evaluation.md", table)
     print(table)
     if args.video is not None:
-        print(f"wrote {len(list(args.video.glob('*.mp4')))} videos into {args.video}")
+        print(f"wrote {len(videos)} videos into {args.video}")
     if args.rerun is not None:
         from quadsim.simulation.batch_recording import save_batch_rrd
 

@@ -257,12 +257,17 @@ def write_checkpoint(model: Any, model_dir: Path, state: dict) -> Path:
 
     The folder ``model_dir/checkpoints/step-<N>`` appears complete or not at all; then its files are published to
     ``model_dir`` and all but the newest :data:`KEEP_CHECKPOINTS` folders are removed (module docstring). A
-    checkpoint at a step that already has one is not rewritten. Returns the folder.
+    checkpoint at a step that already has a whole one is not rewritten (a damaged one is). Returns the folder.
     """
     root = model_dir / CHECKPOINTS
     root.mkdir(exist_ok=True)
     steps = int(model.num_timesteps)
     final = root / f"step-{steps:012d}"
+    if final.is_dir():  # one left from a run resumed before it: kept only if whole (a damaged one is rewritten)
+        try:
+            verify_checkpoint(final)
+        except CheckpointError:
+            shutil.rmtree(final)
     if not final.is_dir():
         tmp = root / f".tmp-{steps}-{os.getpid()}"
         shutil.rmtree(tmp, ignore_errors=True)

@@ -130,7 +130,6 @@ def build_arena(
     spec.option.timestep = first.option.timestep
     spec.option.integrator = first.option.integrator
     spec.option.gravity = first.option.gravity
-    spec.compiler.degree = first.compiler.degree
     prefixes = tuple(f"{prefix}{i}/" for i in range(n))
     for i, (p, name) in enumerate(zip(stacked.items, prefixes, strict=True)):
         child = first if i == 0 else vehicle_spec(p, timestep=physics_dt)  # attaching takes the body out of its spec

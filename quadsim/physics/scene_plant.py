@@ -119,10 +119,10 @@ class ScenePlant(VehicleArrays):
         return np.full(self.n, self._warning_count() > self._warnings)
 
     def reset(self, ids: np.ndarray | None = None) -> None:
-        """Vehicles ``ids`` (default: all; then the whole scene, its clock included) back to their initial pose at
-        rest, rotors at hover thrust, external forces cleared."""
-        if ids is None:
-            mujoco.mj_resetData(self.model, self.data)
+        """Vehicles ``ids`` (default: all; all of them: the whole scene, its clock and instability count included)
+        back to their initial pose at rest, rotors at hover thrust, external forces cleared."""
+        if ids is None or np.array_equal(np.unique(np.asarray(ids, dtype=int)), np.arange(self.n)):
+            mujoco.mj_resetData(self.model, self.data)  # every vehicle: the whole scene (and its warnings)
             self._warnings = self._warning_count()
             sel = np.arange(self.n)
         else:

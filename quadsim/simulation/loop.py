@@ -348,6 +348,9 @@ class Rollout:
             target = target.with_name(target.name + ".npz")
         arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
         fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # the permissions of a file written the plain way (mkstemp gives 0600)
         try:
             with os.fdopen(fd, "wb") as fh:
                 np.savez_compressed(
@@ -527,7 +530,7 @@ class ClosedLoop:
         # ... and its climb rate for the z PID's rate term (altitude_rate), to controllers taking `rates` (Controller
         # protocol)
         self._climb = np.array([c.altitude_rate for c in configs]) & (z_noise > 0)
-        self._rates = bool(self._climb.any()) and accepts_rates(self.controller)
+        self._rates = bool(self._climb.any()) and accepts_rates(self.controller)  # others are called as before
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -562,15 +565,16 @@ class ClosedLoop:
                 noise = c.observer_noise if c.observer_method == "kalman" else None
                 if noise is not None and z_noise[i] > 0 and Channel.Z not in sen:  # fed the altitude estimate
                     noise = (altitude_estimate_std(first.control_dt, float(z_noise[i])), *noise[1:])
-                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise)
+                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise,
+                       float(plant.home[i, 2]))  # fmt: skip
                 groups.setdefault(key, []).append(i)
         #: Vehicles whose observer is fed the altitude filter's estimate of z (end_period), not the measured z.
         self._fed_z = (z_noise > 0) & np.array([Channel.Z not in ch for ch in self.channels])
         self._groups = []
-        for (params, act, sen, ftc, model, outputs, method, noise), rows in groups.items():
+        for (params, act, sen, ftc, model, outputs, method, noise, height), rows in groups.items():
             design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
             x0 = np.zeros(design.system.plant.n)
-            x0[0 if model == "paper" else 2] = HOVER_HEIGHT  # z among the states
+            x0[0 if model == "paper" else 2] = height  # z among the states: the vehicles' start height (m)
             self._groups.append(
                 _ObserverGroup(
                     rows=np.array(rows),
@@ -647,6 +651,7 @@ class ClosedLoop:
             if mine.size:
                 g.observer.reset(x0=g.x0, ids=None if mine.size == len(g.rows) else mine)
         self.f_hat[ids] = 0.0
+        self._pending = None  # a period begun and not ended (an interrupted step) is dropped
         self.k[ids] = 0
         self.terminated[ids] = None
         self._flying[ids] = True

@@ -320,13 +320,15 @@ def write_rrd(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.rrd")
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    rec.save(tmp, default_blueprint=default_blueprint)
     try:
+        rec.save(tmp, default_blueprint=default_blueprint)
         try:
             log(rec)
         finally:
             rec.flush()
             rec.disconnect()  # closes the file sink: the footer is written
+        with tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

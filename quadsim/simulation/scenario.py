@@ -63,7 +63,7 @@ from quadsim.physics.linear_model import MODELS
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSOR_NOISE_STD, wind_from_config
-from quadsim.simulation.loop import AUX_SENSORS, PAPER_SENSORS, SimulationConfig
+from quadsim.simulation.loop import AUX_SENSORS, MAX_SUBSTEPS, PAPER_SENSORS, SimulationConfig
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
@@ -89,7 +89,6 @@ _OBSERVER_METHODS = ("place", "lqr", "kalman")
 #: one period cost minutes of wall time).
 MAX_DURATION = 86_400.0
 MAX_CONTROL_DT = 1.0
-MAX_SUBSTEPS = 10_000
 
 
 def _real(where: str, value: Any, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False) -> float:

@@ -90,7 +90,11 @@ def save_video(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.mp4")
     try:
-        imageio.mimwrite(tmp, list(frames), fps=fps, codec="libx264", macro_block_size=8)
+        with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as writer:
+            for frame in frames:
+                writer.append_data(frame)
+        with tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
