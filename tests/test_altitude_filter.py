@@ -65,3 +65,17 @@ def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise(
         if method == "kalman":
             assert np.count_nonzero(np.any(ro.saturation != 0, axis=1)) < 0.01 * len(ro.t)
     assert errors["kalman"] < 0.05 * 5.0 and errors["place"] > 1.4 * errors["kalman"]
+
+
+def test_the_z_agent_observes_the_altitude_the_controllers_see():
+    """QuadFault-v0 on z with altitude noise: y in the observation is the filter's estimate, as for the PID."""
+    import gymnasium as gym
+
+    import quadsim  # noqa: F401  registers QuadFault-v0
+
+    env = gym.make("quadsim:QuadFault-v0", axis="z", sensor_noise_std=(0.03, 0.003, 0.003, 0.008)).unwrapped
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.array([0.05], dtype=np.float32))
+        seen = env.loop.controller_view()[0, 0]
+        assert obs[0] == np.float32(seen) and seen != env.loop.measure()[1][0, 0]

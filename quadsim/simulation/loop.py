@@ -732,8 +732,10 @@ class ClosedLoop:
         return draw if self._aux_noise is None else np.hstack([draw, self._aux_noise.draw(rows)])
 
     def controller_view(self) -> np.ndarray:
-        """y_c of the current period, (N, :attr:`width`): the measurement after FTC output compensation (its first four
-        columns are what the controllers see)."""
+        """y_c of the current period, (N, :attr:`width`): the measurement after FTC output compensation, with the
+        altitude filter's estimate in place of z where the altitude is noisy (its first four columns are what the
+        controllers see). Calling it again in the same period gives the same (the filter's estimate of a period's
+        measurement does not change its state twice)."""
         _, y_f, _ = self.measure()
         y_c = y_f
         for g in self._groups:
@@ -741,6 +743,9 @@ class ClosedLoop:
                 f_hat = self.f_hat[g.rows][:, g.columns] if not g.all_rows else self.f_hat[:, g.columns]
                 y_c = y_c.copy() if y_c is y_f else y_c
                 y_c[g.rows] = g.compensator.output(y_f[g.rows], f_hat)
+        if self.altitude is not None:  # the controllers see the altitude estimate where the altitude is noisy
+            y_c = y_c.copy() if y_c is y_f else y_c
+            y_c[:, 0] = self.altitude.estimate(y_c[:, 0])
         return y_c
 
     def step(
@@ -785,9 +790,6 @@ class ClosedLoop:
         t_max = float(t.max())
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
-        if self.altitude is not None:  # the controllers see the altitude estimate where the altitude is noisy
-            y_c = y_c.copy() if y_c is y_f else y_c
-            y_c[:, 0] = self.altitude.estimate(y_c[:, 0])
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
         r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
         if self.position_hold is not None:  # the outer loop sets roll and pitch from the position fix
