@@ -13,8 +13,8 @@ vector env under ``vehicles/{i}/`` as in a batch recording (:mod:`quadsim.simula
 Time: the timeline ``sim_time`` runs on across episodes (agent steps x ``agent_dt``), and the timeline
 ``episode`` numbers them. Where it goes: a ``rerun.RecordingStream`` of your own (``recording=``, e.g. one that
 ``rr.serve_grpc``/``connect_grpc``/``spawn`` feeds a viewer), or a file (``path=``), or a viewer this wrapper spawns
-(``spawn=True``). Rows are buffered and sent every ``flush_every`` agent steps (and at each reset and close) with
-``send_columns``: a logging call per entity and step would cost more than the step itself
+(``spawn=True``). Rows are buffered and sent every ``flush_every`` agent steps, at each call of ``reset()`` and at
+close, with ``send_columns``: a logging call per entity and step would cost more than the step itself
 (``quadsim bench live_rerun``).
 """
 
@@ -87,8 +87,7 @@ class LiveLogger:
         self.rec.log(f"{self.roots[i]}events/faults", rr.TextLog(text, level=level))
 
     def started(self, ids) -> None:
-        """Envs ``ids`` began an episode (after its reset)."""
-        self.flush()
+        """Envs ``ids`` began an episode (after its reset): an event each (the rows stay buffered)."""
         for i in np.atleast_1d(ids).tolist():
             self.episodes[i] += 1
             setpoint, faults = self.task.setpoint[i], self.task.fault_names[i]
@@ -173,6 +172,7 @@ class RerunLive(gym.Wrapper):
         self.logger = LiveLogger(task, self.rec, [""], flush_every)
 
     def reset(self, **kwargs) -> tuple[Any, dict]:
+        self.logger.flush()
         out = self.env.reset(**kwargs)
         self.logger.started([0])
         return out
@@ -206,6 +206,7 @@ class RerunLiveVector(gym.vector.VectorWrapper):
         self.logger = LiveLogger(task, self.rec, [f"vehicles/{i}/" for i in ids], flush_every)
 
     def reset(self, **kwargs):
+        self.logger.flush()
         out = self.env.reset(**kwargs)
         mask = (kwargs.get("options") or {}).get("reset_mask")
         self.logger.started(np.arange(self.num_envs) if mask is None else np.nonzero(mask)[0])
