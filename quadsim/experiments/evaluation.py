@@ -30,7 +30,6 @@ import argparse
 import json
 import logging
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +45,7 @@ from quadsim.physics.model import HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import SimulationConfig, simulate
+from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
 
 __all__ = ["EvalSettings", "default_policy_path", "evaluate", "main", "run_metrics", "score_controller"]
@@ -313,12 +313,8 @@ def _json_safe(value: Any) -> Any:
 def _atomic_text(path: Path, text: str) -> None:
     """Write ``text`` to a temporary file beside ``path``, then move it over ``path`` (an old file survives a
     failed write)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
+    with replacing(path) as tmp:
         tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 #: Frames per second of ``quadsim evaluate --video``, and the control periods per row of ``--rerun`` (10 Hz).

@@ -31,7 +31,6 @@ import ast
 import dataclasses
 import functools
 import os
-import tempfile
 import zipfile
 import zlib
 from collections.abc import Callable, Sequence
@@ -57,6 +56,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, wrap_angle
 from quadsim.physics.vehicle_arrays import VehicleArrays
+from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import WindBatch, WindModel
 from quadsim.simulation.random_streams import NormalStreams
 
@@ -347,25 +347,14 @@ class Rollout:
         if target.suffix != ".npz":
             target = target.with_name(target.name + ".npz")
         arrays = {k: v for k, v in self.__dict__.items() if isinstance(v, np.ndarray)}
-        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # the permissions of a file written the plain way (mkstemp gives 0600)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(
-                    fh,
-                    **arrays,
-                    channels=np.array(self.channels, dtype=str),
-                    terminated=np.array(self.terminated or ""),
-                    meta=np.array(repr(self.meta)),
-                )
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with replacing(target) as tmp, tmp.open("wb") as fh:
+            np.savez_compressed(
+                fh,
+                **arrays,
+                channels=np.array(self.channels, dtype=str),
+                terminated=np.array(self.terminated or ""),
+                meta=np.array(repr(self.meta)),
+            )
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Rollout:

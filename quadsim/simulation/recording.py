@@ -26,7 +26,6 @@ writes one file offline; :func:`view` opens the viewer on it.
 from __future__ import annotations
 
 import hashlib
-import os
 import subprocess
 import sys
 import uuid
@@ -41,6 +40,7 @@ from quadsim.faults import FaultSchedule
 from quadsim.physics.mixer import ROTOR_DIRECTIONS
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import quat_wxyz_to_xyzw
+from quadsim.simulation.atomic import replacing
 from quadsim.simulation.loop import Rollout
 
 __all__ = [
@@ -316,23 +316,15 @@ def write_rrd(
     """Write what ``log(rec)`` logs to the ``.rrd`` file ``path`` (its folder created), atomically: into a temporary
     file beside it that replaces ``path`` only once complete (``os.replace``), so a failed or killed save leaves an
     existing file untouched. Returns ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.rrd")
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    try:
+    with replacing(path) as tmp:
         rec.save(tmp, default_blueprint=default_blueprint)
         try:
             log(rec)
         finally:
             rec.flush()
             rec.disconnect()  # closes the file sink: the footer is written
-        with tmp.open("rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def _rerun_command() -> list[str]:

@@ -9,8 +9,7 @@ which Gymnasium's ``RecordVideo`` also uses, and imageio-ffmpeg with its own ffm
 
 from __future__ import annotations
 
-import os
-import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import mujoco
@@ -18,9 +17,10 @@ import numpy as np
 
 from quadsim.physics.model import build_model
 from quadsim.physics.params import QuadParams
+from quadsim.simulation.atomic import replacing
 from quadsim.simulation.loop import Rollout
 
-__all__ = ["DEFAULT_FPS", "render_frames", "save_video"]
+__all__ = ["DEFAULT_FPS", "iter_frames", "render_frames", "save_video"]
 
 #: Frames per second of simulated time.
 DEFAULT_FPS = 30
@@ -37,7 +37,7 @@ def _imageio():
     return imageio
 
 
-def render_frames(
+def iter_frames(
     rollout: Rollout,
     *,
     params: QuadParams | None = None,
@@ -45,15 +45,15 @@ def render_frames(
     width: int = 320,
     height: int = 240,
     camera: str = "chase",
-) -> np.ndarray:
-    """(F, height, width, 3) uint8 frames of ``rollout`` seen from ``camera`` (``chase`` follows the vehicle,
-    ``overview`` is fixed), one every ``1 / fps`` s of simulated time."""
+) -> Iterator[np.ndarray]:
+    """The (height, width, 3) uint8 frames of ``rollout`` seen from ``camera`` (``chase`` follows the vehicle,
+    ``overview`` is fixed), one every ``1 / fps`` s of simulated time, rendered one at a time. Bad arguments raise
+    ValueError before the first frame."""
     if rollout.t.size == 0 or rollout.position.shape[0] != rollout.t.size:
         raise ValueError("render_frames: the rollout must have recorded t, position and quat (record them)")
     if not (isinstance(fps, int) and fps >= 1):
         raise ValueError(f"fps must be an integer >= 1, got {fps!r}")
     model = build_model(params)
-    data = mujoco.MjData(model)
     try:
         camera_id = model.camera(camera).id
     except KeyError:
@@ -61,15 +61,23 @@ def render_frames(
         raise ValueError(f"camera must be one of {names}, got {camera!r}") from None
     times = np.arange(rollout.t[0], rollout.t[-1] + 1e-12, 1.0 / fps)
     rows = np.minimum(np.searchsorted(rollout.t, times - 1e-12), rollout.t.size - 1)
-    frames = np.empty((rows.size, height, width, 3), dtype=np.uint8)
+    return _render(model, camera_id, rollout, rows, width, height)
+
+
+def _render(model: mujoco.MjModel, camera_id: int, rollout: Rollout, rows: np.ndarray, width: int, height: int):
+    data = mujoco.MjData(model)
     with mujoco.Renderer(model, height=height, width=width) as renderer:
-        for f, k in enumerate(rows):
+        for k in rows:
             data.qpos[0:3] = rollout.position[k]
             data.qpos[3:7] = rollout.quat[k]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera_id)
-            frames[f] = renderer.render()
-    return frames
+            yield renderer.render()
+
+
+def render_frames(rollout: Rollout, **kwargs) -> np.ndarray:
+    """(F, height, width, 3) uint8: every frame of :func:`iter_frames` (same keyword arguments) at once."""
+    return np.stack(list(iter_frames(rollout, **kwargs)))
 
 
 def save_video(
@@ -82,20 +90,11 @@ def save_video(
     height: int = 240,
     camera: str = "chase",
 ) -> Path:
-    """Write the mp4 of ``rollout`` (:func:`render_frames`) to ``path`` (its folder created), atomically: a
-    temporary file beside it replaces ``path`` only once complete. Returns ``path``."""
+    """Write the mp4 of ``rollout`` (:func:`iter_frames`, one frame in memory at a time) to ``path`` (its folder
+    created), atomically (:func:`quadsim.simulation.atomic.replacing`). Returns ``path``."""
     imageio = _imageio()
-    frames = render_frames(rollout, params=params, fps=fps, width=width, height=height, camera=camera)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp.mp4")
-    try:
-        with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as writer:
-            for frame in frames:
-                writer.append_data(frame)
-        with tmp.open("rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    frames = iter_frames(rollout, params=params, fps=fps, width=width, height=height, camera=camera)
+    with replacing(path) as tmp, imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8) as writer:
+        for frame in frames:
+            writer.append_data(frame)
+    return Path(path)
