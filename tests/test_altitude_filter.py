@@ -52,7 +52,7 @@ def test_filtered_altitude_keeps_the_thrust_off_its_limits() -> None:
 def test_noise_weighted_observer_estimates_the_thrust_bias_under_altitude_noise() -> None:
     """Paper-3's 5 N thrust bias (onsets 45 s earlier) with the default noise on every output, z included, both
     observers fed the filter's altitude estimate: the Kalman-weighted one within 5 %, pole placement (too fast for
-    the noise) at about 5 %, well above it."""
+    the noise) more than 1.4 times its error (about 5 % of the bias)."""
     errors = {}
     for method in ("place", "kalman"):
         config = SimulationConfig(
