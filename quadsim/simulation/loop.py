@@ -742,6 +742,7 @@ class ClosedLoop:
         reference: np.ndarray,
         *,
         override: dict[int, np.ndarray | float] | None = None,
+        command: dict[int, np.ndarray | float] | None = None,
         keep: Sequence[str] | None = None,
     ) -> dict:
         """One control period with set-points ``reference`` ((N, 4) or (4,) for all); returns what was measured
@@ -749,7 +750,10 @@ class ClosedLoop:
 
         ``override`` replaces the controller's virtual acceleration of some channels ({index: v}, index 0-3 of
         [z, phi, theta, psi]; v (N,) or one number; m/s^2 or rad/s^2): the hook through which an agent drives an
-        axis. ``keep`` names the signals of :data:`RECORDED` to return (default: all; ``()`` for none, the
+        axis. ``command`` replaces channels of the generalised input u after eq (27) ({index: u}, index 0-3 of
+        [T, tau_phi, tau_theta, tau_psi]; N, N m): the hook of an agent that commands thrust or torques (or, through
+        :meth:`quadsim.physics.mixer.Mixer.wrench`, the rotor thrusts); FTC input compensation, actuator faults, the
+        mixer's saturation and rotor faults act on it as on the controller's. ``keep`` names the signals of :data:`RECORDED` to return (default: all; ``()`` for none, the
         cheapest). Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
         vehicle has terminated raises RuntimeError.
 
@@ -757,7 +761,7 @@ class ClosedLoop:
         physics (:meth:`advance`) and :meth:`end_period` (observer, estimators, termination); a caller that steps the
         physics itself (the ``dm_control`` suite) calls the two halves around its own step.
         """
-        record = self.begin_period(reference, override=override, keep=keep)
+        record = self.begin_period(reference, override=override, command=command, keep=keep)
         self.advance()
         self.end_period()
         return record
@@ -767,6 +771,7 @@ class ClosedLoop:
         reference: np.ndarray,
         *,
         override: dict[int, np.ndarray | float] | None = None,
+        command: dict[int, np.ndarray | float] | None = None,
         keep: Sequence[str] | None = None,
     ) -> dict:
         """The first half of :meth:`step` (same arguments and return): everything before the period's physics."""
@@ -798,6 +803,10 @@ class ClosedLoop:
             for i, value in override.items():
                 v[:, i] = value
         u_cmd = generalised_input(v, y_c4[:, 1:], self.params)
+        if command:
+            u_cmd = u_cmd.copy()
+            for i, value in command.items():
+                u_cmd[:, i] = value
         u = u_cmd
         for g in self._groups:
             if g.compensator.enabled and len(g.compensator.actuator_indices):
