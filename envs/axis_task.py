@@ -38,23 +38,34 @@ Episodes (NOTES item 8)
 from __future__ import annotations
 
 import functools
+import inspect
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
 from quadsim.control.feedback_linearization import channel_damping
+from quadsim.envs.action_modes import ACTIONS, action_mode
+from quadsim.envs.observation_modes import (
+    ATTITUDES,
+    BOUNDS,
+    ObservationLayout,
+    sensors_parts,
+    sensors_values,
+    state_parts,
+    state_values,
+)
+from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_reward
 from quadsim.faults import FaultSchedule, FaultSpec, preset
-from quadsim.faults.sampling import FaultDistribution
+from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
 from quadsim.simulation import FLY_AWAY, ClosedLoop, SimulationConfig
 from quadsim.simulation.disturbances import WindModel, wind_from_config
-from quadsim.simulation.loop import MAX_SUBSTEPS, PAPER_SENSORS
+from quadsim.simulation.loop import AUX_SENSORS, MAX_SUBSTEPS, PAPER_SENSORS
 
 __all__ = [
     "ACTUATOR_CHANNELS",
@@ -63,12 +74,13 @@ __all__ = [
     "OBSERVATIONS",
     "OBSERVATION_BOUND",
     "REWARDS",
+    "TASK_KEYWORDS",
     "AxisEstimator",
     "AxisTask",
 ]
 
 DEFAULT_SETPOINT_RANGE = {"z": (0.5, 2.0), "phi": (-0.3, 0.3), "theta": (-0.3, 0.3), "psi": (-np.pi / 2, np.pi / 2)}
-REWARDS = ("paper", "dense")
+REWARDS = ("paper", "dense", "position")
 #: Bound of y and e in the observation: pi on the angles, the fly-away distance on z (m).
 OBSERVATION_BOUND = {a: (float(np.pi) if a in ANGLE_AXES else FLY_AWAY) for a in AXES}
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
@@ -87,28 +99,28 @@ def _is_int(value: Any) -> bool:
     return not isinstance(value, bool | np.bool_) and isinstance(value, int | np.integer)
 
 
-FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution
+FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution | RotorFaultDistribution
 #: The loop signals a step of the task reads.
 _KEEP = ("y_control", "f_actuator", "f_sensor", "f_hat", "saturation")
 
 
 def parse_faults(faults: FaultsArg) -> FaultSchedule | FaultDistribution | None:
     """The ``faults`` keyword of the envs: None, a preset name, a schedule, a list of specs or a distribution."""
-    if faults is None or isinstance(faults, FaultSchedule | FaultDistribution):
+    if faults is None or isinstance(faults, FaultSchedule | FaultDistribution | RotorFaultDistribution):
         return faults
     if isinstance(faults, str):
         return preset(faults)
     if isinstance(faults, Sequence) and all(isinstance(f, FaultSpec) for f in faults):
         return FaultSchedule(tuple(faults))
     raise ValueError(
-        "QuadFaultEnv: faults must be None, a preset name, a FaultSchedule, a list of FaultSpec or a "
-        f"FaultDistribution, got {type(faults).__name__}"
+        "QuadFaultEnv: faults must be None, a preset name, a FaultSchedule, a list of FaultSpec, a "
+        f"FaultDistribution or a RotorFaultDistribution, got {type(faults).__name__}"
     )
 
 
 #: What the agent observes of its axis (``observation`` keyword): the measurement y the controllers see (the paper's
 #: x_r, default) or the :class:`AxisEstimator`'s estimate of it.
-OBSERVATIONS = ("measurement", "estimate")
+OBSERVATIONS = ("measurement", "paper", "estimate", "state", "sensors")
 #: Process noise of :class:`AxisEstimator` per control period, in units of the measurement-noise variance: on the
 #: channel's acceleration and on the random walk of its disturbance.
 ESTIMATOR_PROCESS_NOISE = (1e-2, 1e-3)
@@ -216,7 +228,7 @@ class AxisTask:
         faults: FaultsArg = None,
         observer: bool = True,
         ftc: bool = True,
-        reward: str = "paper",
+        reward: str | None = None,
         agent_dt: float = 0.1,
         control_dt: float = 0.01,
         physics_dt: float = DEFAULT_PHYSICS_DT,
@@ -232,13 +244,63 @@ class AxisTask:
         sensors: tuple[str, ...] = PAPER_SENSORS,
         observer_model: str = "paper",
         observation: str = "measurement",
+        action: str = "axis",
+        task: str = "setpoint",
+        attitude: str = "quaternion",
+        observe_fault_estimates: bool = False,
+        observe_last_action: bool = False,
+        target_range: float = 0.5,
+        trajectory: str = "figure8",
+        period: float = 20.0,
+        success_band: float | None = None,
     ) -> None:
         if not (isinstance(axis, str) and axis in AXES):
             raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
-        if not (isinstance(reward, str) and reward in REWARDS):
-            raise ValueError(f"QuadFaultEnv: reward must be one of {REWARDS}, got {reward!r}")
+        if not (isinstance(task, str) and task in TASKS):
+            raise ValueError(f"QuadFaultEnv: task must be one of {TASKS}, got {task!r}")
+        if not (isinstance(action, str) and action in ACTIONS):
+            raise ValueError(f"QuadFaultEnv: action must be one of {ACTIONS}, got {action!r}")
         if not (isinstance(observation, str) and observation in OBSERVATIONS):
             raise ValueError(f"QuadFaultEnv: observation must be one of {OBSERVATIONS}, got {observation!r}")
+        observation = "measurement" if observation == "paper" else observation
+        #: Whether the task's target is a position (hover, trajectory; fault_recovery off the axis mode).
+        self.position_task = task in ("hover", "trajectory") or (task == "fault_recovery" and action != "axis")
+        if action == "axis" and task in ("hover", "trajectory"):
+            raise ValueError(
+                f"QuadFaultEnv: task {task!r} needs an action that commands the whole vehicle "
+                f"({[a for a in ACTIONS if a != 'axis']}); action 'axis' leaves x and y to nobody"
+            )
+        if self.position_task and observation in ("measurement", "estimate"):
+            raise ValueError(
+                f"QuadFaultEnv: observation {observation!r} is the paper's one-axis observation; task {task!r} "
+                f"with action {action!r} needs 'state' or 'sensors'"
+            )
+        if observation == "estimate" and action != "axis":
+            raise ValueError("QuadFaultEnv: observation 'estimate' filters the axis of action 'axis'; use 'state'")
+        if reward is None:
+            reward = "position" if self.position_task else "paper"
+        allowed_rewards = ("position",) if self.position_task else ("paper", "dense")
+        if not (isinstance(reward, str) and reward in allowed_rewards):
+            raise ValueError(
+                f"QuadFaultEnv: reward must be one of {allowed_rewards} for task {task!r} with action {action!r}, "
+                f"got {reward!r}"
+            )
+        if not (isinstance(attitude, str) and attitude in ATTITUDES):
+            raise ValueError(f"QuadFaultEnv: attitude must be one of {ATTITUDES}, got {attitude!r}")
+        if not (isinstance(trajectory, str) and trajectory in TRAJECTORIES):
+            raise ValueError(f"QuadFaultEnv: trajectory must be one of {TRAJECTORIES}, got {trajectory!r}")
+        for name, value in (("observe_fault_estimates", observe_fault_estimates),
+                            ("observe_last_action", observe_last_action)):  # fmt: skip
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"QuadFaultEnv: {name} must be True or False, got {value!r}")
+        if not (_is_real(target_range) and np.isfinite(target_range) and 0 < target_range <= FLY_AWAY / 2):
+            raise ValueError(
+                f"QuadFaultEnv: target_range must be a number in (0, {FLY_AWAY / 2:g}] m, got {target_range!r}"
+            )
+        if not (_is_real(period) and np.isfinite(period) and period > 0):
+            raise ValueError(f"QuadFaultEnv: period must be a finite number > 0 s, got {period!r}")
+        if success_band is not None and not (_is_real(success_band) and np.isfinite(success_band) and success_band > 0):
+            raise ValueError(f"QuadFaultEnv: success_band must be a finite number > 0 or None, got {success_band!r}")
         if not isinstance(observer_model, str):
             raise ValueError(f"QuadFaultEnv: observer_model must be 'paper' or 'full', got {observer_model!r}")
         if not (_is_int(episode_steps) and episode_steps >= 1):
@@ -313,7 +375,16 @@ class AxisTask:
             if observation == "estimate"
             else None
         )  # fmt: skip
+        self.task_name = task
+        self.action_mode = action_mode(action, self.params, axis)
+        if faults is None and task == "fault_recovery":  # the task's default fault distributions (envs.tasks)
+            faults = (
+                FaultDistribution(probability=1.0, onset=(10.0, 50.0)) if action == "axis" else RotorFaultDistribution()
+            )
         self.fault_source = parse_faults(faults)
+        if success_band is None:
+            success_band = 0.1 if self.position_task else (0.05 if task == "fault_recovery" else tolerance)
+        self.success_band = float(success_band)
         #: The fault channels the observer estimates (the four actuator channels; none without observer).
         self.estimated = ACTUATOR_CHANNELS if observer else ()
         winds = [
@@ -346,17 +417,32 @@ class AxisTask:
         ]
         self.loop = ClosedLoop(configs, nthread=nthread, plant=plant)
         bound_y = OBSERVATION_BOUND[axis]
-        self.observation_space = spaces.Box(
-            low=np.array([-bound_y, -bound_y, -integral_limit], dtype=np.float32),
-            high=np.array([bound_y, bound_y, integral_limit], dtype=np.float32),
-            dtype=np.float32,
-        )
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.attitude = attitude
+        self.sensors = configs[0].sensors
+        self._sensor_columns = np.array([(PAPER_SENSORS + AUX_SENSORS).index(x) for x in self.sensors])
+        if observation in ("measurement", "estimate"):
+            parts = [("axis", 3, np.array([bound_y, bound_y, integral_limit]))]
+        elif observation == "state":
+            parts = state_parts(attitude)
+        else:
+            parts = sensors_parts(self.sensors)
+        if observe_fault_estimates:
+            parts.append(("fault_estimates", 4, BOUNDS["fault_estimates"]))
+        if observe_last_action:
+            parts.append(("last_action", self.action_mode.dim, BOUNDS["last_action"]))
+        #: The parts of the observation, their slices and bounds (:mod:`quadsim.envs.observation_modes`).
+        self.layout = ObservationLayout(parts)
+        self.observation_space = self.layout.space
+        self.action_space = self.action_mode.space
+        self.targets = TaskTargets(task, self.loop.plant.home, target_range=target_range, period=period,
+                                   trajectory=trajectory)  # fmt: skip
         self.rngs: list[np.random.Generator] = [seeding.np_random()[0] for _ in range(n)]
         self.steps = np.zeros(n, dtype=np.int64)
         self.integral = np.zeros(n)
         self.setpoint = np.zeros(n)
-        self.last_obs = np.zeros((n, 3), dtype=np.float32)
+        self.last_obs = np.zeros((n, self.layout.space.shape[0]), dtype=np.float32)
+        self.last_action = np.zeros((n, self.action_mode.dim))
+        self._error_sum = np.zeros(n)  # sum of |p* - p| over the episode's agent steps (trajectory success)
         self.fault_names = ["none"] * n
         self._agent_step: dict[str, Any] | None = None
 
@@ -373,15 +459,57 @@ class AxisTask:
         return obs.astype(np.float32)
 
     def reference(self) -> np.ndarray:
-        """(N, 4) set-points: hover at 1 m, the episode's set-point on the agent's axis."""
+        """(N, 4) set-points [z, phi, theta, psi]: hover at 1 m, the episode's set-point on the agent's axis; on a
+        position task the target's height and heading now (:mod:`quadsim.envs.tasks`)."""
         r = np.tile([HOVER_HEIGHT, 0.0, 0.0, 0.0], (self.n, 1))
-        r[:, self.axis_index] = self.setpoint
+        if self.position_task:
+            p_star, _, psi_star = self.targets.at(self.loop.t)
+            r[:, 0], r[:, 3] = p_star[:, 2], psi_star
+        else:
+            r[:, self.axis_index] = self.setpoint
         return r
+
+    def target_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p*, v*, [phi*, theta*, psi*]) of every env now, (N, 3) each (m, m/s, rad): the position task's target,
+        or on a set-point task the start's x, y at the set-point height, at rest, at the set-point attitude."""
+        if self.position_task:
+            p_star, v_star, psi_star = self.targets.at(self.loop.t)
+            return p_star, v_star, np.stack([np.zeros(self.n), np.zeros(self.n), psi_star], axis=1)
+        r = self.reference()
+        p_star = self.loop.plant.home.copy()
+        p_star[:, 2] = r[:, 0]
+        return p_star, np.zeros((self.n, 3)), r[:, 1:]
+
+    def _observation(self, core: np.ndarray | None, y_control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, D) observation of every env and (N,) flags of the clipped ones, from the paper's part ``core``
+        (N, 3; None in the state and sensors modes) and the (N, width) outputs the controllers see."""
+        if self.layout.names == ["axis"]:  # the paper's observation: clipped and reported in _observe
+            return core, np.zeros(self.n, dtype=bool)
+        loop, values = self.loop, {}
+        if core is not None:
+            values["axis"] = core
+        elif self.observation == "state":
+            plant = loop.plant
+            values.update(state_values(plant.qpos[:, :7], plant.qvel[:, :6], plant.home, self.target_state(),
+                                       self.attitude))  # fmt: skip
+        else:
+            target = None
+            if "x" in self.sensors:  # the target in the position fix's frame: relative to the start, heading-aligned
+                rel = self.target_state()[0][:, :2] - loop.plant.home[:, :2]
+                c, s = np.cos(y_control[:, 3]), np.sin(y_control[:, 3])
+                target = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+            values.update(sensors_values(y_control, self._sensor_columns, self.sensors, loop.plant.qvel[:, 3:6],
+                                         self.reference(), target))  # fmt: skip
+        if "fault_estimates" in self.layout.slices:
+            values["fault_estimates"] = loop.f_hat[:, :4]
+        if "last_action" in self.layout.slices:
+            values["last_action"] = self.last_action
+        return self.layout.assemble(values)
 
     # ------------------------------------------------------------------ episodes
     def reset(self, ids: Sequence[int], options: Sequence[dict[str, Any] | None]) -> tuple[np.ndarray, list[dict]]:
         """Start a new episode in envs ``ids`` with their current generators (:attr:`rngs`; the caller seeds
-        them); returns their observations (len(ids), 3) and one info dict each."""
+        them); returns their observations (len(ids), D) and one info dict each."""
         ids = np.asarray(ids, dtype=int)
         self._agent_step = None  # an agent step interrupted before its end is dropped
         seeds, schedules = [], []
@@ -397,24 +525,33 @@ class AxisTask:
             else:
                 self.setpoint[i] = float(rng.uniform(*self.setpoint_range))
             source = self.fault_source
-            schedule = source.sample(rng) if isinstance(source, FaultDistribution) else source
+            schedule = source.sample(rng) if isinstance(source, FaultDistribution | RotorFaultDistribution) else source
             schedules.append(schedule or FaultSchedule(()))
             seeds.append(int(rng.integers(2**31)))
             self.fault_names[i] = schedules[-1].name
+            self.targets.reset(i, rng)
         self.steps[ids] = 0
         self.integral[ids] = 0.0
+        self.last_action[ids] = 0.0
+        self._error_sum[ids] = 0.0
         self.loop.reset(ids, seeds=seeds, faults=schedules)
-        y_axis = self.loop.controller_view()[ids, self.axis_index]
-        if self.estimator is not None:
-            self.estimator.reset(ids, y_axis)
-            y_axis = self.estimator.correct(y_axis, ids)
-        obs = self._observe(y_axis, self._error(y_axis, ids), ids)
+        y_control = self.loop.controller_view()
+        core = None
+        if self.observation in ("measurement", "estimate"):
+            y_axis = y_control[ids, self.axis_index]
+            if self.estimator is not None:
+                self.estimator.reset(ids, y_axis)
+                y_axis = self.estimator.correct(y_axis, ids)
+            core = np.zeros((self.n, 3), dtype=np.float32)
+            core[ids] = self._observe(y_axis, self._error(y_axis, ids), ids)
+        obs = self._observation(core, y_control)[0][ids]
         self.last_obs[ids] = obs
         infos = [{"setpoint": float(self.setpoint[i]), "faults": self.fault_names[i]} for i in ids.tolist()]
         return obs, infos
 
     def check_actions(self, actions: Any) -> np.ndarray:
-        """(N,) actions from an (N, 1) (or, one env, (1,) or ()) array; NaN, inf or a wrong shape raise."""
+        """(N, dim) actions from an (N, dim) array (dim 1: also (N,); one env: also (dim,), and () for dim 1);
+        NaN, inf or a wrong shape raise."""
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
@@ -422,16 +559,22 @@ class AxisTask:
                 f"QuadFaultEnv.step: action must be real numbers in [-1, 1] (an array like action_space.sample()), "
                 f"got {actions!r}"
             ) from None
-        allowed = ((self.n, 1), (self.n,)) if self.n > 1 else ((1, 1), (1,), ())
+        dim = self.action_mode.dim
+        allowed = {(self.n, dim)} | ({(self.n,)} if dim == 1 else set())
+        if self.n == 1:
+            allowed |= {(dim,)} | ({()} if dim == 1 else set())
         if a.shape not in allowed:
-            want = f"({self.n}, 1)" if self.n > 1 else "(1,) (a value in [-1, 1])"
+            if self.n > 1:
+                want = f"({self.n}, {dim})"
+            else:
+                want = "(1,) (a value in [-1, 1])" if dim == 1 else f"({dim},) (values in [-1, 1])"
             raise ValueError(f"QuadFaultEnv.step: action must have shape {want}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"QuadFaultEnv.step: action must be finite, got {actions!r}")
-        return a.reshape(self.n)
+        return a.reshape(self.n, dim)
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One agent step of every env from its (N,) actions: (obs, reward, terminated, truncated, info) with
+        """One agent step of every env from its (N, dim) actions: (obs, reward, terminated, truncated, info) with
         (N, ...) arrays in ``info`` (no reset: the envs decide when)."""
         self.begin_step(actions)
         for _ in range(self.control_periods):
@@ -440,16 +583,19 @@ class AxisTask:
         return self.end_step()
 
     def begin_step(self, actions: np.ndarray) -> None:
-        """Start an agent step with the (N,) ``actions`` (checked by :meth:`check_actions`)."""
+        """Start an agent step with the (N, dim) ``actions`` (checked by :meth:`check_actions`)."""
         loop = self.loop
         if not loop.active.all():
             stopped = np.nonzero(~loop.active)[0].tolist()
             raise RuntimeError(f"QuadFaultEnv.step called after the episode terminated (envs {stopped}); call reset()")
+        actions = np.asarray(actions, dtype=float).reshape(self.n, self.action_mode.dim)
         clipped = np.clip(actions, -1.0, 1.0)
+        override, command = (None, None) if self.action_mode.per_period else self.action_mode.hooks(clipped)
         self._agent_step = {
             "actions": actions,
             "clipped": clipped,
-            "override": {self.axis_index: clipped * self.action_scale},
+            "override": override,
+            "command": command,
             "reference": self.reference(),
             "saturated": np.zeros(self.n, dtype=np.int64),
             "frozen": {},  # rows of the envs that stopped before the agent step's last period
@@ -461,13 +607,16 @@ class AxisTask:
         """One control period of the agent step begun; False once every env has stopped (no more to run)."""
         loop, state = self.loop, self._agent_step
         flying = loop.active
-        record = loop.step(state["reference"], override=state["override"], keep=_KEEP)
+        override, command = state["override"], state["command"]
+        if self.action_mode.per_period:  # the inner rate loop reads the gyro every period
+            override, command = self.action_mode.hooks(state["clipped"], loop.plant.qvel[:, 3:6])
+        record = loop.step(state["reference"], override=override, command=command, keep=_KEEP)
         state["record"] = record
         if self.estimator is not None:  # the first period's measurement was folded in when it was observed
             rows = slice(None) if flying.all() else np.nonzero(flying)[0]  # an env that stopped keeps its estimate
             if state["periods"] > 0:
                 self.estimator.correct(record["y_control"][rows, self.axis_index], rows)
-            self.estimator.predict(state["override"][self.axis_index][rows], rows)
+            self.estimator.predict(override[self.axis_index][rows], rows)
         state["periods"] += 1
         sat = record["saturation"]
         state["saturated"] += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
@@ -498,36 +647,66 @@ class AxisTask:
         termination = loop.terminated.copy()
         done = ~np.equal(termination, None)
         self.steps += 1
+        self.last_action = clipped
         # After a termination the state may be non-finite: observe the last flown period's measurement instead.
         y_now = loop.controller_view() if not done.all() else y_c
-        y_obs = np.where(done[:, None], y_c, y_now)[:, self.axis_index]
+        y_all = np.where(done[:, None], y_c, y_now)
+        y_obs = y_all[:, self.axis_index]
         if self.estimator is not None:
             y_obs = self.estimator.correct(y_obs)
         e = self._error(y_obs)
         finite = np.isfinite(e) & np.isfinite(y_obs)
         raw_integral = np.where(finite, self.integral + e * self.agent_dt, self.integral)
         self.integral = np.clip(raw_integral, -self.integral_limit, self.integral_limit)
-        bound = float(self.observation_space.high[1])
-        obs = np.where(finite[:, None], self._observe(y_obs, np.clip(e, -bound, bound)), self.last_obs)
+        core = None
+        if self.observation in ("measurement", "estimate"):
+            bound = float(self.layout.bound[1])
+            core = self._observe(y_obs, np.clip(e, -bound, bound))
+        new_obs, obs_clipped = self._observation(core, y_all)
+        if core is None or len(self.layout.names) > 1:
+            finite &= np.isfinite(new_obs).all(axis=1)
+        obs = np.where(finite[:, None], new_obs, self.last_obs)
         termination[~finite & ~done] = "non-finite state"
         loop.stop(~finite & ~done, "non-finite state")
         self.last_obs = obs.astype(np.float32)
-        in_tolerance = finite & (np.abs(np.where(finite, e, np.inf)) < self.tolerance)
-        if self.reward_mode == "paper":
-            terms = {"tracking": np.where(in_tolerance, 10.0, 1.0)}
-        else:
-            terms = {"tracking": np.where(finite, -np.abs(np.where(finite, e, 0.0)), -np.pi),
-                     "action": -0.01 * clipped**2}  # fmt: skip
-        reward = sum(terms.values())
         terminated = ~np.equal(termination, None)
         truncated = (self.steps >= self.episode_steps) & ~terminated
+        ended = truncated  # a successful episode runs to its end
+        if self.position_task:
+            plant = loop.plant
+            p_star, v_star, _ = self.target_state()
+            p_err, v_err = p_star - plant.qpos[:, 0:3], v_star - plant.qvel[:, 0:3]
+            rates = plant.qvel[:, 3:6]
+            p_err, v_err, rates = (np.where(np.isfinite(x), x, np.inf) for x in (p_err, v_err, rates))
+            distance = np.linalg.norm(p_err, axis=1)
+            in_tolerance = distance < self.success_band
+            terms = position_reward(p_err, v_err, rates, clipped)
+            self._error_sum += np.where(np.isfinite(distance), distance, 0.0)
+            if self.task_name == "trajectory":
+                success = ended & (self._error_sum / np.maximum(self.steps, 1) < self.success_band)
+            else:
+                success = ended & in_tolerance
+            error = np.where(np.isfinite(distance), distance, np.nan)
+        else:
+            in_tolerance = finite & (np.abs(np.where(finite, e, np.inf)) < self.tolerance)
+            if self.reward_mode == "paper":
+                terms = {"tracking": np.where(in_tolerance, 10.0, 1.0)}
+            else:
+                terms = {"tracking": np.where(finite, -np.abs(np.where(finite, e, 0.0)), -np.pi),
+                         "action": -0.01 * np.mean(clipped**2, axis=1)}  # fmt: skip
+            band = self.tolerance if self.task_name == "setpoint" else self.success_band
+            success = ended & finite & (np.abs(np.where(finite, e, np.inf)) < band)
+            error = np.where(finite, e, np.nan)
+        reward = sum(terms.values())
         info = {
             "setpoint": self.setpoint.copy(),
-            "error": np.where(finite, e, np.nan),
+            "error": error,
             "in_tolerance": in_tolerance,
+            "is_success": success,
             "reward_terms": terms,
-            "action_clipped": clipped != actions,
+            "action_clipped": np.any(clipped != actions, axis=1),
             "integral_clipped": raw_integral != self.integral,
+            "observation_clipped": obs_clipped & finite,
             "saturated_periods": saturated,
             "termination": termination,
             "t": loop.t.copy(),
@@ -544,9 +723,11 @@ class AxisTask:
             "setpoint": float(info["setpoint"][i]),
             "error": None if np.isnan(error) else float(error),  # keep NaN out of what leaves the env
             "in_tolerance": bool(info["in_tolerance"][i]),
+            "is_success": bool(info["is_success"][i]),
             "reward_terms": {k: float(v[i]) for k, v in info["reward_terms"].items()},
             "action_clipped": bool(info["action_clipped"][i]),
             "integral_clipped": bool(info["integral_clipped"][i]),
+            "observation_clipped": bool(info["observation_clipped"][i]),
             "saturated_periods": int(info["saturated_periods"][i]),
             "termination": info["termination"][i],
             "t": float(info["t"][i]),
@@ -554,3 +735,7 @@ class AxisTask:
             "f_sensor": info["f_sensor"][i].copy(),
             "f_hat": dict(zip(self.estimated, info["f_hat"][i].tolist(), strict=True)),
         }
+
+
+#: The keywords of the QuadFault envs (those of :class:`AxisTask` but the batch's own ``n``, ``nthread``, ``plant``).
+TASK_KEYWORDS = frozenset(inspect.signature(AxisTask.__init__).parameters) - {"self", "n", "nthread", "plant"}

@@ -7,7 +7,6 @@ the same task for N vehicles in one batch.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -18,14 +17,10 @@ from quadsim.envs.axis_task import (
     OBSERVATION_BOUND,
     OBSERVATIONS,
     REWARDS,
+    TASK_KEYWORDS,
     AxisTask,
-    FaultsArg,
 )
 from quadsim.envs.rendering import VehicleRenderer, require_viewer
-from quadsim.physics.model import DEFAULT_PHYSICS_DT
-from quadsim.physics.params import QuadParams
-from quadsim.simulation.disturbances import WindModel
-from quadsim.simulation.loop import PAPER_SENSORS
 
 __all__ = [
     "ACTUATOR_CHANNELS",
@@ -51,8 +46,17 @@ class QuadFaultEnv(gym.Env):
         :class:`FaultSpec`; or a :class:`FaultDistribution` drawn anew each episode from the env's generator.
     observer, ftc
         PI observer (on the four actuator channels) and fault compensation on or off.
+    action
+        What the agent commands (:mod:`quadsim.envs.action_modes`): ``"axis"`` (default, the paper's: one axis's
+        virtual acceleration), ``"virtual_accel"`` (all four), ``"thrust_rates"`` (collective thrust and body-rate
+        set-points through an inner rate loop) or ``"rotors"`` (the four rotor thrusts).
+    task
+        What an episode asks (:mod:`quadsim.envs.tasks`): ``"setpoint"`` (default, the paper's), ``"hover"``,
+        ``"trajectory"`` or ``"fault_recovery"``; ``target_range`` (m), ``trajectory`` (``"figure8"`` or
+        ``"random"``), ``period`` (s) and ``success_band`` (``info["is_success"]``) shape them.
     reward
-        ``"paper"`` or ``"dense"``.
+        ``"paper"`` or ``"dense"`` on the set-point tasks (default ``"paper"``), ``"position"`` (the default and only
+        reward) on the position tasks; its terms are in ``info["reward_terms"]``.
     agent_dt, control_dt, physics_dt
         Agent, control/observer and physics periods (s); agent_dt a multiple of control_dt.
     episode_steps
@@ -76,9 +80,14 @@ class QuadFaultEnv(gym.Env):
         ``observer_model``): e.g. ``sensors=("z", "phi", "theta", "psi", "x", "y"), observer_model="full"`` flies the
         12-state observer with a horizontal position fix; default the paper's four outputs and 8-state model.
     observation
-        What the agent observes of its axis: ``"measurement"`` (default, the paper's [y, e, integral e] of the
-        measurement) or ``"estimate"`` (the same from :class:`quadsim.envs.axis_task.AxisEstimator`'s Kalman
-        estimate of the axis, which filters sensor noise as a flight controller's estimator would).
+        What the agent observes (:mod:`quadsim.envs.observation_modes`): ``"paper"`` (or ``"measurement"``, the
+        default: the paper's [y, e, integral e] of the axis's measurement), ``"estimate"`` (the same from
+        :class:`quadsim.envs.axis_task.AxisEstimator`'s Kalman estimate of the axis, which filters sensor noise as a
+        flight controller's estimator would), ``"state"`` (true position, velocity, attitude as a quaternion or,
+        ``attitude="matrix"``, rotation-matrix rows, body rates and the errors to the target) or ``"sensors"``
+        (the noisy, possibly faulty outputs the controllers see, the gyro and their errors);
+        ``observe_fault_estimates`` and ``observe_last_action`` append the observer's actuator-fault estimates and
+        the last action.
     render_mode
         None, ``"rgb_array"`` (offscreen MuJoCo; headless through EGL: ``MUJOCO_GL=egl`` is set if unset and
         there is no display) or ``"human"`` (the MuJoCo viewer; without a usable display the constructor raises
@@ -90,43 +99,29 @@ class QuadFaultEnv(gym.Env):
     def __init__(
         self,
         *,
-        axis: str = "psi",
-        faults: FaultsArg = None,
-        observer: bool = True,
-        ftc: bool = True,
-        reward: str = "paper",
-        agent_dt: float = 0.1,
-        control_dt: float = 0.01,
-        physics_dt: float = DEFAULT_PHYSICS_DT,
-        episode_steps: int = 1000,
-        setpoint_range: tuple[float, float] | None = None,
-        sensor_noise_std: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
-        wind: WindModel | Mapping | Sequence[Mapping] | None = None,
-        params: QuadParams | None = None,
-        tolerance: float = 0.01,
-        integral_limit: float = 100.0,
-        sensors: tuple[str, ...] = PAPER_SENSORS,
-        observer_model: str = "paper",
-        observation: str = "measurement",
         render_mode: str | None = None,
         width: int = 480,
         height: int = 360,
+        **kwargs: Any,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"QuadFaultEnv: render_mode must be None or one of {list(RENDER_MODES)}")
         if render_mode == "human":
             require_viewer()  # before MuJoCo's viewer can end the process for want of a display
-        self.task = AxisTask(
-            n=1, axis=axis, faults=faults, observer=observer, ftc=ftc, reward=reward, agent_dt=agent_dt,
-            control_dt=control_dt, physics_dt=physics_dt, episode_steps=episode_steps,
-            setpoint_range=setpoint_range, sensor_noise_std=sensor_noise_std, wind=wind, params=params,
-            tolerance=tolerance, integral_limit=integral_limit, nthread=1, sensors=sensors,
-            observer_model=observer_model, observation=observation,
-        )  # fmt: skip
+        unknown = sorted(set(kwargs) - TASK_KEYWORDS)
+        if unknown:
+            raise TypeError(
+                f"QuadFaultEnv got unexpected keyword arguments {unknown}; allowed: {sorted(TASK_KEYWORDS)}"
+            )
+        self.task = AxisTask(n=1, nthread=1, **kwargs)
         task = self.task
         self.loop = task.loop
         self.axis, self.axis_index, self.reward_mode = task.axis, task.axis_index, task.reward_mode
-        self.agent_dt, self.control_periods, self.episode_steps = task.agent_dt, task.control_periods, episode_steps
+        self.agent_dt, self.control_periods, self.episode_steps = (
+            task.agent_dt,
+            task.control_periods,
+            task.episode_steps,
+        )
         self.tolerance, self.integral_limit, self.params = task.tolerance, task.integral_limit, task.params
         self.setpoint_range, self.action_scale = task.setpoint_range, task.action_scale
         self.observation_space, self.action_space = task.observation_space, task.action_space

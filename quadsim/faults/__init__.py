@@ -6,7 +6,7 @@ The kinds, channels and the formulas of each kind are in :mod:`quadsim.faults.sc
 """
 
 from quadsim.faults.bank import FaultBank
-from quadsim.faults.sampling import PAPER_BETA, FaultDistribution
+from quadsim.faults.sampling import PAPER_BETA, FaultDistribution, RotorFaultDistribution
 from quadsim.faults.schedule import FaultSchedule, available_presets, paper_1, paper_2, paper_3, preset
 from quadsim.faults.spec import Channel, ChannelGroup, FaultKind, FaultSpec
 
@@ -19,6 +19,7 @@ __all__ = [
     "FaultKind",
     "FaultSchedule",
     "FaultSpec",
+    "RotorFaultDistribution",
     "available_presets",
     "paper_1",
     "paper_2",

@@ -4,6 +4,10 @@
 ``probability`` an episode has between 1 and ``max_faults`` faulty channels, each with alpha uniform in
 ``alpha``, beta uniform in +-``beta_fraction`` of the paper's bias on that channel (beta = [2 N, 0.3, 0.15,
 0.1 N m], §VI) and an onset uniform in ``onset`` (s).
+
+:class:`RotorFaultDistribution` draws rotor losses of effectiveness (f_i -> e f_i after the mixer): with
+probability ``probability`` an episode has between 1 and ``max_faults`` rotors losing effectiveness, each with e
+uniform in ``effectiveness`` and an onset uniform in ``onset`` (s).
 """
 
 from __future__ import annotations
@@ -16,13 +20,15 @@ import numpy as np
 from quadsim.faults.schedule import FaultSchedule
 from quadsim.faults.spec import Channel, ChannelGroup, FaultSpec
 
-__all__ = ["MAX_BETA_FRACTION", "PAPER_BETA", "FaultDistribution"]
+__all__ = ["MAX_BETA_FRACTION", "PAPER_BETA", "ROTORS", "FaultDistribution", "RotorFaultDistribution"]
 
 #: The paper's actuator biases (N, N m), scenarios 1 and 2.
 PAPER_BETA = {"T": 2.0, "tau_phi": 0.3, "tau_theta": 0.15, "tau_psi": 0.1}
 #: Largest ``beta_fraction``: 1000 times the paper's biases (2000 N on T) is far past any vehicle's limits; a bound
 #: keeps every draw a finite FaultSpec.
 MAX_BETA_FRACTION = 1000.0
+#: The rotor channels.
+ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 
 
 def _real(name: str, value: object, lo: float, hi: float) -> float:
@@ -108,3 +114,61 @@ class FaultDistribution:
                 )
             )
         return FaultSchedule(faults, seed=int(rng.integers(2**31)), name="random")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RotorFaultDistribution:
+    """Random rotor losses of effectiveness per episode (module docstring); ``sample(rng)`` returns a
+    :class:`~quadsim.faults.FaultSchedule`."""
+
+    rotors: tuple[str, ...] = ROTORS
+    probability: float = 1.0
+    max_faults: int = 1
+    effectiveness: tuple[float, float] = (0.6, 1.0)
+    onset: tuple[float, float] = (1.0, 3.0)
+
+    def __post_init__(self) -> None:
+        rotors = self.rotors
+        if isinstance(rotors, str) or not isinstance(rotors, Sequence) or not rotors:
+            raise ValueError(
+                f"RotorFaultDistribution.rotors must be a non-empty sequence of {list(ROTORS)}, got {rotors!r}"
+            )
+        if any(r not in ROTORS for r in rotors) or len(set(rotors)) != len(rotors):
+            raise ValueError(f"RotorFaultDistribution.rotors must be distinct names of {list(ROTORS)}, got {rotors!r}")
+        object.__setattr__(self, "rotors", tuple(rotors))
+        object.__setattr__(self, "probability", _real("probability", self.probability, 0.0, 1.0))
+        if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, int | np.integer):
+            raise ValueError(
+                f"RotorFaultDistribution.max_faults must be an integer in [1, {len(rotors)}], got {self.max_faults!r}"
+            )
+        if not 1 <= self.max_faults <= len(rotors):
+            raise ValueError(
+                f"RotorFaultDistribution.max_faults must lie in [1, {len(rotors)}], got {self.max_faults!r}"
+            )
+        lo, hi = _pair("effectiveness", self.effectiveness, "0 <= low <= high <= 1")
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ValueError(
+                f"RotorFaultDistribution.effectiveness must satisfy 0 <= low <= high <= 1, got {self.effectiveness}"
+            )
+        object.__setattr__(self, "effectiveness", (lo, hi))
+        t0, t1 = _pair("onset", self.onset, "0 <= low <= high (s)")
+        if not (0.0 <= t0 <= t1):
+            raise ValueError(f"RotorFaultDistribution.onset must satisfy 0 <= low <= high (s), got {self.onset}")
+        object.__setattr__(self, "onset", (t0, t1))
+
+    def sample(self, rng: np.random.Generator) -> FaultSchedule:
+        """One schedule drawn with ``rng`` (possibly empty)."""
+        if rng.random() >= self.probability:
+            return FaultSchedule((), name="random-rotor")
+        count = int(rng.integers(1, self.max_faults + 1))
+        chosen = rng.choice(len(self.rotors), size=count, replace=False)
+        faults = [
+            FaultSpec(
+                target=self.rotors[i],
+                kind="loss_of_effectiveness",
+                onset=float(rng.uniform(*self.onset)),
+                effectiveness=float(rng.uniform(*self.effectiveness)),
+            )
+            for i in sorted(chosen)
+        ]
+        return FaultSchedule(faults, seed=int(rng.integers(2**31)), name="random-rotor")

@@ -19,10 +19,13 @@ holds them for ``n_sub_steps``; the vehicle's own 100-Hz loop has to run between
 Spaces
 ------
 action
-    ``BoundedArray((1,), float64, -1, 1)``, the normalised virtual acceleration of the task's axis.
+    ``BoundedArray((1,), float64, -1, 1)``, the normalised virtual acceleration of the task's axis (with another
+    ``action=`` of the env, :mod:`quadsim.envs.action_modes`, a (4,) array named after the mode).
 observation
     An ordered dict of named (1,) float32 arrays: ``measured`` (y of the axis as the controllers see it, m or rad),
     ``error`` (r - y) and ``integral`` (of the error over the episode, units x s), bounded as QuadFault-v0's.
+    With another ``observation=`` (:mod:`quadsim.envs.observation_modes`) one named array per part of the env's
+    observation (``position``, ``velocity``, ``attitude``, ... ``fault_estimates``, ``last_action``).
 
 Reward as QuadFault-v0's (``reward="paper"``: 10 within 0.01 of the set-point, else 1). Discount 0 when the episode
 terminates (crash, flip, fly-away, non-finite state, ``physics.termination``), 1 otherwise; the time limit is
@@ -112,7 +115,16 @@ class QuadFaultTask(base.Task):
         self.task = AxisTask(n=1, plant=plant, **env_kwargs)
         self.task.rngs[0] = rng
         self.physics.fly(self.task)
-        self._obs = np.zeros(3, dtype=np.float32)
+        self._obs = np.zeros(self.task.observation_space.shape, dtype=np.float32)
+        #: (name, columns) of the named observation arrays: the paper's three, or each part of the env's layout.
+        self._fields = []
+        for name, columns in self.task.layout.slices.items():
+            if name == "axis":
+                self._fields += [
+                    (n, slice(columns.start + i, columns.start + i + 1)) for i, n in enumerate(OBSERVATIONS)
+                ]
+            else:
+                self._fields.append((name, columns))
         self._reward = 0.0
         self._terminated = False
 
@@ -131,13 +143,15 @@ class QuadFaultTask(base.Task):
         self._obs, self._reward, self._terminated = obs[0], 0.0, False
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
-        return specs.BoundedArray((1,), np.float64, -1.0, 1.0, name="virtual_acceleration")
+        mode = self.task.action_mode
+        name = "virtual_acceleration" if mode.name == "axis" else mode.name
+        return specs.BoundedArray((mode.dim,), np.float64, -1.0, 1.0, name=name)
 
     def observation_spec(self, physics: Physics) -> collections.OrderedDict:
         space = self.task.observation_space
         return collections.OrderedDict(
-            (name, specs.BoundedArray((1,), np.float32, space.low[i : i + 1], space.high[i : i + 1], name=name))
-            for i, name in enumerate(OBSERVATIONS)
+            (name, specs.BoundedArray(space.low[cols].shape, np.float32, space.low[cols], space.high[cols], name=name))
+            for name, cols in self._fields
         )
 
     def before_step(self, action, physics: Physics) -> None:
@@ -149,7 +163,7 @@ class QuadFaultTask(base.Task):
         self._obs, self._reward, self._terminated = obs[0], float(reward[0]), bool(terminated[0])
 
     def get_observation(self, physics: Physics) -> collections.OrderedDict:
-        return collections.OrderedDict((name, self._obs[i : i + 1].copy()) for i, name in enumerate(OBSERVATIONS))
+        return collections.OrderedDict((name, self._obs[cols].copy()) for name, cols in self._fields)
 
     def get_reward(self, physics: Physics) -> float:
         return self._reward

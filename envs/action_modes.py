@@ -1,0 +1,113 @@
+"""What an agent commands: the ``action=`` modes of the QuadFault envs (:class:`~quadsim.envs.axis_task.AxisTask`).
+
+Every mode's action is a ``Box(-1, 1)`` of float32, mapped to physical commands by the formulas below; an action of
+zeros hovers (where the mode commands the whole vehicle). Each mode turns the agent's action into the two hooks of
+:meth:`quadsim.simulation.ClosedLoop.step`, once per control period: ``override`` (virtual accelerations, the input
+of eq 27) and ``command`` (channels of the generalised input u = [T, tau_phi, tau_theta, tau_psi] after eq 27).
+
+``"axis"`` (1,) -- the paper's task (QuadFault-v0)
+    v_axis = a * v_max of one axis (:func:`quadsim.agents.pid.default_limits`: m/s^2 on z, rad/s^2 on the angles);
+    the PID holds the other three channels.
+``"virtual_accel"`` (4,)
+    v = a * v_max on [z, phi, theta, psi], all four through eq (27); the PID's output is unused.
+``"thrust_rates"`` (4,)
+    a_0 the collective thrust T (N), a_1..3 body-rate set-points omega* = a * :data:`RATE_LIMIT` (rad/s, body
+    frame), tracked every control period by an inner rate loop on the (ideal) gyro omega:
+
+        tau = J (K (omega* - omega) + D omega) + omega x J omega
+
+    with J = diag(Ixx, Iyy, Izz), K = :data:`RATE_GAIN` and D the channel damping of the linear model
+    (:func:`quadsim.control.feedback_linearization.channel_damping`, Ar / I), so that, on the model,
+    omega_dot = K (omega* - omega): a first-order rate response of time constant 1/K.
+``"rotors"`` (4,)
+    a_i the thrust f_i of rotor i (N), through the mixer's eq (8) (u = M f): the rotor thrusts themselves.
+
+Thrusts map piecewise linearly so that a = 0 hovers: f = f_h + a (f_max - f_h) for a >= 0, f_h + a (f_h - f_min)
+for a < 0, with f_h = m g / 4 per rotor (T: m g, and 4 f_max, 4 f_min).
+
+Where faults, the observer and FTC act (every mode flies the same loop from u on):
+
+==============  =============  ================  ============  ========  =========================================
+mode            sensor faults  actuator faults   rotor faults  observer  FTC
+==============  =============  ================  ============  ========  =========================================
+axis            yes            yes               yes           yes       input and output side (the PID's y)
+virtual_accel   yes            yes               yes           yes       input side; output side on observations
+thrust_rates    yes            yes               yes           yes       input side on T and tau; output side on
+                                                                         observations (the rate loop reads the gyro)
+rotors          yes            yes               yes           yes       input side (u = M f compensated, remixed);
+                                                                         output side on observations
+==============  =============  ================  ============  ========  =========================================
+
+Sensor faults and noise corrupt what the controllers and the ``paper``/``sensors`` observations see; the
+``state`` observation is the true state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from quadsim.agents.pid import AXES, default_limits
+from quadsim.control.feedback_linearization import channel_damping
+from quadsim.physics.mixer import Mixer
+from quadsim.physics.params import QuadParams
+
+__all__ = ["ACTIONS", "RATE_GAIN", "RATE_LIMIT", "ActionMode", "action_mode", "hover_map"]
+
+ACTIONS = ("axis", "virtual_accel", "thrust_rates", "rotors")
+#: Body-rate set-points at a = +-1 of ``thrust_rates`` (roll, pitch, yaw; rad/s).
+RATE_LIMIT = np.array([4.0, 4.0, 2.0])
+#: Bandwidth K of the inner rate loop of ``thrust_rates`` (1/s); K dt = 0.2 at the 10-ms control period.
+RATE_GAIN = 20.0
+
+
+def hover_map(a: np.ndarray, hover: float, low: float, high: float) -> np.ndarray:
+    """Thrust (N) from a normalised action in [-1, 1]: ``hover`` at 0, ``high`` at +1, ``low`` at -1 (linear on
+    each side)."""
+    return np.where(a >= 0.0, hover + a * (high - hover), hover + a * (hover - low))
+
+
+class ActionMode:
+    """One ``action=`` mode for N vehicles (module docstring): its space and the loop hooks of a period."""
+
+    def __init__(self, name: str, params: QuadParams, *, axis_index: int = 3) -> None:
+        self.name = name
+        self.params = params
+        self.axis_index = axis_index
+        self.dim = 1 if name == "axis" else 4
+        self.space = spaces.Box(-1.0, 1.0, shape=(self.dim,), dtype=np.float32)
+        limits = default_limits(params)
+        #: v_max of [z, phi, theta, psi] (m/s^2, rad/s^2).
+        self.accel_limit = np.array([limits[a][1] for a in AXES])
+        self.inertia = np.array(params.inertia)
+        self.damping = channel_damping(params)[1:]
+        self.mixer = Mixer(params)
+        self.rotor = (params.hover_thrust / 4.0, params.thrust_min, params.thrust_max)
+        #: True when the mode reads the state every period (the rate loop); the others are fixed over an agent step.
+        self.per_period = name == "thrust_rates"
+
+    def hooks(self, a: np.ndarray, body_rates: np.ndarray | None = None) -> tuple[dict | None, dict | None]:
+        """(override, command) of :meth:`~quadsim.simulation.ClosedLoop.step` for the (N, dim) clipped actions
+        ``a``; ``body_rates`` (N, 3, rad/s) is the gyro for ``thrust_rates``."""
+        if self.name == "axis":
+            return {self.axis_index: a[:, 0] * self.accel_limit[self.axis_index]}, None
+        if self.name == "virtual_accel":
+            v = a * self.accel_limit
+            return {i: v[:, i] for i in range(4)}, None
+        if self.name == "rotors":
+            u = self.mixer.wrench(hover_map(a, *self.rotor))
+            return None, {i: u[:, i] for i in range(4)}
+        hover, low, high = self.rotor
+        thrust = hover_map(a[:, 0], 4 * hover, 4 * low, 4 * high)
+        omega = body_rates
+        j_omega = omega * self.inertia
+        tau = self.inertia * (RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega)
+        tau += np.cross(omega, j_omega)
+        return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}
+
+
+def action_mode(name: str, params: QuadParams, axis: str) -> ActionMode:
+    """The :class:`ActionMode` ``name`` (one of :data:`ACTIONS`); ``axis`` is the axis of the ``"axis"`` mode."""
+    if not (isinstance(name, str) and name in ACTIONS):
+        raise ValueError(f"QuadFaultEnv: action must be one of {ACTIONS}, got {name!r}")
+    return ActionMode(name, params, axis_index=AXES.index(axis))
