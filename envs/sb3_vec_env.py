@@ -3,7 +3,8 @@
 :class:`QuadFaultVecEnv` runs :class:`~quadsim.envs.axis_task.AxisTask` for N envs in one batch, with SB3's
 conventions: ``reset()`` returns observations only, seeds set by ``seed(s)`` (env i gets s + i, as
 ``DummyVecEnv``), each done env reset in the same step with its last observation in
-``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` set on truncation. The per-env
+``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` set on truncation and
+``infos[i]["is_success"]`` (read by SB3's success-rate logging and ``VecMonitor(info_keywords=("is_success",))``). The per-env
 ``infos`` hold only what SB3 reads (a Python dict per env per step is the one per-env cost kept); the full step
 info, (N, ...) arrays as in the Gymnasium vector env, is :attr:`QuadFaultVecEnv.last_info`.
 
@@ -58,6 +59,7 @@ class QuadFaultVecEnv(VecEnv):
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i])
                 infos[i]["termination"] = info["termination"][i]
+                infos[i]["is_success"] = bool(info["is_success"][i])  # SB3's key for the success rate
             new_obs, _ = self.task.reset(ids, [None] * len(ids))
             obs = obs.copy()
             obs[ids] = new_obs
