@@ -6,7 +6,7 @@ Subcommands
 ``quadsim scenarios``            the built-in scenarios and fault presets
 ``quadsim view FILE.rrd``        open a recording in the Rerun viewer
 ``quadsim reproduce --out DIR``  the paper's experiments (Figs 4-5) as figures, numbers and recordings (main job)
-``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0 (``quadsim train --help``)
+``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0, or PPO / SAC on another id (``--env``)
 ``quadsim evaluate ...``         score PID and a policy on each axis (``quadsim evaluate --help``)
 ``quadsim campaign SPEC --out DIR``  a fault campaign (``quadsim campaign report DIR`` writes its report)
 ``quadsim benchmark --out DIR``  the fault-tolerance benchmark quadsim-ftc-v1 (``--quick``: a subset)

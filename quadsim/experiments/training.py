@@ -2,6 +2,9 @@
 
 ``quadsim train --axis psi --algo ddpg --config paper --out DIR [--resume] [--total-steps N] [--seed S]``
 
+(``quadsim train --env ID --algo ppo|sac --out DIR`` trains the baselines of the other registered ids:
+:mod:`quadsim.experiments.baselines`.)
+
 Configs (:data:`CONFIGS`)
 -------------------------
 ``paper``
@@ -705,8 +708,14 @@ def _has_tensorboard() -> bool:
 def main(argv: Sequence[str] | None = None) -> int:
     """``quadsim train``: train a policy on QuadFault-v0 (DDPG, TD3 or SAC) and write it with its config."""
     parser = argparse.ArgumentParser(prog="quadsim train", description=main.__doc__)
+    parser.add_argument(
+        "--env",
+        default=None,
+        help="a registered id other than QuadFault-v0 (quadsim.envs.ENV_IDS): train the PPO or SAC baseline on it "
+        "(quadsim.experiments.baselines; --axis, --config, --resume, --checkpoint-every do not apply)",
+    )
     parser.add_argument("--axis", default="psi", choices=("z", "phi", "theta", "psi"))
-    parser.add_argument("--algo", default="ddpg", choices=("ddpg", "td3", "sac"))
+    parser.add_argument("--algo", default=None, choices=("ddpg", "td3", "sac", "ppo"), help="default ddpg (ppo: --env)")
     parser.add_argument("--config", default="paper", choices=sorted(CONFIGS))
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument(
@@ -718,14 +727,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default: the config's)"
     )
+    parser.add_argument(
+        "--eval-episodes", type=int, default=None, help="--env: episodes of each evaluation (default 64)"
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     command = "quadsim train " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    if args.env is not None and args.env != "QuadFault-v0":
+        from quadsim.experiments.baselines import train_baseline
+
+        if args.resume or args.checkpoint_every is not None:
+            parser.error("--resume and --checkpoint-every apply to QuadFault-v0's training, not to --env baselines")
+        summary = train_baseline(
+            env_id=args.env, out=args.out, algo=args.algo or "ppo", seed=args.seed, total_steps=args.total_steps,
+            n_envs=args.n_envs, eval_episodes=args.eval_episodes, progress=not args.no_progress, command=command,
+        )  # fmt: skip
+        brief = {k: summary[k] for k in ("env_id", "algo", "env_steps", "wall_time_s")}
+        print(json.dumps(brief | {"best": summary["best"], "final": summary["final"]}))
+        return 0
+    if args.algo == "ppo":
+        parser.error("--algo ppo trains the --env baselines; QuadFault-v0's axis task trains with ddpg, td3 or sac")
     summary = train(
         out=args.out,
         axis=args.axis,
-        algo=args.algo,
+        algo=args.algo or "ddpg",
         config=args.config,
         seed=args.seed,
         total_steps=args.total_steps,

@@ -1,0 +1,227 @@
+"""Baselines on the registered QuadFault ids: ``quadsim train --env ID --algo ppo|sac --out DIR``.
+
+The paper's task (``QuadFault-v0``) trains through :mod:`quadsim.experiments.training` (DDPG, TD3, SAC on one axis,
+with its spec). The other ids (:data:`quadsim.envs.ENV_IDS`: hover, the rotor-fault task, tracking) command the
+whole vehicle; this module trains SB3's PPO or SAC on them over one batch of ``n_envs`` envs
+(:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`, the env's own defaults) and measures what counts there: the
+**success rate** (``info["is_success"]`` at the end of an episode, :mod:`quadsim.envs.tasks`).
+
+Settings (:data:`BASELINES`, per algorithm; ``--total-steps``, ``--n-envs``, ``--eval-episodes`` override)
+--------------------------------------------------------------------------------------------------------
+``ppo``
+    64 envs, rollouts of 128 steps per env (8192 transitions), minibatches of 2048, 10 epochs, learning rate 1e-3,
+    gamma 0.99, GAE 0.95, clip 0.2, [64, 64] tanh networks, initial log-std -1 (the actions are normalised thrusts
+    and rates, a std of 1 would flip the vehicle at once).
+``sac``
+    16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per vector step),
+    learning rate 1e-3, gamma 0.99, [64, 64] ReLU networks.
+
+Evaluation
+----------
+Every ``eval_every`` env steps (and at the end) the deterministic policy flies ``eval_episodes`` episodes, one per
+env of a separate batch seeded ``10_000 + i`` (never seen in training), and the success rate, mean return and mean
+final error are logged; the best model (highest success rate, then return) is ``best_model.zip``.
+
+Output folder
+-------------
+``config.json`` (env id, algorithm, settings, seed, versions, the command), ``best_model.zip``,
+``final_model.zip`` and ``summary.json`` (env steps, wall time, the evaluations, steps and wall time to the best
+success rate).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import shlex
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BASELINES", "BaselineConfig", "evaluate_success", "train_baseline"]
+
+log = logging.getLogger(__name__)
+#: Seeds of the evaluation episodes start here (training envs are seeded from the run's seed, far below).
+EVAL_SEED = 10_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class BaselineConfig:
+    """The settings of one baseline run (module docstring)."""
+
+    algo: str
+    n_envs: int
+    total_steps: int = 2_000_000
+    learning_rate: float = 1e-3
+    gamma: float = 0.99
+    net_arch: tuple[int, ...] = (64, 64)
+    n_steps: int = 128  # PPO
+    batch_size: int = 2048
+    n_epochs: int = 10  # PPO
+    log_std_init: float = -1.0  # PPO
+    learning_starts: int = 2000  # SAC
+    gradient_steps: int = 4  # SAC, per vector step
+    buffer_size: int = 1_000_000  # SAC
+    eval_every: int = 200_000
+    eval_episodes: int = 64
+
+    def __post_init__(self) -> None:
+        if self.algo not in ("ppo", "sac"):
+            raise ValueError(f"BaselineConfig.algo must be 'ppo' or 'sac', got {self.algo!r}")
+        for name in ("n_envs", "total_steps", "n_steps", "batch_size", "n_epochs", "eval_every", "eval_episodes",
+                     "gradient_steps", "buffer_size"):  # fmt: skip
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"BaselineConfig.{name} must be an integer >= 1, got {value!r}")
+
+
+BASELINES = {
+    "ppo": BaselineConfig(algo="ppo", n_envs=64),
+    "sac": BaselineConfig(algo="sac", n_envs=16, batch_size=256, total_steps=300_000, eval_every=50_000),
+}
+
+
+def _vec_env(env_id: str, n: int, **kwargs: Any):
+    from quadsim.envs import ENV_IDS
+    from quadsim.envs.sb3_vec_env import QuadFaultVecEnv
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"train --env: env id must be one of {sorted(ENV_IDS)}, got {env_id!r}")
+    return QuadFaultVecEnv(n, **(ENV_IDS[env_id] | kwargs))
+
+
+def evaluate_success(model: Any, env_id: str, *, episodes: int = 64, seed: int = EVAL_SEED) -> dict[str, float]:
+    """Fly one episode in each of ``episodes`` envs of ``env_id`` (seeds ``seed + i``) with ``model``'s
+    deterministic policy: success rate, mean return, mean final error (m or the axis's unit), crashes."""
+    env = _vec_env(env_id, episodes)
+    env.seed(seed)
+    obs = env.reset()
+    done_once = np.zeros(episodes, dtype=bool)
+    returns, success, error, crashed = np.zeros(episodes), np.zeros(episodes), np.zeros(episodes), np.zeros(episodes)
+    while not done_once.all():
+        action, _ = model.predict(obs, deterministic=True)
+        obs, reward, done, infos = env.step(action)
+        live = ~done_once
+        returns[live] += reward[live]
+        for i in np.nonzero(done & live)[0].tolist():
+            success[i] = infos[i]["is_success"]
+            crashed[i] = infos[i]["termination"] is not None
+            err = env.last_info["error"][i]
+            error[i] = err if np.isfinite(err) else np.nan
+        done_once |= done
+    return {
+        "episodes": episodes,
+        "success_rate": float(success.mean()),
+        "mean_return": float(returns.mean()),
+        "mean_final_error": float(np.nanmean(error)) if np.isfinite(error).any() else float("nan"),
+        "terminated": int(crashed.sum()),
+    }
+
+
+def _model(cfg: BaselineConfig, env, seed: int):
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    if cfg.algo == "ppo":
+        return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
+                   learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=seed, device="cpu",
+                   policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init,
+                                  "activation_fn": torch.nn.Tanh})  # fmt: skip
+    return SAC("MlpPolicy", env, batch_size=cfg.batch_size, learning_starts=cfg.learning_starts, train_freq=1,
+               gradient_steps=cfg.gradient_steps, buffer_size=min(cfg.buffer_size, cfg.total_steps),
+               learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=seed, device="cpu",
+               policy_kwargs={"net_arch": list(cfg.net_arch)})  # fmt: skip
+
+
+def train_baseline(
+    *,
+    env_id: str,
+    out: str | os.PathLike,
+    algo: str = "ppo",
+    seed: int = 0,
+    total_steps: int | None = None,
+    n_envs: int | None = None,
+    eval_episodes: int | None = None,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Train ``algo`` on ``env_id`` (module docstring); returns the ``summary.json`` content."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import VecMonitor
+    from tqdm import tqdm
+
+    from quadsim.envs import ENV_IDS
+    from quadsim.experiments.training import _atomic_json, _atomic_model, _versions
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"train --env: env id must be one of {sorted(ENV_IDS)}, got {env_id!r}")
+    if algo not in BASELINES:
+        raise ValueError(f"train --env: algo must be one of {sorted(BASELINES)}, got {algo!r}")
+    torch.set_num_threads(1)  # small networks: one thread is fastest here (DESIGN.md)
+    cfg = BASELINES[algo]
+    given = (("total_steps", total_steps), ("n_envs", n_envs), ("eval_episodes", eval_episodes))
+    changes = {k: v for k, v in given if v is not None}
+    cfg = dataclasses.replace(cfg, **changes)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = VecMonitor(_vec_env(env_id, cfg.n_envs), info_keywords=("is_success",))
+    env.seed(seed)
+    model = _model(cfg, env, seed)
+    _atomic_json(out / "config.json", {
+        "env_id": env_id, "algo": algo, "seed": seed, "config": dataclasses.asdict(cfg), "versions": _versions(),
+        "command": command or f"quadsim train --env {env_id} --algo {algo} --out {shlex.quote(str(out))} --seed {seed}",
+    })  # fmt: skip
+    evaluations: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"score": None}
+    clock = {"train_s": 0.0, "start": time.perf_counter()}
+
+    def evaluate(steps: int) -> None:
+        clock["train_s"] += time.perf_counter() - clock["start"]
+        result = evaluate_success(model, env_id, episodes=cfg.eval_episodes)
+        result |= {"env_steps": steps, "wall_time_s": round(clock["train_s"], 2)}
+        evaluations.append(result)
+        log.info("%s at %d env steps: success %.2f, return %.1f", env_id, steps, result["success_rate"],
+                 result["mean_return"])  # fmt: skip
+        score = (result["success_rate"], result["mean_return"])
+        if best["score"] is None or score > best["score"]:
+            best.update(score=score, evaluation=result)
+            _atomic_model(model, out / "best_model.zip")
+        clock["start"] = time.perf_counter()
+
+    class Evaluate(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=cfg.total_steps, desc=f"{algo} {env_id}", unit=" steps", disable=not progress)
+            self.next_eval = cfg.eval_every
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += cfg.eval_every
+                evaluate(self.num_timesteps)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    model.learn(total_timesteps=cfg.total_steps, callback=Evaluate())
+    if not evaluations or evaluations[-1]["env_steps"] != model.num_timesteps:
+        evaluate(model.num_timesteps)
+    _atomic_model(model, out / "final_model.zip")
+    summary = {
+        "env_id": env_id,
+        "algo": algo,
+        "seed": seed,
+        "env_steps": model.num_timesteps,
+        "wall_time_s": round(clock["train_s"], 2),
+        "best": best["evaluation"],
+        "final": evaluations[-1],
+        "evaluations": evaluations,
+    }
+    _atomic_json(out / "summary.json", summary)
+    env.close()
+    return summary
