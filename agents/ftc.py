@@ -42,6 +42,7 @@ from quadsim.physics.linear_model import DiscreteLinearModel
 __all__ = [
     "FaultTolerantCompensator",
     "LinearLoopResult",
+    "basic_index",
     "fault_estimate_gain",
     "guaranteed_alpha_range",
     "nominal_controller",
@@ -68,6 +69,9 @@ class FaultTolerantCompensator:
         self.actuator_indices, self.sensor_indices = self._a_idx, self._s_idx
         self._ra = len(self._a_idx)
         self._r = self._ra + len(self._s_idx)
+        # The same indices as slices where they are consecutive (e.g. all four actuator channels): an in-place
+        # subtraction on a view instead of a gather and a scatter, the same elements and the same arithmetic.
+        self._a_sel, self._s_sel = basic_index(self._a_idx), basic_index(self._s_idx)
 
     def _check(self, f_hat: np.ndarray) -> np.ndarray:
         f_hat = np.asarray(f_hat, dtype=float)
@@ -83,15 +87,24 @@ class FaultTolerantCompensator:
         One vehicle (4,) or N vehicles (N, 4) with f_hat (N, r)."""
         u = np.array(u_cmd, dtype=float)
         if self.enabled and self._ra:
-            u[..., self._a_idx] -= self._check(f_hat)[..., : self._ra]
+            u[..., self._a_sel] -= self._check(f_hat)[..., : self._ra]
         return u
 
     def output(self, y_f: np.ndarray, f_hat: np.ndarray) -> np.ndarray:
         """y_c = y_f - f_s_hat on the faulty sensor channels (m, rad); y_f unchanged when disabled."""
         y = np.array(y_f, dtype=float)
         if self.enabled and len(self._s_idx):
-            y[..., self._s_idx] -= self._check(f_hat)[..., self._ra :]
+            y[..., self._s_sel] -= self._check(f_hat)[..., self._ra :]
         return y
+
+
+def basic_index(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` (1-D integers) as a slice when it is a run of consecutive integers, else unchanged: both select the
+    same elements, but ``a[..., slice]`` is a view where ``a[..., array]`` is a gather (a microsecond or two per call
+    at a few vehicles, in the control loop)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 def fault_estimate_gain(design: PIObserverDesign, *, n_freq: int = 512) -> float:

@@ -108,8 +108,8 @@ class PID:
     where it is finite (NaN: no estimate there, the differentiated measurement is used). Gains,
     limits, references and measurements may be numbers (one channel) or arrays of one shape (many channels or
     vehicles, e.g. (N, 4)): every operation is elementwise, so each element follows the scalar law exactly.
-    ``angle`` (a bool, or a bool array broadcasting to that shape) wraps the error and the measured increment
-    to [-pi, pi) (for yaw across +-pi).
+    ``angle`` (a bool, or a bool array broadcasting to that shape; fixed at construction) wraps the error and the
+    measured increment to [-pi, pi) (for yaw across +-pi).
     """
 
     def __init__(self, gains: PIDGains, dt: float, *, angle: bool | np.ndarray = False) -> None:
@@ -118,11 +118,12 @@ class PID:
         self.gains = gains
         self.dt = float(dt)
         self.angle = np.asarray(angle, dtype=bool)
+        self._wraps = bool(self.angle.any())  # once, not twice per update
         self._alpha = dt / (np.asarray(gains.derivative_tau, dtype=float) + dt)
         self.reset()
 
     def _wrap(self, value: np.ndarray) -> np.ndarray:
-        return np.where(self.angle, wrap_angle(value), value) if self.angle.any() else value
+        return np.where(self.angle, wrap_angle(value), value) if self._wraps else value
 
     def reset(self, ids: np.ndarray | None = None) -> None:
         """Clear the integral and the derivative filter: of every element, or of rows ``ids`` of the leading axis.
@@ -132,9 +133,11 @@ class PID:
         if ids is None or self.integral is None:
             self.integral = self.rate = self._last = self._started = None
             self.saturated = np.zeros((), dtype=bool)
+            self._all_started = False
             return
         for state in (self.integral, self.rate, self._last, self._started, self.saturated):
             state[ids] = 0
+        self._all_started = False
 
     def update(self, reference, measurement, rate=None):
         g, dt = self.gains, self.dt
@@ -144,10 +147,14 @@ class PID:
             self.integral, self.rate, self._last = np.zeros(shape), np.zeros(shape), np.zeros(shape)
             self._started = np.zeros(shape, dtype=bool)
         raw = self._wrap(measurement - self._last) / dt
-        self.rate = np.where(self._started, self.rate + self._alpha * (raw - self.rate), self.rate)
+        filtered = self.rate + self._alpha * (raw - self.rate)
+        # Once every element has a previous measurement, np.where(started, filtered, rate) is filtered: skip it.
+        self.rate = filtered if self._all_started else np.where(self._started, filtered, self.rate)
         same = measurement.shape == self._last.shape
         self._last = measurement.copy() if same else np.broadcast_to(measurement, self._last.shape).copy()
-        self._started[...] = True
+        if not self._all_started:
+            self._started[...] = True
+            self._all_started = True
         error = self._wrap(np.asarray(reference, dtype=float) - measurement)
         derivative = self.rate
         if rate is not None:  # an estimated rate where one is given (finite), the differentiated measurement elsewhere
@@ -156,9 +163,13 @@ class PID:
         unclipped = g.kp * error + g.ki * self.integral - g.kd * derivative
         out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)
         self.saturated = out != unclipped
-        # Conditional integration: integrate unless the output is at a limit and the error pushes further.
-        hold = self.saturated & ((error > 0) == (unclipped > out)) & (error != 0)
-        self.integral = np.where(hold, self.integral, self.integral + error * dt)
+        # Conditional integration: integrate unless the output is at a limit and the error pushes further (no output
+        # at a limit: every element integrates, and the hold mask is not needed).
+        grown = self.integral + error * dt
+        if self.saturated.any():
+            hold = self.saturated & ((error > 0) == (unclipped > out)) & (error != 0)
+            grown = np.where(hold, self.integral, grown)
+        self.integral = grown
         return out if out.ndim else float(out)
 
 

@@ -30,8 +30,10 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     (..., 3 or more; rad): one vehicle, or N with a :class:`~quadsim.physics.params.ParamsStack` of their parameters."""
     v = np.asarray(v, dtype=float)
     eta = np.asarray(eta, dtype=float)
-    tilt = np.maximum(np.cos(eta[..., 0]) * np.cos(eta[..., 1]), MIN_TILT_COSINE)
-    u = np.empty(np.broadcast_shapes(v.shape, (*eta.shape[:-1], 4)))
+    cos = np.cos(eta[..., 0:2])  # cos phi, cos theta in one call
+    tilt = np.maximum(cos[..., 0] * cos[..., 1], MIN_TILT_COSINE)
+    shape = (*eta.shape[:-1], 4)
+    u = np.empty(shape if v.shape == shape else np.broadcast_shapes(v.shape, shape))
     u[..., 0] = params.m * (params.g + v[..., 0]) / tilt
     u[..., 1:] = np.asarray(params.inertia) * v[..., 1:]  # (Ixx, Iyy, Izz) v_eta
     return u

@@ -211,7 +211,13 @@ class FaultBank:
         return not self._layers[_GROUP[group]] or t_max < self._earliest[_GROUP[group]]
 
     def apply(
-        self, group: ChannelGroup, t: np.ndarray | float, signal: np.ndarray, rows: np.ndarray | None = None
+        self,
+        group: ChannelGroup,
+        t: np.ndarray | float,
+        signal: np.ndarray,
+        rows: np.ndarray | None = None,
+        *,
+        t_max: float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The faulty signals s_f and the true additive faults f = s_f - s, both (N, 4).
 
@@ -226,11 +232,13 @@ class FaultBank:
         rows
             (N,) bool: apply the faults of these vehicles only (the others pass through, and their fault state,
             held values and noise streams, does not move). Default: every vehicle.
+        t_max
+            max(t), when the caller has it (the closed loop computes it once per period); default: computed.
         """
         g = _GROUP[group]
         s = np.asarray(signal, dtype=float)
         layers = self._layers[g]
-        if not layers or np.max(t) < self._earliest[g]:  # no fault on this signal yet (or ever)
+        if not layers or (np.max(t) if t_max is None else t_max) < self._earliest[g]:  # no fault here yet (or ever)
             return s.copy(), np.zeros_like(s)
         out = s.copy()
         scalar_t = np.ndim(t) == 0

@@ -96,6 +96,8 @@ class BatchPlant(VehicleArrays):
         #: (N, 3) start positions (m, world frame): the hover keyframe's.
         self.home = np.tile(m.key_qpos[self._key, 0:3], (n, 1))
         self._warnings = np.zeros(n, dtype=np.int64)
+        #: A live (N, 3) view of the instability warnings' counters (the batch's warning array lives as long as it).
+        self._instability = b.warning[:, _INSTABILITY_WARNINGS, 1]
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -106,7 +108,7 @@ class BatchPlant(VehicleArrays):
 
     def failed(self) -> np.ndarray:
         """(N,) bool: the vehicles whose state MuJoCo found NaN, infinite or huge since their last reset."""
-        return self.batch.warning[:, _INSTABILITY_WARNINGS, 1].sum(axis=1) > self._warnings
+        return self._instability.sum(axis=1) > self._warnings
 
     # ------------------------------------------------------------------ commands
     def reset(self, ids: np.ndarray | None = None) -> None:
@@ -114,7 +116,7 @@ class BatchPlant(VehicleArrays):
         sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
         self.batch.reset(None if ids is None else sel, keyframe=self._key)
         self.xfrc_applied[sel] = 0.0
-        self._warnings[sel] = self.batch.warning[sel, _INSTABILITY_WARNINGS, 1].sum(axis=1)
+        self._warnings[sel] = self._instability[sel].sum(axis=1)
         self._sync_gyroscopic(self.thrusts[sel], sel)
 
     def _forward(self, sel: np.ndarray) -> None:

@@ -42,27 +42,49 @@ def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     return np.roll(np.asarray(q, dtype=float), 1, axis=-1)
 
 
-def euler_from_quat(q_wxyz: np.ndarray) -> np.ndarray:
+#: Entries of the flattened outer product q q^T (q = (w, x, y, z), entry 4 i + j = q_i q_j) that the closed form of
+#: :func:`euler_from_quat` needs, as two rows of one gather: row 0 + _EULER_SIGN * row 1 gives, in one ufunc call each,
+#: [wx + yz, wz + xy, xx + yy, yy + zz, wy - zx] (x - y is x + (-y) exactly in IEEE arithmetic, and so is the
+#: product with +-1: the same bits as the five sums written out, in a third of the NumPy calls).
+_EULER_TERMS = np.array([[1, 3, 5, 10, 2], [11, 6, 10, 15, 13]])
+_EULER_SIGN = np.array([1.0, 1.0, 1.0, 1.0, -1.0])
+
+
+def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
     """ZYX Euler angles (phi, theta, psi) (rad) of MuJoCo quaternions (..., 4) (unit norm assumed).
 
-    Closed form of R = Rz(psi) Ry(theta) Rx(phi) (eq 5) in the quaternion's entries: it runs in the control loop,
-    where scipy's Rotation costs about 20 times more per call; tests check it against scipy.
+    Closed form of R = Rz(psi) Ry(theta) Rx(phi) (eq 5) in the quaternion's entries::
+
+        phi   = atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))
+        theta = asin(clip(2 (w y - z x), -1, 1))
+        psi   = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))
+
+    It runs in the control loop, where scipy's Rotation costs about 20 times more per call; tests check it against
+    scipy. ``out`` (shape (..., 3), optional) receives the angles of an array of quaternions (the loop writes them
+    straight into its measurement).
     """
     q = np.asarray(q_wxyz, dtype=float)
-    if q.shape == (4,):  # one quaternion (the control loop): plain floats are several times faster
+    if q.shape == (4,):  # one quaternion: plain floats are several times faster
         w, x, y, z = q.tolist()
-        return np.array(
+        angles = np.array(
             [
                 math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
                 math.asin(min(1.0, max(-1.0, 2.0 * (w * y - z * x)))),
                 math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
             ]
         )
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty((*q.shape[:-1], 3))
-    out[..., 0] = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    out[..., 1] = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    out[..., 2] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        if out is None:
+            return angles
+        out[...] = angles
+        return out
+    # The same products, sums and ufuncs as the formulas above, elementwise, batched into few NumPy calls (the
+    # per-call overhead, not the arithmetic, is the cost at a few vehicles).
+    products = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)[..., _EULER_TERMS]
+    s = 2.0 * (products[..., 0, :] + _EULER_SIGN * products[..., 1, :])
+    if out is None:
+        out = np.empty((*q.shape[:-1], 3))
+    np.arctan2(s[..., 0:2], 1.0 - s[..., 2:4], out=out[..., 0::2])  # phi, psi
+    np.arcsin(np.minimum(np.maximum(s[..., 4], -1.0), 1.0), out=out[..., 1])  # np.clip's bits, without its wrapper
     return out
 
 

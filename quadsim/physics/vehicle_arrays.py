@@ -107,13 +107,21 @@ class VehicleArrays:
         self._sync_gyroscopic(self.thrusts[sel], sel)
         self._forward(sel)
 
-    def apply_thrusts(self, thrusts: np.ndarray, ids: np.ndarray | None = None) -> None:
+    def apply_thrusts(self, thrusts: np.ndarray, ids: np.ndarray | None = None, *, checked: bool = False) -> None:
         """Command the rotor thrusts (N), (N, 4) or (len(ids), 4), already within each vehicle's limits.
 
         Out-of-range or non-finite commands raise ValueError naming the vehicle: MuJoCo would clip them silently.
+        ``checked=True`` skips that test, for a caller that has just clipped the thrusts to these limits and stopped
+        the vehicles whose thrusts are NaN (the closed loop): an (N, 4) or (len(ids), 4) float array.
         """
         sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
         f = np.asarray(thrusts, dtype=float)
+        if not checked:
+            self._check_thrusts(f, sel)
+        self.ctrl[sel, :4] = f
+        self._sync_gyroscopic(f, sel)
+
+    def _check_thrusts(self, f: np.ndarray, sel) -> None:
         lo, hi = self.thrust_min[sel], self.thrust_max[sel]
         shape = self.ctrl[sel, :4].shape
         ok = (f >= lo) & (f <= hi) if f.shape == shape else None  # False for NaN too
@@ -123,8 +131,6 @@ class VehicleArrays:
                 f"thrusts must be an array of shape {shape} of finite numbers within each vehicle's "
                 f"[thrust_min, thrust_max] N (saturate with Mixer.mix), got shape {f.shape}{where}"
             )
-        self.ctrl[sel, :4] = f
-        self._sync_gyroscopic(f, sel)
 
     def set_external_force(self, force: np.ndarray, ids: np.ndarray | None = None) -> None:
         """World-frame forces (N) on the centres of mass, (N, 3), held until changed (e.g. the wind force A w)."""

@@ -36,6 +36,7 @@ class NormalStreams:
         self._generators: list[np.random.Generator | None] = [None] * rows
         self._buffer = np.zeros((rows, block, width))
         self._pos = np.full(rows, block)
+        self._rows = np.arange(rows)
 
     def reset(self, rows: Sequence[int] | np.ndarray, seeds: Sequence[Seed]) -> None:
         """Restart streams ``rows`` from ``seeds`` (one each); their next draw is their first."""
@@ -45,15 +46,24 @@ class NormalStreams:
 
     def draw(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The next draw of each stream in ``rows`` (default: all), (len(rows), width); advances them."""
-        rows = np.arange(self.rows) if rows is None else np.asarray(rows, dtype=int)
+        if rows is None:  # every stream (each control period): the same draws with fewer gathers and scatters
+            if self._pos.max() >= self.block:
+                self._refill(self._rows[self._pos >= self.block])
+            out = self._buffer[self._rows, self._pos]
+            self._pos += 1
+            return out
+        rows = np.asarray(rows, dtype=int)
+        self._refill(rows[self._pos[rows] >= self.block])
         pos = self._pos[rows]
-        for row in rows[pos >= self.block].tolist():  # once per block and row
+        out = self._buffer[rows, pos]
+        self._pos[rows] = pos + 1
+        return out
+
+    def _refill(self, rows: np.ndarray) -> None:
+        """A new block for each stream of ``rows`` (once per block and row)."""
+        for row in rows.tolist():
             generator = self._generators[row]
             if generator is None:
                 raise RuntimeError(f"NormalStreams: stream {row} was never reset with a seed")
             self._buffer[row] = generator.standard_normal((self.block, self.width))
             self._pos[row] = 0
-        pos = self._pos[rows]
-        out = self._buffer[rows, pos]
-        self._pos[rows] = pos + 1
-        return out
