@@ -30,6 +30,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import functools
+import math
 import os
 import zipfile
 import zlib
@@ -40,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from quadsim.agents.altitude_filter import AltitudeFilter, altitude_estimate_std
-from quadsim.agents.ftc import FaultTolerantCompensator
+from quadsim.agents.ftc import FaultTolerantCompensator, basic_index
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
@@ -417,6 +418,7 @@ class _ObserverGroup:
     observer: PIObserver
     compensator: FaultTolerantCompensator
     columns: np.ndarray  # columns of the design's channels in the loop's (N, 12) f_hat
+    cols: slice | np.ndarray  # the same columns, a slice where they are consecutive (basic_index: a view)
     all_rows: bool
     outputs: np.ndarray | None  # columns of the measured vector the observer reads (None: the first four)
     x0: np.ndarray  # the observer's initial state (hover)
@@ -564,12 +566,14 @@ class ClosedLoop:
             design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
             x0 = np.zeros(design.system.plant.n)
             x0[0 if model == "paper" else 2] = height  # z among the states: the vehicles' start height (m)
+            columns = np.array([ALL_CHANNELS.index(ch) for ch in act + sen], dtype=int)
             self._groups.append(
                 _ObserverGroup(
                     rows=np.array(rows),
                     observer=PIObserver(design, n=len(rows)),
                     compensator=FaultTolerantCompensator(design.system, enabled=ftc),
-                    columns=np.array([ALL_CHANNELS.index(ch) for ch in act + sen], dtype=int),
+                    columns=columns,
+                    cols=basic_index(columns),
                     all_rows=len(rows) == n,
                     outputs=None if outputs == PAPER_SENSORS else np.array([_LAYOUT.index(o) for o in outputs]),
                     x0=x0,
@@ -579,6 +583,11 @@ class ClosedLoop:
         self.k = np.zeros(n, dtype=np.int64)
         self.terminated = np.full(n, None, dtype=object)
         self._flying = np.ones(n, dtype=bool)
+        self._all_flying = self._any_flying = True  # _flying.all() and .any(), kept by stop() and reset()
+        self._clock: tuple[np.ndarray, float] | None = None  # (t, max t) of the period, computed once per period
+        #: Whether any vehicle's observer is fed the altitude estimate (fixed at construction: a bool once, not an
+        #: array test per period).
+        self._feeds_z = bool(self._fed_z.any())
         self._still_air = np.zeros((n, 3))
         self._no_fault = np.zeros((n, 4))
         self._no_fault.flags.writeable = False
@@ -644,6 +653,8 @@ class ClosedLoop:
         self.k[ids] = 0
         self.terminated[ids] = None
         self._flying[ids] = True
+        self._flying_changed()
+        self._clock = None
         self._psi[ids] = np.nan
         self._heading[ids] = 0.0
         if self._measured is not None:  # the others keep this period's measurement (drawn once per period)
@@ -670,6 +681,19 @@ class ClosedLoop:
         if hit.any():
             self.terminated[hit] = reason
             self._flying &= ~hit
+            self._flying_changed()
+
+    def _flying_changed(self) -> None:
+        self._all_flying = bool(self._flying.all())
+        self._any_flying = bool(self._flying.any())
+
+    def _time(self) -> tuple[np.ndarray, float]:
+        """(:attr:`t`, its max as a float) of the current period, computed once per period (sensor, actuator and
+        rotor faults all ask)."""
+        if self._clock is None:
+            t = self.k * self.control_dt
+            self._clock = (t, float(t.max()))
+        return self._clock
 
     # ------------------------------------------------------------------ one period
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -685,7 +709,7 @@ class ClosedLoop:
         qpos = self.plant.qpos
         y = np.empty((self.n, self.width))
         y[:, 0] = qpos[:, 2]
-        y[:, 1:4] = euler_from_quat(qpos[:, 3:7])
+        euler_from_quat(qpos[:, 3:7], out=y[:, 1:4])
         # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by the
         # controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
         prev = self._psi
@@ -698,10 +722,10 @@ class ClosedLoop:
         if rows is None:
             self._psi = y[:, 3].copy()
             noisy = y + self._noise_std * self._draw_noise(None) if self._noisy else y
-            t = self.t
-            if self.faults.idle(ChannelGroup.SENSOR, float(t.max())):
-                return y, noisy.copy() if noisy is y else noisy, np.zeros_like(y)
-            return (y, *self.faults.apply(ChannelGroup.SENSOR, t, noisy))
+            t, t_max = self._time()
+            if self.faults.idle(ChannelGroup.SENSOR, t_max):
+                return y, noisy.copy() if noisy is y else noisy, np.zeros(y.shape)
+            return (y, *self.faults.apply(ChannelGroup.SENSOR, t, noisy, t_max=t_max))
         self._psi[rows] = y[rows, 3]
         noisy = y.copy()
         if self._noisy:
@@ -729,9 +753,11 @@ class ClosedLoop:
         y_c = y_f
         for g in self._groups:
             if g.compensator.enabled and len(g.compensator.sensor_indices):
-                f_hat = self.f_hat[g.rows][:, g.columns] if not g.all_rows else self.f_hat[:, g.columns]
+                if g.all_rows:  # the one group: its compensated copy is y_c
+                    y_c = g.compensator.output(y_f, self.f_hat[:, g.cols])
+                    continue
                 y_c = y_c.copy() if y_c is y_f else y_c
-                y_c[g.rows] = g.compensator.output(y_f[g.rows], f_hat)
+                y_c[g.rows] = g.compensator.output(y_f[g.rows], self.f_hat[g.rows][:, g.cols])
         if self.altitude is not None:  # the controllers see the altitude estimate where the altitude is noisy
             y_c = y_c.copy() if y_c is y_f else y_c
             y_c[:, 0] = self.altitude.estimate(y_c[:, 0])
@@ -753,9 +779,13 @@ class ClosedLoop:
         axis. ``command`` replaces channels of the generalised input u after eq (27) ({index: u}, index 0-3 of
         [T, tau_phi, tau_theta, tau_psi]; N, N m): the hook of an agent that commands thrust or torques (or, through
         :meth:`quadsim.physics.mixer.Mixer.wrench`, the rotor thrusts); FTC input compensation, actuator faults, the
-        mixer's saturation and rotor faults act on it as on the controller's. ``keep`` names the signals of :data:`RECORDED` to return (default: all; ``()`` for none, the
-        cheapest). Terminated vehicles are not stepped (their rows repeat their last state); stepping when every
-        vehicle has terminated raises RuntimeError.
+        mixer's saturation and rotor faults act on it as on the controller's. ``keep`` names the signals of
+        :data:`RECORDED` to return (default: all; ``()`` for none, the cheapest). Terminated vehicles are not stepped
+        (their rows repeat their last state); stepping when every vehicle has terminated raises RuntimeError.
+
+        Later periods do not write into the returned arrays, but some are the loop's own within the period (the
+        cached measurement: ``y_true``, ``y_meas``) or read-only zeros (``f_actuator`` before any actuator fault,
+        ``wind`` in still air): copy one before changing it.
 
         It is :meth:`begin_period` (sensing, control, FTC, faults, mixer: the rotor commands set), the period's
         physics (:meth:`advance`) and :meth:`end_period` (observer, estimators, termination); a caller that steps the
@@ -777,21 +807,20 @@ class ClosedLoop:
         """The first half of :meth:`step` (same arguments and return): everything before the period's physics."""
         if self._pending is not None:
             raise RuntimeError("ClosedLoop.begin_period: the previous period was not ended (call end_period())")
-        active = self._flying
-        if not active.any():
+        if not self._any_flying:
             raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
-        n, t, plant = self.n, self.t, self.plant
-        t_max = float(t.max())
+        n, plant = self.n, self.plant
+        t, t_max = self._time()
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
-        r = np.broadcast_to(np.asarray(reference, dtype=float), (n, 4))
+        r = np.empty((n, 4))  # the set-points, one row per vehicle: a copy of ``reference`` that the record owns
+        r[...] = reference
         if self.position_hold is not None:  # the outer loop sets roll and pitch from the position fix
             c, s = np.cos(self._heading), np.sin(self._heading)
             hx, hy = self._hold[:, 0], self._hold[:, 1]
             target = np.stack([c * hx + s * hy, -s * hx + c * hy], axis=1)
             tilt = self.position_hold.tilt_reference(target, y_c[:, 4:6])
-            r = r.copy()
             r[self._holding, 1:3] = tilt[self._holding]
         rates = {}
         if self._rates:  # z's rate term from the filter's climb rate; NaN: the controller differentiates y there
@@ -810,49 +839,55 @@ class ClosedLoop:
         u = u_cmd
         for g in self._groups:
             if g.compensator.enabled and len(g.compensator.actuator_indices):
+                if g.all_rows:  # the one group: its compensated copy is u
+                    u = g.compensator.input(u_cmd, self.f_hat[:, g.cols])
+                    continue
                 u = u.copy() if u is u_cmd else u
-                f_hat = self.f_hat[:, g.columns] if g.all_rows else self.f_hat[g.rows][:, g.columns]
-                u[g.rows] = g.compensator.input(u_cmd[g.rows], f_hat)
+                u[g.rows] = g.compensator.input(u_cmd[g.rows], self.f_hat[g.rows][:, g.cols])
         if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
             u_f, f_a = u, self._no_fault
         else:
-            u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u)
+            u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u, t_max=t_max)
         requested = self.mixer.thrusts(u_f)
         lo, hi = plant.thrust_min, plant.thrust_max  # the rotors of the flown vehicle saturate
         clipped = np.minimum(np.maximum(requested, lo), hi)
         if self.faults.idle(ChannelGroup.ROTOR, t_max):
             faulty = thrusts = clipped
         else:
-            faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped)
+            faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped, t_max=t_max)
             # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
             thrusts = np.minimum(np.maximum(faulty, lo), hi)
         wind = self.wind.sample() if self.wind.windy else self._still_air
         if self.wind.windy:
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
-        signals = {
-            "t": t, "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd,
-            "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s, "wind": wind,
-        }  # fmt: skip
         record = {}
-        for key in RECORDED if keep is None else keep:  # copies only for what is asked for
-            if key in signals:
-                record[key] = signals[key]
-            elif key == "saturation":
-                record[key] = (requested - clipped) + (faulty - thrusts)
-            elif key == "f_hat":
-                record[key] = self.f_hat.copy()
-            else:  # the state before this period's physics: position, quat, velocity, body_rates
-                record[key] = self._state_signal(key)
-        # A vehicle whose command went non-finite stops here; the others are stepped.
-        finite = np.isfinite(thrusts.sum(axis=1))
-        if not finite.all():
-            self.stop(~finite, "non-finite state")
+        keys = RECORDED if keep is None else keep
+        if keys:  # keep=() (a throughput run, the envs' few signals) builds no more than it returns
+            signals = {
+                "t": t, "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
+                "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s,
+                "wind": wind,
+            }  # fmt: skip
+            for key in keys:  # copies only for what is asked for
+                if key in signals:
+                    record[key] = signals[key]
+                elif key == "saturation":
+                    record[key] = (requested - clipped) + (faulty - thrusts)
+                elif key == "f_hat":
+                    record[key] = self.f_hat.copy()
+                else:  # the state before this period's physics: position, quat, velocity, body_rates
+                    record[key] = self._state_signal(key)
+        # A vehicle whose command went non-finite stops here; the others are stepped. The thrusts are NaN or within
+        # the rotor limits (clipped above), so their total over every vehicle is finite exactly when each row is:
+        # one reduction in the usual case, the per-vehicle test only when some row is NaN.
+        if not math.isfinite(thrusts.sum()):
+            self.stop(~np.isfinite(thrusts.sum(axis=1)), "non-finite state")
         step = self._flying.copy()
-        ids = None if step.all() else np.nonzero(step)[0]
+        ids = None if self._all_flying else np.nonzero(step)[0]
         if ids is None:
-            plant.apply_thrusts(thrusts)
+            plant.apply_thrusts(thrusts, checked=True)
         elif ids.size:
-            plant.apply_thrusts(thrusts[ids], ids)
+            plant.apply_thrusts(thrusts[ids], ids, checked=True)
         climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
         self._pending = (ids, step, u, y_f, y_c, climb)
         return record
@@ -870,13 +905,13 @@ class ClosedLoop:
         stop."""
         if self._pending is None:
             raise RuntimeError("ClosedLoop.end_period: no period was begun (call begin_period())")
-        _, step, u, y_f, y_c, climb = self._pending
+        ids, step, u, y_f, y_c, climb = self._pending
         self._pending = None
         plant = self.plant
         if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
             noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
             self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
-        if self._fed_z.any():  # the observers see the altitude the controllers see: the filter's estimate
+        if self._feeds_z:  # the observers see the altitude the controllers see: the filter's estimate
             y_f = y_f.copy()
             y_f[self._fed_z, 0] = y_c[self._fed_z, 0]
         for g in self._groups:
@@ -884,12 +919,16 @@ class ClosedLoop:
                 y_f if g.outputs is None and self.width == 4 else y_f[:, g.outputs if g.outputs is not None else _PAPER]
             )
             if g.all_rows:
-                self.f_hat[:, g.columns] = g.observer.update(u, y_o)[1]
+                self.f_hat[:, g.cols] = g.observer.update(u, y_o)[1]
             else:
                 self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_o[g.rows])[1]
         if self.width > 4:  # the next fix's frame: the heading the controllers saw (FTC-compensated)
             self._heading = y_c[:, 3].copy()
-        self.k[step] += 1
+        if ids is None:  # every vehicle was stepped
+            self.k += 1
+        else:
+            self.k[step] += 1
+        self._clock = None
         self._measured = None
         self._terminate(step)
 
@@ -901,14 +940,17 @@ class ClosedLoop:
     def _terminate(self, stepped: np.ndarray) -> None:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         qpos, qvel = self.plant.qpos, self.plant.qvel
-        non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1)) | self.plant.failed()
+        non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1))
+        non_finite |= self.plant.failed()
         crash = qpos[:, 2] <= CRASH_HEIGHT
-        flip = qpos[:, 4] ** 2 + qpos[:, 5] ** 2 >= 0.5  # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z)
+        # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z); the row sum of two squares is x^2 + y^2 exactly
+        flip = np.square(qpos[:, 4:6]).sum(axis=1) >= 0.5
+        bad = non_finite | crash
+        bad |= flip
+        away = None
         if self._limited:
             away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
-            bad = non_finite | crash | flip | away
-        else:
-            away, bad = None, non_finite | crash | flip
+            bad |= away
         if not bad.any():
             return
         for mask, reason in (
