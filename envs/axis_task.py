@@ -8,6 +8,12 @@ fault-tolerant compensator run inside the loop (:class:`quadsim.simulation.Close
 random generator (set-point, fault draw, the seeds of its noise, fault and wind streams), so env i of a batch
 flies exactly as a single env with the same seed.
 
+Beyond the paper's task, ``action=`` (:mod:`quadsim.envs.action_modes`: axis, virtual_accel, thrust_rates,
+rotors), ``observation=`` (:mod:`quadsim.envs.observation_modes`: paper, estimate, state, sensors, with optional
+fault estimates and last action) and ``task=`` (:mod:`quadsim.envs.tasks`: setpoint, hover, trajectory,
+fault_recovery) choose what the agent commands, observes and is asked; the spaces, rewards and success of those
+modes are in their modules. Below: the paper's (the defaults).
+
 Spaces (per env)
 ----------------
 action

@@ -36,11 +36,7 @@ def test_train_env_writes_models_and_success_rates(tmp_path, capsys, env_id, alg
 
 
 def test_evaluation_counts_each_env_once():
-    class Hover:  # a = 0 hovers: at the start, a target within 1 m is missed, none is crashed
-        def predict(self, obs, deterministic=True):
-            return np.zeros((len(obs), 4), dtype=np.float32), None
-
-    result = evaluate_success(Hover(), "QuadFaultHover-v0", episodes=4)
+    result = evaluate_success(_Zero(), "QuadFaultHover-v0", episodes=4)  # hovers at the start, misses the target
     assert result["episodes"] == 4 and result["terminated"] == 0 and result["success_rate"] == 0.0
     assert result["mean_return"] > 0
 
@@ -55,3 +51,25 @@ def test_train_env_errors(tmp_path, capsys):
         BaselineConfig(algo="a2c", n_envs=1)
     with pytest.raises(ValueError, match="n_envs"):
         BaselineConfig(algo="ppo", n_envs=0)
+
+
+def test_shipped_rotor_fault_policy_holds_station_through_rotor_faults():
+    """The shipped PPO policy of QuadFaultRotors-v0 on 16 held-out episodes (each with one rotor losing up to 40 %
+    of its effectiveness): every episode ends flying and within 0.1 m of the start (64 of 64 when it was trained,
+    assets/policies/rotors_ppo.json)."""
+    from quadsim.assets import rotor_fault_policy
+
+    meta = json.loads(rotor_fault_policy().with_suffix(".json").read_text())
+    assert meta["env_id"] == "QuadFaultRotors-v0" and meta["evaluation"]["success_rate"] == 1.0
+    model = PPO.load(rotor_fault_policy(), device="cpu")
+    result = evaluate_success(model, "QuadFaultRotors-v0", episodes=16, seed=20_000)
+    assert result["terminated"] == 0 and result["success_rate"] >= 0.9
+    zero = evaluate_success(_Zero(), "QuadFaultRotors-v0", episodes=16, seed=20_000)
+    assert zero["success_rate"] < 0.5  # open-loop hover thrusts do not survive the faults: the policy does the work
+
+
+class _Zero:
+    """a = 0: the hover thrusts, open loop."""
+
+    def predict(self, obs, deterministic=True):
+        return np.zeros((len(obs), 4), dtype=np.float32), None

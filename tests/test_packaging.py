@@ -60,6 +60,10 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/suite/quadfault.py",
         "quadsim/physics/scene_plant.py",
         "quadsim/envs/live_rerun.py",
+        "quadsim/envs/action_modes.py",
+        "quadsim/experiments/baselines.py",
+        "quadsim/assets/policies/rotors_ppo.zip",
+        "quadsim/assets/policies/rotors_ppo.json",
     ):
         assert required in names, required
     # Every package of the source tree is in the wheel (pyproject.toml lists them one by one).

@@ -9,11 +9,12 @@ whole vehicle; this module trains SB3's PPO or SAC on them over one batch of ``n
 Settings (:data:`BASELINES`, per algorithm; ``--total-steps``, ``--n-envs``, ``--eval-episodes`` override)
 --------------------------------------------------------------------------------------------------------
 ``ppo``
-    64 envs, rollouts of 128 steps per env (8192 transitions), minibatches of 2048, 10 epochs, learning rate 1e-3,
+    1e6 env steps on 64 envs, rollouts of 128 steps per env (8192 transitions), minibatches of 2048, 10 epochs,
+    learning rate 1e-3,
     gamma 0.99, GAE 0.95, clip 0.2, [64, 64] tanh networks, initial log-std -1 (the actions are normalised thrusts
     and rates, a std of 1 would flip the vehicle at once).
 ``sac``
-    16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per vector step),
+    3e5 env steps on 16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per vector step),
     learning rate 1e-3, gamma 0.99, [64, 64] ReLU networks.
 
 Evaluation
@@ -55,7 +56,7 @@ class BaselineConfig:
 
     algo: str
     n_envs: int
-    total_steps: int = 2_000_000
+    total_steps: int = 1_000_000
     learning_rate: float = 1e-3
     gamma: float = 0.99
     net_arch: tuple[int, ...] = (64, 64)
