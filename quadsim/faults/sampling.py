@@ -29,25 +29,43 @@ PAPER_BETA = {"T": 2.0, "tau_phi": 0.3, "tau_theta": 0.15, "tau_psi": 0.1}
 MAX_BETA_FRACTION = 1000.0
 #: The rotor channels.
 ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
+_FD, _RFD = "FaultDistribution", "RotorFaultDistribution"  # the names the errors give
 
 
-def _real(name: str, value: object, lo: float, hi: float) -> float:
-    """``value`` as a float in [lo, hi]; anything else raises ValueError naming FaultDistribution.``name``."""
+def _real(owner: str, name: str, value: object, lo: float, hi: float) -> float:
+    """``value`` as a float in [lo, hi]; anything else raises ValueError naming ``owner.name``."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        raise ValueError(f"FaultDistribution.{name} must be a number in [{lo:g}, {hi:g}], got {value!r}")
+        raise ValueError(f"{owner}.{name} must be a number in [{lo:g}, {hi:g}], got {value!r}")
     if not (np.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"FaultDistribution.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
+        raise ValueError(f"{owner}.{name} must lie in [{lo:g}, {hi:g}], got {value!r}")
     return float(value) + 0.0  # -0.0 -> 0.0: uniform(-0.0, 0.0) is an error
 
 
-def _pair(name: str, value: object, rule: str) -> tuple[float, float]:
+def _pair(owner: str, name: str, value: object, rule: str) -> tuple[float, float]:
     """``value`` as a finite (low, high) pair; the caller checks ``rule``."""
     ok = isinstance(value, Sequence) and not isinstance(value, str) and len(value) == 2
     if ok:
         ok = all(not isinstance(v, bool) and isinstance(v, int | float | np.integer | np.floating) for v in value)
     if not ok or not all(np.isfinite(v) for v in value):
-        raise ValueError(f"FaultDistribution.{name} must be two finite numbers (low, high) with {rule}, got {value!r}")
+        raise ValueError(f"{owner}.{name} must be two finite numbers (low, high) with {rule}, got {value!r}")
     return float(value[0]), float(value[1])
+
+
+def _max_faults(owner: str, value: object, n: int) -> int:
+    """``max_faults`` as an integer in [1, n] (n channels to draw from)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{owner}.max_faults must be an integer in [1, {n}], got {value!r}")
+    if not 1 <= value <= n:
+        raise ValueError(f"{owner}.max_faults must lie in [1, {n}], got {value!r}")
+    return int(value)
+
+
+def _onset(owner: str, value: object) -> tuple[float, float]:
+    """``onset`` as (low, high) with 0 <= low <= high (s)."""
+    t0, t1 = _pair(owner, "onset", value, "0 <= low <= high (s)")
+    if not (0.0 <= t0 <= t1):
+        raise ValueError(f"{owner}.onset must satisfy 0 <= low <= high (s), got {value}")
+    return t0, t1
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -78,22 +96,15 @@ class FaultDistribution:
         if len(set(parsed)) != len(parsed):
             raise ValueError(f"FaultDistribution.channels must not repeat a channel, got {self.channels}")
         object.__setattr__(self, "channels", tuple(c.value for c in parsed))
-        object.__setattr__(self, "probability", _real("probability", self.probability, 0.0, 1.0))
-        if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, int | np.integer):
-            raise ValueError(
-                f"FaultDistribution.max_faults must be an integer in [1, {len(parsed)}], got {self.max_faults!r}"
-            )
-        if not 1 <= self.max_faults <= len(parsed):
-            raise ValueError(f"FaultDistribution.max_faults must lie in [1, {len(parsed)}], got {self.max_faults!r}")
-        lo, hi = _pair("alpha", self.alpha, "0 < low <= high < 2")
+        object.__setattr__(self, "probability", _real(_FD, "probability", self.probability, 0.0, 1.0))
+        object.__setattr__(self, "max_faults", _max_faults(_FD, self.max_faults, len(parsed)))
+        lo, hi = _pair(_FD, "alpha", self.alpha, "0 < low <= high < 2")
         if not (0.0 < lo <= hi < 2.0):
             raise ValueError(f"FaultDistribution.alpha must satisfy 0 < low <= high < 2, got {self.alpha}")
         object.__setattr__(self, "alpha", (lo, hi))
-        object.__setattr__(self, "beta_fraction", _real("beta_fraction", self.beta_fraction, 0.0, MAX_BETA_FRACTION))
-        t0, t1 = _pair("onset", self.onset, "0 <= low <= high (s)")
-        if not (0.0 <= t0 <= t1):
-            raise ValueError(f"FaultDistribution.onset must satisfy 0 <= low <= high (s), got {self.onset}")
-        object.__setattr__(self, "onset", (t0, t1))
+        beta = _real(_FD, "beta_fraction", self.beta_fraction, 0.0, MAX_BETA_FRACTION)
+        object.__setattr__(self, "beta_fraction", beta)
+        object.__setattr__(self, "onset", _onset(_FD, self.onset))
 
     def sample(self, rng: np.random.Generator) -> FaultSchedule:
         """One schedule drawn with ``rng`` (possibly empty)."""
@@ -136,25 +147,15 @@ class RotorFaultDistribution:
         if any(r not in ROTORS for r in rotors) or len(set(rotors)) != len(rotors):
             raise ValueError(f"RotorFaultDistribution.rotors must be distinct names of {list(ROTORS)}, got {rotors!r}")
         object.__setattr__(self, "rotors", tuple(rotors))
-        object.__setattr__(self, "probability", _real("probability", self.probability, 0.0, 1.0))
-        if isinstance(self.max_faults, bool) or not isinstance(self.max_faults, int | np.integer):
-            raise ValueError(
-                f"RotorFaultDistribution.max_faults must be an integer in [1, {len(rotors)}], got {self.max_faults!r}"
-            )
-        if not 1 <= self.max_faults <= len(rotors):
-            raise ValueError(
-                f"RotorFaultDistribution.max_faults must lie in [1, {len(rotors)}], got {self.max_faults!r}"
-            )
-        lo, hi = _pair("effectiveness", self.effectiveness, "0 <= low <= high <= 1")
+        object.__setattr__(self, "probability", _real(_RFD, "probability", self.probability, 0.0, 1.0))
+        object.__setattr__(self, "max_faults", _max_faults(_RFD, self.max_faults, len(rotors)))
+        lo, hi = _pair(_RFD, "effectiveness", self.effectiveness, "0 <= low <= high <= 1")
         if not (0.0 <= lo <= hi <= 1.0):
             raise ValueError(
                 f"RotorFaultDistribution.effectiveness must satisfy 0 <= low <= high <= 1, got {self.effectiveness}"
             )
         object.__setattr__(self, "effectiveness", (lo, hi))
-        t0, t1 = _pair("onset", self.onset, "0 <= low <= high (s)")
-        if not (0.0 <= t0 <= t1):
-            raise ValueError(f"RotorFaultDistribution.onset must satisfy 0 <= low <= high (s), got {self.onset}")
-        object.__setattr__(self, "onset", (t0, t1))
+        object.__setattr__(self, "onset", _onset(_RFD, self.onset))
 
     def sample(self, rng: np.random.Generator) -> FaultSchedule:
         """One schedule drawn with ``rng`` (possibly empty)."""
