@@ -120,6 +120,8 @@ class PID:
         self.angle = np.asarray(angle, dtype=bool)
         self._wraps = bool(self.angle.any())  # once, not twice per update
         self._alpha = dt / (np.asarray(gains.derivative_tau, dtype=float) + dt)
+        # dt as a 0-d array: NumPy 2 takes a Python float operand more slowly (about 0.3 us a call), same arithmetic
+        self._dt = np.array(self.dt)
         self.reset()
 
     def _wrap(self, value: np.ndarray) -> np.ndarray:
@@ -139,14 +141,30 @@ class PID:
             state[ids] = 0
         self._all_started = False
 
+    def _differences(self, reference: np.ndarray, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(measured increment, error), each wrapped where ``angle``: y - y_last and r - y."""
+        shape = self._last.shape
+        if not (self._wraps and reference.shape == shape and measurement.shape == shape):
+            return self._wrap(measurement - self._last), self._wrap(reference - measurement)
+        # Both side by side in one (2, ...) array, wrapped by one set of calls: the same elementwise arithmetic as
+        # wrap_angle and np.where on each (the angle mask pre-broadcast: NumPy takes equal shapes faster than a
+        # broadcast), in half the NumPy calls.
+        pair = np.empty((2, *shape))
+        np.subtract(measurement, self._last, out=pair[0, ...])  # [0, ...]: a view, also of 0-d state
+        np.subtract(reference, measurement, out=pair[1, ...])
+        pair = np.where(self._pair_angle, wrap_angle(pair), pair)
+        return pair[0], pair[1]
+
     def update(self, reference, measurement, rate=None):
-        g, dt = self.gains, self.dt
+        g = self.gains
         measurement = np.asarray(measurement, dtype=float)
         if self.integral is None:
             shape = np.broadcast_shapes(measurement.shape, np.shape(g.kp), self.angle.shape)
             self.integral, self.rate, self._last = np.zeros(shape), np.zeros(shape), np.zeros(shape)
             self._started = np.zeros(shape, dtype=bool)
-        raw = self._wrap(measurement - self._last) / dt
+            self._pair_angle = np.broadcast_to(self.angle, (2, *shape)).copy()
+        increment, error = self._differences(np.asarray(reference, dtype=float), measurement)
+        raw = increment / self._dt
         filtered = self.rate + self._alpha * (raw - self.rate)
         # Once every element has a previous measurement, np.where(started, filtered, rate) is filtered: skip it.
         self.rate = filtered if self._all_started else np.where(self._started, filtered, self.rate)
@@ -155,7 +173,6 @@ class PID:
         if not self._all_started:
             self._started[...] = True
             self._all_started = True
-        error = self._wrap(np.asarray(reference, dtype=float) - measurement)
         derivative = self.rate
         if rate is not None:  # an estimated rate where one is given (finite), the differentiated measurement elsewhere
             rate = np.asarray(rate, dtype=float)
@@ -165,8 +182,8 @@ class PID:
         self.saturated = out != unclipped
         # Conditional integration: integrate unless the output is at a limit and the error pushes further (no output
         # at a limit: every element integrates, and the hold mask is not needed).
-        grown = self.integral + error * dt
-        if self.saturated.any():
+        grown = self.integral + error * self._dt
+        if np.count_nonzero(self.saturated):  # a direct C call: several times cheaper than .any() on a few elements
             hold = self.saturated & ((error > 0) == (unclipped > out)) & (error != 0)
             grown = np.where(hold, self.integral, grown)
         self.integral = grown

@@ -23,6 +23,7 @@ __all__ = ["MIN_TILT_COSINE", "channel_damping", "generalised_input"]
 #: cos(phi) cos(theta) below this (tilt beyond about 84 deg) is clamped so T stays finite; the caller sees it
 #: through the saturation report of the mixer, which then clips the rotor thrusts.
 MIN_TILT_COSINE = 0.1
+_MIN_TILT_COSINE = np.array(MIN_TILT_COSINE)  # 0-d: NumPy 2 takes it faster than a Python float, same arithmetic
 
 
 def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
@@ -31,7 +32,7 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     v = np.asarray(v, dtype=float)
     eta = np.asarray(eta, dtype=float)
     cos = np.cos(eta[..., 0:2])  # cos phi, cos theta in one call
-    tilt = np.maximum(cos[..., 0] * cos[..., 1], MIN_TILT_COSINE)
+    tilt = np.maximum(cos[..., 0] * cos[..., 1], _MIN_TILT_COSINE)
     shape = (*eta.shape[:-1], 4)
     u = np.empty(shape if v.shape == shape else np.broadcast_shapes(v.shape, shape))
     u[..., 0] = params.m * (params.g + v[..., 0]) / tilt

@@ -26,7 +26,7 @@ import enum
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -78,6 +78,15 @@ class _Layer:
     noise: np.ndarray | None
     delay: np.ndarray | None
     record: np.ndarray  # start of the history a delay fault needs: onset - delay - tolerance (onset for the others)
+    _flat: dict[int, np.ndarray] = field(default_factory=dict, compare=False)  # flat_index by signal width
+
+    def flat_index(self, width: int) -> np.ndarray:
+        """Where the layer's (vehicle, channel) entries are in the flat view of a C-ordered (N, width) signal:
+        ``flat[index]`` is one 1-D gather where ``signal[vehicle, channel]`` is a slower 2-D one (same elements)."""
+        index = self._flat.get(width)
+        if index is None:
+            index = self._flat[width] = self.vehicle * width + self.channel
+        return index
 
 
 class FaultBank:
@@ -241,8 +250,10 @@ class FaultBank:
         if not layers or (np.max(t) if t_max is None else t_max) < self._earliest[g]:  # no fault here yet (or ever)
             return s.copy(), np.zeros_like(s)
         out = s.copy()
+        flat = out.reshape(-1)  # a view: out is a fresh C-ordered (N, width) copy
         scalar_t = np.ndim(t) == 0
         for L in layers:
+            index = L.flat_index(out.shape[1])
             te = t if scalar_t else t[L.vehicle]
             active = (te >= L.start) & (te < L.stop)
             if rows is not None:
@@ -251,13 +262,14 @@ class FaultBank:
                 P = L.params
                 phase = ((te - L.onset + _TIME_TOL) % P[:, _Col.PERIOD]) / P[:, _Col.PERIOD]
                 active &= ~L.intermittent | (phase < P[:, _Col.DUTY])
-            cur = out[L.vehicle, L.channel]
+            cur = flat[index]
             if L.delay is not None:  # the history runs from before the onset: record before skipping
                 recording = L.delay & (te >= L.record) & (te < L.stop)
                 if rows is not None:
                     recording &= rows[L.vehicle]
                 delayed = self._delayed(L, te, cur, recording) if recording.any() else cur
-            if not active.any():
+            n_active = np.count_nonzero(active)  # a direct C call: several times cheaper than active.any()
+            if not n_active:
                 continue
             new = L.gain * cur + L.bias
             if L.drift is not None:
@@ -278,7 +290,7 @@ class FaultBank:
                 new = np.where(L.stuck, np.where(np.isnan(value), held, value), new)
             if L.delay is not None:
                 new = np.where(L.delay, delayed, new)
-            out[L.vehicle, L.channel] = np.where(active, new, cur)
+            flat[index] = new if n_active == len(active) else np.where(active, new, cur)
         return out, out - s
 
     def _delayed(self, L: _Layer, t: np.ndarray | float, cur: np.ndarray, recording: np.ndarray) -> np.ndarray:

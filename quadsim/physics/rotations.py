@@ -27,8 +27,15 @@ __all__ = [
 ]
 
 
+#: pi and 2 pi as 0-d float64 arrays, for :func:`wrap_angle` on float64 arrays (the same arithmetic as with the
+#: Python floats, which NumPy 2 takes more slowly: about 0.3 us per ufunc call, in the control loop).
+_PI, _TWO_PI = np.array(math.pi), np.array(2 * math.pi)
+
+
 def wrap_angle(angle):
     """Angle(s) (rad) wrapped to [-pi, pi): floats or arrays."""
+    if isinstance(angle, np.ndarray) and angle.dtype == np.float64:
+        return (angle + _PI) % _TWO_PI - _PI
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
@@ -42,12 +49,15 @@ def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     return np.roll(np.asarray(q, dtype=float), 1, axis=-1)
 
 
-#: Entries of the flattened outer product q q^T (q = (w, x, y, z), entry 4 i + j = q_i q_j) that the closed form of
-#: :func:`euler_from_quat` needs, as two rows of one gather: row 0 + _EULER_SIGN * row 1 gives, in one ufunc call each,
-#: [wx + yz, wz + xy, xx + yy, yy + zz, wy - zx] (x - y is x + (-y) exactly in IEEE arithmetic, and so is the
-#: product with +-1: the same bits as the five sums written out, in a third of the NumPy calls).
-_EULER_TERMS = np.array([[1, 3, 5, 10, 2], [11, 6, 10, 15, 13]])
+#: The ten products of quaternion entries (w, x, y, z) = (0, 1, 2, 3) that the closed form of :func:`euler_from_quat`
+#: needs, as (left, right) factor indices: wx, wz, xx, yy, wy, then yz, xy, yy, zz, zx, so that products[:5] +
+#: _EULER_SIGN * products[5:] is [wx + yz, wz + xy, xx + yy, yy + zz, wy - zx] in two ufunc calls (a - b is a + (-b)
+#: exactly in IEEE arithmetic, and so is the product with +-1: the bits of the sums written out, in fewer NumPy calls).
+_EULER_FACTORS = np.array([[0, 0, 1, 2, 0, 2, 1, 2, 3, 3], [1, 3, 1, 2, 2, 3, 2, 2, 3, 1]])
 _EULER_SIGN = np.array([1.0, 1.0, 1.0, 1.0, -1.0])
+#: 2, 1 and -1 as 0-d float64 arrays: NumPy 2 takes a Python float operand more slowly than a 0-d array (about
+#: 0.3 us per ufunc call); the arithmetic is the same for float64 arrays.
+_TWO, _ONE, _MINUS_ONE = np.array(2.0), np.array(1.0), np.array(-1.0)
 
 
 def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -79,12 +89,13 @@ def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.
         return out
     # The same products, sums and ufuncs as the formulas above, elementwise, batched into few NumPy calls (the
     # per-call overhead, not the arithmetic, is the cost at a few vehicles).
-    products = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)[..., _EULER_TERMS]
-    s = 2.0 * (products[..., 0, :] + _EULER_SIGN * products[..., 1, :])
+    factors = q[..., _EULER_FACTORS]  # (..., 2, 10)
+    products = factors[..., 0, :] * factors[..., 1, :]
+    s = _TWO * (products[..., :5] + _EULER_SIGN * products[..., 5:])
     if out is None:
         out = np.empty((*q.shape[:-1], 3))
-    np.arctan2(s[..., 0:2], 1.0 - s[..., 2:4], out=out[..., 0::2])  # phi, psi
-    np.arcsin(np.minimum(np.maximum(s[..., 4], -1.0), 1.0), out=out[..., 1])  # np.clip's bits, without its wrapper
+    np.arctan2(s[..., 0:2], _ONE - s[..., 2:4], out=out[..., 0::2])  # phi, psi
+    np.arcsin(np.minimum(np.maximum(s[..., 4], _MINUS_ONE), _ONE), out=out[..., 1])  # np.clip's bits, no wrapper
     return out
 
 

@@ -81,6 +81,8 @@ Reference = Callable[[float], np.ndarray]
 FLY_AWAY = 50.0
 #: Height (m) at or below which the vehicle has hit the floor.
 CRASH_HEIGHT = 0.05
+#: It and the flip threshold as 0-d arrays for the per-period tests (NumPy 2 takes them faster than Python floats).
+_CRASH_HEIGHT, _HALF = np.array(CRASH_HEIGHT), np.array(0.5)
 #: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
 _WIND_STREAM = 1
 #: ... and of the accelerometer noise of the altitude filter, SeedSequence([seed, 2]), and of the optional sensors'
@@ -543,6 +545,10 @@ class ClosedLoop:
                 )
         self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
+        # The flown vehicles' rotor limits (N) as (N, 4) arrays, the shape of the thrusts: NumPy clips faster on equal
+        # shapes than with the plant's (N, 1) broadcast, to the same values.
+        self._thrust_lo = np.repeat(plant.thrust_min, 4, axis=1)
+        self._thrust_hi = np.repeat(plant.thrust_max, 4, axis=1)
         self._start = plant.home.copy()  # (N, 3) m
         self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
         self._limited = bool(np.isfinite(self._fly_away).any())
@@ -584,7 +590,8 @@ class ClosedLoop:
         self.terminated = np.full(n, None, dtype=object)
         self._flying = np.ones(n, dtype=bool)
         self._all_flying = self._any_flying = True  # _flying.all() and .any(), kept by stop() and reset()
-        self._clock: tuple[np.ndarray, float] | None = None  # (t, max t) of the period, computed once per period
+        self._k_max = 0  # int(k.max()), kept by end_period and reset: the latest clock, for the idle-fault tests
+        self._t: np.ndarray | None = None  # t of the period, computed once per period when asked for
         #: Whether any vehicle's observer is fed the altitude estimate (fixed at construction: a bool once, not an
         #: array test per period).
         self._feeds_z = bool(self._fed_z.any())
@@ -651,10 +658,11 @@ class ClosedLoop:
         self.f_hat[ids] = 0.0
         self._pending = None  # a period begun and not ended (an interrupted step) is dropped
         self.k[ids] = 0
+        self._k_max = int(self.k.max())
         self.terminated[ids] = None
         self._flying[ids] = True
         self._flying_changed()
-        self._clock = None
+        self._t = None
         self._psi[ids] = np.nan
         self._heading[ids] = 0.0
         if self._measured is not None:  # the others keep this period's measurement (drawn once per period)
@@ -687,13 +695,17 @@ class ClosedLoop:
         self._all_flying = bool(self._flying.all())
         self._any_flying = bool(self._flying.any())
 
-    def _time(self) -> tuple[np.ndarray, float]:
-        """(:attr:`t`, its max as a float) of the current period, computed once per period (sensor, actuator and
-        rotor faults all ask)."""
-        if self._clock is None:
-            t = self.k * self.control_dt
-            self._clock = (t, float(t.max()))
-        return self._clock
+    def _time(self) -> np.ndarray:
+        """:attr:`t` of the current period, computed once per period (for the fault bank and the record)."""
+        if self._t is None:
+            self._t = self.k * self.control_dt
+        return self._t
+
+    @property
+    def _t_max(self) -> float:
+        """max(:attr:`t`) (s), from the Python int of the latest k: float(k) dt, the same product NumPy forms (and
+        k dt is monotonic in k), without an array operation each period."""
+        return self._k_max * self.control_dt
 
     # ------------------------------------------------------------------ one period
     def measure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -722,10 +734,10 @@ class ClosedLoop:
         if rows is None:
             self._psi = y[:, 3].copy()
             noisy = y + self._noise_std * self._draw_noise(None) if self._noisy else y
-            t, t_max = self._time()
+            t_max = self._t_max
             if self.faults.idle(ChannelGroup.SENSOR, t_max):
                 return y, noisy.copy() if noisy is y else noisy, np.zeros(y.shape)
-            return (y, *self.faults.apply(ChannelGroup.SENSOR, t, noisy, t_max=t_max))
+            return (y, *self.faults.apply(ChannelGroup.SENSOR, self._time(), noisy, t_max=t_max))
         self._psi[rows] = y[rows, 3]
         noisy = y.copy()
         if self._noisy:
@@ -810,7 +822,7 @@ class ClosedLoop:
         if not self._any_flying:
             raise RuntimeError(f"every vehicle has terminated ({self.terminated.tolist()}); call reset()")
         n, plant = self.n, self.plant
-        t, t_max = self._time()
+        t_max = self._t_max
         y, y_f, f_s = self.measure()
         y_c = self.controller_view()
         y_c4 = y_c if self.width == 4 else y_c[:, :4]
@@ -847,14 +859,14 @@ class ClosedLoop:
         if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
             u_f, f_a = u, self._no_fault
         else:
-            u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, t, u, t_max=t_max)
+            u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, self._time(), u, t_max=t_max)
         requested = self.mixer.thrusts(u_f)
-        lo, hi = plant.thrust_min, plant.thrust_max  # the rotors of the flown vehicle saturate
+        lo, hi = self._thrust_lo, self._thrust_hi  # the rotors of the flown vehicle saturate
         clipped = np.minimum(np.maximum(requested, lo), hi)
         if self.faults.idle(ChannelGroup.ROTOR, t_max):
             faulty = thrusts = clipped
         else:
-            faulty, _ = self.faults.apply(ChannelGroup.ROTOR, t, clipped, t_max=t_max)
+            faulty, _ = self.faults.apply(ChannelGroup.ROTOR, self._time(), clipped, t_max=t_max)
             # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
             thrusts = np.minimum(np.maximum(faulty, lo), hi)
         wind = self.wind.sample() if self.wind.windy else self._still_air
@@ -864,7 +876,7 @@ class ClosedLoop:
         keys = RECORDED if keep is None else keep
         if keys:  # keep=() (a throughput run, the envs' few signals) builds no more than it returns
             signals = {
-                "t": t, "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
+                "t": self._time(), "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
                 "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s,
                 "wind": wind,
             }  # fmt: skip
@@ -926,9 +938,11 @@ class ClosedLoop:
             self._heading = y_c[:, 3].copy()
         if ids is None:  # every vehicle was stepped
             self.k += 1
+            self._k_max += 1
         else:
             self.k[step] += 1
-        self._clock = None
+            self._k_max = int(self.k.max())
+        self._t = None
         self._measured = None
         self._terminate(step)
 
@@ -942,16 +956,16 @@ class ClosedLoop:
         qpos, qvel = self.plant.qpos, self.plant.qvel
         non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1))
         non_finite |= self.plant.failed()
-        crash = qpos[:, 2] <= CRASH_HEIGHT
+        crash = qpos[:, 2] <= _CRASH_HEIGHT
         # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z); the row sum of two squares is x^2 + y^2 exactly
-        flip = np.square(qpos[:, 4:6]).sum(axis=1) >= 0.5
+        flip = np.square(qpos[:, 4:6]).sum(axis=1) >= _HALF
         bad = non_finite | crash
         bad |= flip
         away = None
         if self._limited:
             away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
             bad |= away
-        if not bad.any():
+        if not np.count_nonzero(bad):  # a direct C call: several times cheaper than bad.any() on a few vehicles
             return
         for mask, reason in (
             (non_finite, "non-finite state"),
