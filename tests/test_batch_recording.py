@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import tomllib
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from quadsim.campaigns.command import main as campaign_main
 from quadsim.campaigns.recording import chosen_runs
 from quadsim.campaigns.spec import parse_campaign
 from quadsim.faults import preset
-from quadsim.simulation import SimulationConfig, simulate_batch
+from quadsim.simulation import Rollout, SimulationConfig, simulate_batch
 from quadsim.simulation.batch_recording import batch_blueprint, save_batch_rrd, thinned
 
 from rerun_checks import entity_chunks, verified
@@ -54,18 +56,71 @@ def batch():
     return configs, simulate_batch(configs)
 
 
+def _temporal(chunks) -> pa.RecordBatch:
+    (chunk,) = [c for c in chunks if not c.is_static]
+    return chunk.to_record_batch()
+
+
+def _static(chunks) -> pa.RecordBatch:
+    (chunk,) = [c for c in chunks if c.is_static]
+    return chunk.to_record_batch()
+
+
 def test_one_recording_holds_a_tree_per_vehicle_and_verifies(batch, tmp_path):
     configs, rollouts = batch
     path = save_batch_rrd(rollouts, tmp_path / "batch.rrd", ids=["a", "b", "c"], schedules=[c.faults for c in configs])
     assert verified(path)
     entities = entity_chunks(path)
     for name in ("a", "b", "c"):
-        for leaf in ("world/quad", "world/trail", "plots/outputs/z/true", "plots/thrusts/rotor1", "summary"):
+        for leaf in ("plots", "summary"):
             assert f"/vehicles/{name}/{leaf}" in entities, leaf
-    (pose,) = [c for c in entities["/vehicles/b/world/quad"] if not c.is_static]
-    assert pose.num_rows == rollouts[1].t.size
     assert "/vehicles/b/events/faults" in entities  # paper-1's onsets, shifted into the flight
     assert "/vehicles/a/events/faults" not in entities
+    # One multi-value entity per vehicle holds every series, in the order of its static names.
+    r = rollouts[1]
+    plots = _temporal(entities["/vehicles/b/plots"])
+    assert plots.num_rows == r.t.size
+    values = np.array(plots.column("Scalars:scalars").to_pylist())
+    names = _static(entities["/vehicles/b/plots"]).column("SeriesLines:names").to_pylist()[0]
+    assert values.shape == (r.t.size, 20 + 2 * len(r.channels)) and len(names) == values.shape[1]
+    np.testing.assert_array_equal(values[:, 0:4], r.reference)
+    np.testing.assert_array_equal(values[:, 4:8], r.y_true[:, :4])
+    np.testing.assert_array_equal(values[:, 8:12], r.y_meas[:, :4])
+    np.testing.assert_array_equal(values[:, 12:16], r.thrusts)
+    np.testing.assert_array_equal(values[:, 16:20], r.saturation != 0)
+    np.testing.assert_array_equal(values[:, 20:], np.hstack([r.f_true, r.f_hat]))
+    assert names[0] == "z reference (m)" and names[12] == "rotor 1 thrust (N)" and names[20] == "T fault true (N)"
+    # The 3D scene: one trail and one mesh instance per vehicle, labelled with its outcome.
+    trails = _static(entities["/world/trails"])
+    assert trails.column("LineStrips3D:labels").to_pylist()[0] == ["a: survived", "b: survived", "c: survived"]
+    assert [len(s) for s in trails.column("LineStrips3D:strips").to_pylist()[0]] == [x.t.size for x in rollouts]
+    poses = _temporal(entities["/world/fleet"])
+    translations = np.array(poses.column("InstancePoses3D:translations").to_pylist())  # (K, vehicles, 3)
+    assert translations.shape == (r.t.size, 3, 3)
+    np.testing.assert_allclose(translations[:, 1], r.position, rtol=1e-6)
+    assert "Mesh3D:vertex_positions" in _static(entities["/world/fleet"]).schema.names
+
+
+def test_vehicles_that_stop_early_keep_their_last_pose(batch, tmp_path):
+    _, rollouts = batch
+    stopped = dataclasses.replace(
+        rollouts[2],
+        terminated="crash",
+        **{f.name: getattr(rollouts[2], f.name)[:40] for f in dataclasses.fields(Rollout)
+           if isinstance(getattr(rollouts[2], f.name), np.ndarray) and len(getattr(rollouts[2], f.name)) == 100},
+    )  # fmt: skip
+    path = save_batch_rrd([rollouts[0], stopped], tmp_path / "x.rrd", ids=["ok", "a b:c"], every=3)
+    assert verified(path)
+    entities = entity_chunks(path)
+    assert _temporal(entities["/vehicles/ok/plots"]).num_rows == thinned(rollouts[0], 3).t.size == 34
+    assert _temporal(entities[r"/vehicles/a\ b\:c/plots"]).num_rows == thinned(stopped, 3).t.size == 14
+    (event,) = _temporal(entities[r"/vehicles/a\ b\:c/events/faults"]).column("TextLog:text").to_pylist()
+    assert event == ["stopped early: crash"]
+    translations = np.array(_temporal(entities["/world/fleet"]).column("InstancePoses3D:translations").to_pylist())
+    assert translations.shape == (34, 2, 3)  # every time of either vehicle
+    np.testing.assert_allclose(translations[-1, 1], stopped.position[-1], rtol=1e-6)  # held after its stop
+    labels = _static(entities["/world/trails"]).column("LineStrips3D:labels").to_pylist()[0]
+    assert labels == ["ok: survived", "a b:c: crash"]
 
 
 def _views(item):
@@ -76,12 +131,20 @@ def _views(item):
 
 
 def test_blueprint_shows_all_vehicles_in_one_3d_view_and_a_tab_each():
-    blueprint = batch_blueprint([f"v{i}" for i in range(20)], plotted=3)
+    channels = [("T", "tau_phi")] * 20
+    blueprint = batch_blueprint([f"v{i}" for i in range(20)], plotted=3, channels=channels)
     views = list(_views(blueprint.root_container))
     (spatial,) = [v for v in views if v.class_identifier == "3D"]
-    assert spatial.origin == "vehicles" and spatial.name == "20 vehicles (m)"
-    plotted = {v.origin.split("/")[1] for v in views if v.origin.startswith("vehicles/")}
-    assert plotted == {"v0", "v1", "v2"}
+    assert spatial.origin == "world" and spatial.name == "20 vehicles (m)"
+    plots = [v for v in views if v.class_identifier == "TimeSeries"]
+    assert {v.origin for v in plots} == {"vehicles/v0/plots", "vehicles/v1/plots", "vehicles/v2/plots"}
+    shown = {v.name: np.nonzero(v.defaults[0].visible_series.as_arrow_array().to_pylist())[0].tolist() for v in plots}
+    assert shown["z (m)"] == [0, 4, 8] and shown["psi (rad)"] == [3, 7, 11]
+    assert shown["rotor thrusts (N)"] == [12, 13, 14, 15] and shown["saturation (1 = clipped)"] == [16, 17, 18, 19]
+    assert shown["faults: true vs estimated (T, tau_phi)"] == [20, 21, 22, 23]
+    # Without channels: the tabs of a tree of one entity per series (the live vector env's).
+    live = list(_views(batch_blueprint(["0", "1"]).root_container))
+    assert {v.origin for v in live} >= {"vehicles", "vehicles/0/plots/outputs/z", "vehicles/1/plots/thrusts"}
 
 
 def test_thinning_keeps_every_kth_period_and_the_last(batch):
@@ -117,7 +180,7 @@ def test_campaign_records_the_chosen_runs(tmp_path, capsys):
     path = out / "recording.rrd"
     assert verified(path)
     entities = entity_chunks(path)
-    assert f"/vehicles/{last}/world/quad" in entities and f"/vehicles/{spec.runs[0].run_id}/world/quad" in entities
+    assert f"/vehicles/{last}/plots" in entities and f"/vehicles/{spec.runs[0].run_id}/plots" in entities
     assert len({e.split("/")[2] for e in entities if e.startswith("/vehicles/")}) == 2
 
 

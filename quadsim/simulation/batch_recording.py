@@ -1,45 +1,83 @@
 """Rerun recordings of many vehicles at once: one entity tree per vehicle, every trajectory in one 3D view.
 
 A batch (the rollouts of :func:`~quadsim.simulation.simulate_batch`, of a vector env, or the runs of a campaign
-chunk) goes into one recording, each vehicle under ``vehicles/{id}/`` with the tree of a single recording
-(:mod:`quadsim.simulation.recording`)::
+chunk) goes into one recording. The 3D scene holds all vehicles in two entities; each vehicle has its own tree of
+plots, events and summary (timeline ``sim_time``, a duration, s, the start of each control period)::
 
-    vehicles/{id}/world/quad     pose, arms, rotors and thrust arrows (m, N)
-    vehicles/{id}/world/trail    flown path, labelled "{id}: {outcome}"
-    vehicles/{id}/plots/...      outputs, faults (true and estimated), thrusts, saturation
-    vehicles/{id}/events/faults  fault onsets (WARN) and an early stop (ERROR)
-    vehicles/{id}/summary        its faults and its outcome (markdown)
+    world                           static view coordinates (right-handed, z up)
+    world/trails                 static line strips, one per vehicle (m): its flown path, labelled
+                                    "{id}: {outcome}", blue if it flew its whole duration, red if it stopped early
+    world/fleet                  a static quad mesh (arms and rotors, rotor 1 red, at +x) drawn once per vehicle
+                                    by InstancePoses3D: instance i is vehicle i's pose (m, quaternion x, y, z, w),
+                                    per period; a vehicle that stopped early stays at its last pose
+    vehicles/{id}/plots             every series of the vehicle, per period, in one multi-value Scalars (names and
+                                    colours in a static SeriesLines), in this order:
+                                      0-3    reference z, phi, theta, psi (m, rad)
+                                      4-7    true (fault-free) z, phi, theta, psi
+                                      8-11   measured z, phi, theta, psi
+                                      12-15  rotor 1-4 thrust (N)
+                                      16-19  rotor 1-4 clipped by the mixer (1 = yes, else 0)
+                                      20-    the true fault on each of the r observer channels (N, N m, m or
+                                             rad), then the r estimates
+    vehicles/{id}/events/faults     TextLog at each fault onset (WARN) and at an early stop (ERROR)
+    vehicles/{id}/summary           static markdown: the vehicle's id, its faults and its outcome
 
-:func:`batch_blueprint` opens on all trajectories in one 3D view with every vehicle's events beside it, and one tab
-of plots per vehicle (the first ``plotted``; any other vehicle's plots are one click away: select its entity, or
-edit a tab's origin). :func:`save_batch_rrd` writes the file; ``quadsim view FILE`` opens it.
+:func:`batch_blueprint` opens on every trajectory and vehicle in one 3D view (origin ``world``), every vehicle's
+events beside it (origin ``vehicles``), and one tab of plots for each of the first ``plotted`` vehicles: outputs
+z, phi, theta and psi (reference, true, measured), faults (true, estimated), rotor thrusts, saturation. Each view
+shows its series of ``vehicles/{id}/plots`` (a ``visible_series`` default of the view; its legend lists the
+other series greyed, a click shows one), so any other vehicle's plots are one drag away: drop its ``plots``
+entity into a view, or edit a view's origin. :func:`save_batch_rrd` writes the file; ``quadsim view FILE`` opens
+it.
 
-Cost: logging is about 5 us per vehicle and control period with every signal (``quadsim bench recording --batch``),
-while the batched loop flies a vehicle's period in 5 to 50 us: record the runs you will look at (``quadsim campaign
---record-runs``), or thin the periods (``every=10`` logs 10 Hz of a 100-Hz loop, the last period always kept).
+Cost: Rerun charges about 0.2 ms per logging call and tens of microseconds per entity and per column, so the
+batch goes out as Arrow record batches of many entities each (``RecordingStream.send_record_batch``), with one
+temporal entity per vehicle and the 3D scene shared: the cost is that of the data. ``quadsim bench recording
+--batch 256`` (256 paper-1 flights of 20 s) measures it against the simulation (the README has the numbers).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import uuid
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
 from quadsim.faults import FaultSchedule
+from quadsim.physics.mixer import ROTOR_DIRECTIONS
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.loop import Rollout
-from quadsim.simulation.recording import _OUTPUTS, fault_events, log_rollout, write_rrd
+from quadsim.simulation.recording import (
+    _COLORS,
+    _FAULT_UNITS,
+    _OUTPUTS,
+    _ROTOR_COLORS,
+    TIMELINE,
+    fault_events,
+    write_rrd,
+)
 
 __all__ = ["DEFAULT_PLOTTED", "batch_blueprint", "log_batch", "outcome_of", "save_batch_rrd", "thinned"]
 
 #: Vehicles that get a tab of plots in :func:`batch_blueprint` by default.
 DEFAULT_PLOTTED = 8
+
+#: Columns per record batch: Rerun's writer thread encodes one batch while the next is built.
+_COLUMNS_PER_SEND = 96
+#: Rollout signals a recording logs and the columns it needs of each (f_true and f_hat: the observer's channels).
+_SIGNALS = (("position", 3), ("quat", 4), ("reference", 4), ("y_true", 4), ("y_meas", 4), ("thrusts", 4),
+            ("saturation", 4))  # fmt: skip
+#: Trail colours of a vehicle that flew its whole duration and of one that stopped early.
+_TRAIL_COLORS = {False: (80, 160, 255), True: (230, 60, 60)}
+#: Plot colours of rotors 1-4.
+_ROTOR_PLOT_COLORS = ((230, 60, 60), (60, 170, 60), (60, 110, 230), (200, 150, 30))
 
 
 def outcome_of(rollout: Rollout) -> str:
@@ -47,21 +85,70 @@ def outcome_of(rollout: Rollout) -> str:
     return "survived" if rollout.terminated is None else str(rollout.terminated)
 
 
+def _rows(k: int, every: int) -> np.ndarray:
+    """Every ``every``-th of ``k`` rows, and the last."""
+    return np.unique(np.append(np.arange(0, k, every), k - 1))
+
+
+def _check_every(every: int) -> None:
+    if not (isinstance(every, int) and every >= 1):
+        raise ValueError(f"every must be an integer >= 1 (control periods), got {every!r}")
+
+
 def thinned(rollout: Rollout, every: int) -> Rollout:
     """``rollout`` with every ``every``-th control period (and always its last): a lighter recording of the same
     flight."""
-    if not (isinstance(every, int) and every >= 1):
-        raise ValueError(f"every must be an integer >= 1 (control periods), got {every!r}")
+    _check_every(every)
     k = rollout.t.size
     if every == 1 or k == 0:
         return rollout
-    rows = np.unique(np.append(np.arange(0, k, every), k - 1))
+    rows = _rows(k, every)
     arrays = {
         f.name: getattr(rollout, f.name)[rows]
         for f in dataclasses.fields(rollout)
         if isinstance(getattr(rollout, f.name), np.ndarray) and getattr(rollout, f.name).shape[:1] == (k,)
     }
     return dataclasses.replace(rollout, **arrays)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Flight:
+    """The signals of one vehicle that a batch recording logs, at the logged periods."""
+
+    t: np.ndarray
+    position: np.ndarray
+    quat: np.ndarray
+    reference: np.ndarray
+    y_true: np.ndarray
+    y_meas: np.ndarray
+    thrusts: np.ndarray
+    saturation: np.ndarray
+    f_true: np.ndarray
+    f_hat: np.ndarray
+    channels: tuple[str, ...]
+    terminated: str | None
+
+
+def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
+    """Vehicle ``name``'s logged signals at every ``every``-th period and the last (as :func:`thinned`, copying
+    only these)."""
+    k = np.size(rollout.t)
+    if k == 0:
+        raise ValueError(f"log_batch: vehicle {name}'s rollout has no control period to log")
+    channels = tuple(rollout.channels)
+    signals = {"t": np.asarray(rollout.t, dtype=float)}
+    for signal, width in (*_SIGNALS, ("f_true", len(channels)), ("f_hat", len(channels))):
+        values = np.asarray(getattr(rollout, signal), dtype=float)
+        if values.ndim != 2 or values.shape[0] != k or values.shape[1] < width:
+            raise ValueError(f"log_batch: vehicle {name}'s rollout has no {signal} of {k} periods ({values.shape})")
+        signals[signal] = values
+    if every > 1:  # the rows of _rows(k, every), as views where they are evenly spaced
+        last = (k - 1) % every != 0
+        signals = {
+            key: np.concatenate((values[::every], values[-1:])) if last else values[::every]
+            for key, values in signals.items()
+        }
+    return _Flight(**signals, channels=channels, terminated=rollout.terminated)
 
 
 def _ids(rollouts: Sequence[Rollout], ids: Sequence[str | int] | None) -> list[str]:
@@ -76,6 +163,297 @@ def _ids(rollouts: Sequence[Rollout], ids: Sequence[str | int] | None) -> list[s
     return names
 
 
+# ---------------------------------------------------------------------------------------------------------------
+# Arrow columns of many entities, sent in few calls.
+
+
+class _Columns:
+    """Component columns of many entities sharing one index (``times``, s) or none (static: one row), sent to
+    ``rec`` in record batches of about :data:`_COLUMNS_PER_SEND` columns; each column holds one list (the
+    component's instances) per row."""
+
+    def __init__(self, rec: rr.RecordingStream, times: np.ndarray | None = None) -> None:
+        self.rec = rec
+        self.static = times is None
+        self.rows = 1 if times is None else len(times)
+        self.fields: list[pa.Field] = []
+        self.arrays: list[pa.Array] = []
+        if times is not None:
+            # Rounded to whole ns, as recording._time_column: float seconds * 1e9 truncated would shift 0.01 s.
+            ns = np.round(np.asarray(times, dtype=float) * 1e9).astype("timedelta64[ns]")
+            self.fields.append(pa.field(TIMELINE, pa.duration("ns")))
+            self.arrays.append(pa.array(ns))
+        self._offsets: dict[int, pa.Array] = {}
+
+    def offsets(self, width: int) -> pa.Array:
+        """List offsets of ``width`` instances per row."""
+        if width not in self._offsets:
+            self._offsets[width] = pa.array(np.arange(self.rows + 1, dtype=np.int32) * width)
+        return self._offsets[width]
+
+    def add(self, entity: str, descriptor: rr.ComponentDescriptor, column: pa.Array) -> None:
+        """Column ``column`` (a list array, one list per row) of component ``descriptor`` on ``entity``."""
+        if len(column) != self.rows:
+            raise ValueError(f"{entity}: {len(column)} rows, expected {self.rows}")
+        # The entity goes in the column name ("/entity:component", Rerun's convention), so that every column of a
+        # component shares one metadata object (a field's own costs 10 times more); a path with ":" would be cut
+        # there, so it says its entity in its own metadata.
+        metadata = _metadata(descriptor)
+        if ":" in entity:
+            metadata = pa.KeyValueMetadata({**metadata, "rerun:entity_path": f"/{entity}"})
+        self.fields.append(pa.field(f"/{entity}:{descriptor.component}", column.type, metadata=metadata))
+        self.arrays.append(column)
+
+    def add_static(self, entity: str, parts: Iterable[tuple[rr.ComponentDescriptor, pa.Array]]) -> None:
+        """Static components of ``entity``: (descriptor, one-row column) pairs (:func:`_static`)."""
+        for descriptor, column in parts:
+            self.add(entity, descriptor, column)
+
+    def add_list(self, entity: str, component: str, values: np.ndarray | pa.Array, width: int) -> None:
+        """Per-row component ``component`` (e.g. ``"Scalars:scalars"``) of ``entity``: ``width`` instances per row
+        from the flat ``values`` (numbers; vectors are flattened)."""
+        descriptor, column_type = _temporal_types()[component]
+        values = values if isinstance(values, pa.Array) else pa.array(values)
+        item = column_type.value_type
+        if pa.types.is_fixed_size_list(item):
+            values = pa.FixedSizeListArray.from_arrays(values, type=item)
+        self.add(entity, descriptor, pa.ListArray.from_arrays(self.offsets(width), values, type=column_type))
+
+    def entity_done(self) -> None:
+        """Between entities (an entity's columns stay in one chunk): send once :data:`_COLUMNS_PER_SEND` are
+        gathered."""
+        if len(self.fields) >= _COLUMNS_PER_SEND:
+            self.send()
+
+    def send(self) -> None:
+        """Send what is gathered."""
+        first = 0 if self.static else 1  # the time column stays for the next batch
+        if len(self.fields) > first:
+            batch = pa.RecordBatch.from_arrays(self.arrays, schema=pa.schema(self.fields))
+            self.rec.send_record_batch(batch, index=None if self.static else TIMELINE)
+            del self.fields[first:], self.arrays[first:]
+
+
+@functools.cache
+def _metadata(descriptor: rr.ComponentDescriptor) -> pa.KeyValueMetadata:
+    """The Arrow field metadata of a component's column (without its entity)."""
+    metadata = {"rerun:component": descriptor.component, "rerun:kind": "data"}
+    if descriptor.archetype:
+        metadata["rerun:archetype"] = descriptor.archetype
+    if descriptor.component_type:
+        metadata["rerun:component_type"] = descriptor.component_type
+    return pa.KeyValueMetadata(metadata)
+
+
+def _one_row(instances: pa.Array) -> pa.Array:
+    """A one-row column holding ``instances``."""
+    return pa.ListArray.from_arrays(pa.array([0, len(instances)], pa.int32()), instances)
+
+
+def _static(archetype) -> list[tuple[rr.ComponentDescriptor, pa.Array]]:
+    """(descriptor, one-row column) of each component of a Rerun archetype instance."""
+    return [(b.component_descriptor(), _one_row(b.as_arrow_array())) for b in archetype.as_component_batches()]
+
+
+@functools.cache
+def _temporal_types() -> dict[str, tuple[rr.ComponentDescriptor, pa.DataType]]:
+    """Descriptor and Arrow column type of each per-row component, as Rerun's archetypes make them."""
+    columns = [
+        *rr.InstancePoses3D.columns(
+            translations=np.zeros((1, 3)), quaternions=np.array([[0.0, 0.0, 0.0, 1.0]]), scales=np.ones((1, 3))
+        ),
+        *rr.Scalars.columns(scalars=[0.0]),
+        *rr.TextLog.columns(text=["x"], level=["WARN"]),
+        *rr.LineStrips3D.columns(strips=[np.zeros((2, 3))], labels=["x"], colors=[(0, 0, 0)], radii=[1.0]),
+    ]
+    return {c.component_descriptor().component: (c.component_descriptor(), c.as_arrow_array().type) for c in columns}
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The series of a vehicle's plots entity.
+
+
+@dataclasses.dataclass(frozen=True)
+class _Series:
+    """The series of ``vehicles/{id}/plots`` in their order: blocks of adjacent columns of Rollout signals."""
+
+    blocks: tuple[tuple[str, int], ...]  # (signal, columns); signal "clipped" is saturation != 0
+    names: tuple[str, ...]
+    colors: tuple[tuple[int, int, int], ...]
+    groups: dict[str, tuple[int, ...]]  # plot (blueprint view) -> its series' indices
+
+    @property
+    def width(self) -> int:
+        return len(self.names)
+
+
+@functools.cache
+def _series(channels: tuple[str, ...]) -> _Series:
+    """The series of a vehicle whose observer estimates ``channels`` (module docstring)."""
+    blocks, names, colors = [], [], []
+    groups: dict[str, list[int]] = {y: [] for y, _ in _OUTPUTS}
+    for signal, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
+        blocks.append((signal, len(_OUTPUTS)))
+        for y, unit in _OUTPUTS:
+            groups[y].append(len(names))
+            names.append(f"{y} {what} ({unit})")
+            colors.append(_COLORS[what])
+    for signal, group, what in (("thrusts", "thrusts", "thrust (N)"), ("clipped", "saturation", "clipped (1 = yes)")):
+        blocks.append((signal, 4))
+        groups[group] = []
+        for i in range(4):
+            groups[group].append(len(names))
+            names.append(f"rotor {i + 1} {what}")
+            colors.append(_ROTOR_PLOT_COLORS[i])
+    groups["faults"] = []  # last: the only block whose width varies
+    for signal, what in (("f_true", "true"), ("f_hat", "estimated")):
+        blocks.append((signal, len(channels)))
+        for c in channels:
+            groups["faults"].append(len(names))
+            names.append(f"{c} fault {what} ({_FAULT_UNITS.get(c, '?')})")
+            colors.append(_COLORS[what])
+    return _Series(tuple(blocks), tuple(names), tuple(colors), {k: tuple(v) for k, v in groups.items()})
+
+
+@functools.cache
+def _series_style(channels: tuple[str, ...]) -> list:
+    series = _series(channels)
+    return _static(rr.SeriesLines(names=list(series.names), colors=list(series.colors)))
+
+
+def _plot_values(flight: _Flight, out: np.ndarray) -> None:
+    """Fill ``out``, (K, series) row-major, with the values of ``vehicles/{id}/plots``."""
+    start = 0
+    for signal, count in _series(flight.channels).blocks:
+        if signal == "clipped":
+            np.not_equal(flight.saturation[:, :count], 0, out=out[:, start : start + count], casting="unsafe")
+        else:
+            out[:, start : start + count] = getattr(flight, signal)[:, :count]
+        start += count
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The 3D scene: a quad mesh instanced once per vehicle, and the trails.
+
+
+def _box(center, half_size, color) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, normals, colours and triangles (counter-clockwise outside) of an axis-aligned box, 4 vertices a
+    face so that each face shades flat."""
+    positions, normals, triangles = [], [], []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            normal = np.zeros(3)
+            normal[axis] = sign
+            u, v = np.eye(3)[(axis + 1) % 3], np.eye(3)[(axis + 2) % 3]
+            if sign < 0:
+                u, v = v, u
+            base = len(positions)
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                positions.append(center + half_size * (normal + a * u + b * v))
+                normals.append(normal)
+            triangles += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+    n = len(positions)
+    return np.array(positions), np.array(normals), np.array([color] * n), np.array(triangles)
+
+
+@functools.cache
+def _quad_mesh(arm_length: float) -> list:
+    """The static mesh of a quad of arm length L: two arms and four rotor discs (rotor 1, at +x, red)."""
+    arm = arm_length * ROTOR_DIRECTIONS
+    boxes = [
+        ((0.0, 0.0, 0.0), (arm_length, 0.04 * arm_length, 0.008), (200, 200, 200)),
+        ((0.0, 0.0, 0.0), (0.04 * arm_length, arm_length, 0.008), (200, 200, 200)),
+        *[(arm[i], (0.3 * arm_length, 0.3 * arm_length, 0.01), _ROTOR_COLORS[i]) for i in range(4)],
+    ]
+    positions, normals, colors, triangles = [], [], [], []
+    for center, half_size, color in boxes:
+        p, n, c, t = _box(np.asarray(center, float), np.asarray(half_size, float), color)
+        triangles.append(t + sum(len(x) for x in positions))
+        positions.append(p), normals.append(n), colors.append(c)
+    mesh = rr.Mesh3D(
+        vertex_positions=np.concatenate(positions),
+        vertex_normals=np.concatenate(normals),
+        vertex_colors=np.concatenate(colors),
+        triangle_indices=np.concatenate(triangles),
+    )
+    return _static(mesh)
+
+
+def _add_trails(columns: _Columns, flights: Sequence[_Flight], labels: Sequence[str]) -> None:
+    """Every vehicle's flown path in one static LineStrips3D, ``world/trails``."""
+    types = _temporal_types()
+    strips_type = types["LineStrips3D:strips"][1].value_type  # list of points
+    lengths = np.array([f.position.shape[0] for f in flights])
+    points = pa.array(np.concatenate([f.position for f in flights]).astype(np.float32).ravel())
+    points = pa.FixedSizeListArray.from_arrays(points, type=strips_type.value_type)
+    offsets = pa.array(np.append(0, np.cumsum(lengths)).astype(np.int32))
+    strips = pa.ListArray.from_arrays(offsets, points, type=strips_type)
+    stopped = [bool(f.terminated) for f in flights]
+    style = _static(rr.LineStrips3D.from_fields(colors=[_TRAIL_COLORS[s] for s in stopped], radii=0.004))
+    parts = [(types["LineStrips3D:strips"][0], _one_row(strips)), *style]
+    parts.append((types["LineStrips3D:labels"][0], _one_row(pa.array(list(labels), pa.string()))))
+    columns.add_static("world/trails", parts)
+
+
+def _add_fleet(rec: rr.RecordingStream, flights: Sequence[_Flight], arm_lengths: Sequence[float]) -> None:
+    """Every vehicle's pose per period as instances of one quad mesh, ``world/fleet``: on the union of the
+    vehicles' times, each at its latest pose (its first before it starts)."""
+    times = flights[0].t
+    if any(f.t.shape != times.shape or not np.array_equal(f.t, times) for f in flights):
+        times = np.unique(np.concatenate([f.t for f in flights]))
+    k, n = times.size, len(flights)
+    poses = np.empty((n, k, 7), np.float32)  # vehicle-major: each vehicle's rows at once
+    for i, flight in enumerate(flights):
+        rows = slice(None)
+        if flight.t.shape != times.shape or not np.array_equal(flight.t, times):
+            rows = np.clip(np.searchsorted(flight.t, times, side="right") - 1, 0, flight.t.size - 1)
+        poses[i, :, :3] = flight.position[rows]
+        poses[i, :, 3:6] = flight.quat[rows, 1:]  # (w, x, y, z) -> (x, y, z, w)
+        poses[i, :, 6] = flight.quat[rows, 0]
+    poses = poses.transpose(1, 0, 2)  # time-major: a row per period, an instance per vehicle
+    translations, quaternions = np.ascontiguousarray(poses[..., :3]), np.ascontiguousarray(poses[..., 3:])
+    columns = _Columns(rec, times)
+    columns.add_list("world/fleet", "InstancePoses3D:translations", translations.ravel(), n)
+    columns.add_list("world/fleet", "InstancePoses3D:quaternions", quaternions.ravel(), n)
+    scale = np.asarray(arm_lengths, dtype=np.float32) / np.float32(arm_lengths[0])
+    if np.any(scale != 1):  # vehicles of other sizes than the mesh
+        columns.add_list("world/fleet", "InstancePoses3D:scales", np.broadcast_to(scale[:, None], (k, n, 3)).ravel(), n)
+    columns.send()
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Events and summary.
+
+
+def _events(flight: _Flight, schedule: FaultSchedule | None) -> tuple[tuple[float, ...], list[str], list[str]]:
+    """Times, texts and levels of a vehicle's events: onsets within its flight (WARN), an early stop (ERROR)."""
+    onsets, labels = fault_events(schedule) if schedule is not None else ((), ())
+    t0, t1 = float(flight.t[0]), float(flight.t[-1])
+    keep = [i for i, onset in enumerate(onsets) if t0 <= onset <= t1]
+    times, texts = [onsets[i] for i in keep], [labels[i] for i in keep]
+    levels = ["WARN"] * len(keep)
+    if flight.terminated:
+        times.append(t1)
+        texts.append(f"stopped early: {flight.terminated}")
+        levels.append("ERROR")
+    return tuple(times), texts, levels
+
+
+@functools.cache
+def _markdown() -> tuple[rr.ComponentDescriptor, pa.Array]:
+    (media_type,) = [p for p in _static(rr.TextDocument("", media_type="text/markdown")) if "media" in p[0].component]
+    return media_type
+
+
+def _summary(name: str, faults: str, outcome: str) -> list:
+    """The static parts of a vehicle's summary: markdown with its id, faults and outcome."""
+    text = f"**vehicle {name}**\n\nfaults: {faults}\n\noutcome: {outcome}"
+    return [(rr.TextDocument.descriptor_text(), _one_row(pa.array([text], pa.string()))), _markdown()]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+
+
 def log_batch(
     rec: rr.RecordingStream,
     rollouts: Sequence[Rollout],
@@ -86,7 +464,8 @@ def log_batch(
     params: QuadParams | Sequence[QuadParams] | None = None,
     every: int = 1,
 ) -> list[str]:
-    """Log every rollout of a batch to ``rec``, vehicle ``ids[i]`` under ``vehicles/{ids[i]}/`` (module docstring).
+    """Log every rollout of a batch to ``rec``, vehicle ``ids[i]`` under ``vehicles/{ids[i]}/`` and as instance i
+    of ``world/trails`` and ``world/fleet`` (module docstring).
 
     Parameters
     ----------
@@ -97,67 +476,146 @@ def log_batch(
     outcomes
         One outcome text per vehicle (default :func:`outcome_of`).
     params
-        Vehicle parameters for the drawn geometry, one for all or one each (default ``paper``).
+        Vehicle parameters for the drawn geometry (arm length), one for all or one each (default ``paper``).
     every
-        Log every ``every``-th control period (:func:`thinned`; default 1: all).
+        Log every ``every``-th control period, and the last (as :func:`thinned`; default 1: all).
 
     Returns the ids as logged (strings).
     """
     names = _ids(rollouts, ids)
+    _check_every(every)
     n = len(rollouts)
+    if n == 0:
+        return names
     schedules = [None] * n if schedules is None else list(schedules)
     outcomes = [outcome_of(r) for r in rollouts] if outcomes is None else [str(o) for o in outcomes]
     geometry = [params] * n if params is None or isinstance(params, QuadParams) else list(params)
     for name, values in (("schedules", schedules), ("outcomes", outcomes), ("params", geometry)):
         if len(values) != n:
             raise ValueError(f"log_batch: {name} needs one entry per rollout ({n}), got {len(values)}")
-    for name, rollout, schedule, outcome, p in zip(names, rollouts, schedules, outcomes, geometry, strict=True):
-        root = f"vehicles/{name}/"
-        onsets, labels = fault_events(schedule) if schedule is not None else ((), ())
-        log_rollout(
-            rec,
-            thinned(rollout, every),
-            params=p,
-            onsets=onsets,
-            fault_labels=labels,
-            root=root,
-            trail_label=f"{name}: {outcome}",
-        )
+    flights = [_flight(name, r, every) for name, r in zip(names, rollouts, strict=True)]
+    paper = QuadParams.preset("paper")
+    arm_lengths = [float((p or paper).L) for p in geometry]
+
+    # Everything static: the scene, then each vehicle's series names and summary.
+    static = _Columns(rec)
+    static.add_static("world", _static(rr.ViewCoordinates.RIGHT_HAND_Z_UP))
+    static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
+    _add_trails(static, flights, [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)])
+    for name, flight, schedule, outcome in zip(names, flights, schedules, outcomes, strict=True):
+        static.entity_done()
+        static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels))
         faults = schedule.name if schedule is not None and schedule.faults else "none"
-        rec.log(
-            f"{root}summary",
-            rr.TextDocument(
-                f"**vehicle {name}**\n\nfaults: {faults}\n\noutcome: {outcome}", media_type="text/markdown"
-            ),
-            static=True,
-        )
+        static.add_static(f"vehicles/{name}/summary", _summary(name, faults, outcome))
+    static.send()
+
+    _add_fleet(rec, flights, arm_lengths)
+
+    # Each vehicle's series: vehicles with the same time stamps share record batches.
+    groups: list[list[int]] = []
+    by_span: dict[tuple, list[list[int]]] = {}
+    for i, flight in enumerate(flights):
+        candidates = by_span.setdefault((flight.t.size, float(flight.t[0]), float(flight.t[-1])), [])
+        group = next((g for g in candidates if np.array_equal(flights[g[0]].t, flight.t)), None)
+        if group is None:
+            group = []
+            candidates.append(group)
+            groups.append(group)
+        group.append(i)
+    for group in groups:
+        columns = _Columns(rec, flights[group[0]].t)
+        widths = [_series(flights[i].channels).width for i in group]
+        buffer = np.empty(columns.rows * sum(widths))  # one allocation: large pages, not one fault per 4 kB
+        start = 0
+        for i, width in zip(group, widths, strict=True):
+            values = buffer[start : start + columns.rows * width]
+            start += values.size
+            _plot_values(flights[i], values.reshape(columns.rows, width))
+            columns.add_list(f"vehicles/{names[i]}/plots", "Scalars:scalars", values, width)
+            columns.entity_done()
+        columns.send()
+
+    # The events: vehicles with the same event times share record batches.
+    by_events: dict[tuple[float, ...], list[tuple[str, list[str], list[str]]]] = {}
+    for name, flight, schedule in zip(names, flights, schedules, strict=True):
+        times, texts, levels = _events(flight, schedule)
+        if times:
+            by_events.setdefault(times, []).append((name, texts, levels))
+    for times, vehicles in by_events.items():
+        columns = _Columns(rec, np.array(times))
+        for name, texts, levels in vehicles:
+            entity = f"vehicles/{name}/events/faults"
+            columns.add_list(entity, "TextLog:text", pa.array(texts, pa.string()), 1)
+            columns.add_list(entity, "TextLog:level", pa.array(levels, pa.string()), 1)
+            columns.entity_done()
+        columns.send()
     return names
 
 
-def _vehicle_tab(name: str) -> rrb.Vertical:
-    root = f"vehicles/{name}/plots"
-    outputs = [rrb.TimeSeriesView(origin=f"{root}/outputs/{y}", name=f"{y} ({unit})") for y, unit in _OUTPUTS]
+#: The views of a vehicle's tab: (series group of :func:`_series`, the plot's entity under ``plots/`` in a tree
+#: of one entity per series, the view's name).
+_TAB_VIEWS = (
+    *((y, f"outputs/{y}", f"{y} ({unit})") for y, unit in _OUTPUTS),
+    ("faults", "faults", "faults: true vs estimated"),
+    ("thrusts", "thrusts", "rotor thrusts (N)"),
+    ("saturation", "saturation", "saturation (1 = clipped)"),
+)
+
+
+def _vehicle_tab(name: str, channels: tuple[str, ...] | None) -> rrb.Vertical:
+    """A vehicle's tab: views on its multi-value ``plots`` entity, each showing its group of series (a default of
+    the view, so that any vehicle's ``plots`` dropped into it shows the same), or, with ``channels`` None, on the
+    subtrees of a tree of one entity per series."""
+    plots = f"vehicles/{name}/plots"
+    views = {}
+    for group, subtree, title in _TAB_VIEWS:
+        if channels is None:
+            views[group] = rrb.TimeSeriesView(origin=f"{plots}/{subtree}", name=title)
+            continue
+        series = _series(channels)
+        shown = np.zeros(series.width, dtype=bool)
+        shown[list(series.groups[group])] = True
+        if group == "faults":
+            title = f"{title} ({', '.join(channels) or 'no channel'})"
+        views[group] = rrb.TimeSeriesView(
+            origin=plots, contents="$origin", name=title, defaults=[rr.SeriesLines.from_fields(visible_series=shown)]
+        )
     return rrb.Vertical(
-        rrb.Grid(*outputs, name="outputs"),
-        rrb.TimeSeriesView(origin=f"{root}/faults", name="faults: true vs estimated"),
-        rrb.Horizontal(
-            rrb.TimeSeriesView(origin=f"{root}/thrusts", name="rotor thrusts (N)"),
-            rrb.TimeSeriesView(origin=f"{root}/saturation", name="saturation"),
-        ),
+        rrb.Grid(*(views[y] for y, _ in _OUTPUTS), name="outputs"),
+        views["faults"],
+        rrb.Horizontal(views["thrusts"], views["saturation"]),
         row_shares=[2, 1, 1],
         name=f"vehicle {name}",
     )
 
 
-def batch_blueprint(ids: Sequence[str | int], *, plotted: int = DEFAULT_PLOTTED) -> rrb.Blueprint:
-    """The layout of a batch recording: every trajectory in one 3D view and every vehicle's events on the left; a
-    tab of plots for each of the first ``plotted`` vehicles on the right."""
+def batch_blueprint(
+    ids: Sequence[str | int],
+    *,
+    plotted: int = DEFAULT_PLOTTED,
+    channels: Sequence[Sequence[str]] | None = None,
+) -> rrb.Blueprint:
+    """The layout of a batch recording: every trajectory and vehicle in one 3D view and every vehicle's events on
+    the left; a tab of plots for each of the first ``plotted`` vehicles on the right.
+
+    ``channels``: each vehicle's observer channels (``Rollout.channels``), which place its fault series in its
+    ``vehicles/{id}/plots`` (:func:`save_batch_rrd` passes them). None: the layout of a vehicle tree of one
+    entity per series instead, ``vehicles/{id}/plots/outputs/<y>/...``, ``.../faults/...``, ``.../thrusts/...``,
+    with its 3D parts under ``vehicles/{id}/world`` (the live vector env's, :mod:`quadsim.envs.live_rerun`)."""
     names = [str(i) for i in ids]
-    tabs = [_vehicle_tab(name) for name in names[: max(plotted, 1)]]
+    shown = names[: max(plotted, 1)]
+    scene = "world"
+    if channels is None:
+        tabs = [_vehicle_tab(name, None) for name in shown]
+        scene = "vehicles"  # each vehicle's vehicles/{id}/world/...
+    else:
+        if len(channels) != len(names):
+            raise ValueError(f"batch_blueprint: channels needs one entry per id ({len(names)}), got {len(channels)}")
+        tabs = [_vehicle_tab(name, tuple(c)) for name, c in zip(shown, channels, strict=False)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(origin="vehicles", name=f"{len(names)} vehicles (m)"),
+                rrb.Spatial3DView(origin=scene, name=f"{len(names)} vehicles (m)"),
                 rrb.TextLogView(origin="vehicles", name="events"),
                 row_shares=[4, 1],
             ),
@@ -169,10 +627,13 @@ def batch_blueprint(ids: Sequence[str | int], *, plotted: int = DEFAULT_PLOTTED)
     )
 
 
-def _recording_id(names: Sequence[str], rollouts: Sequence[Rollout], application_id: str) -> str:
-    digest = hashlib.sha256(f"{application_id}|{list(names)}".encode())
+def _recording_id(names: Sequence[str], rollouts: Sequence[Rollout], application_id: str, every: int) -> str:
+    """A deterministic id from the application id, the ids, ``every`` and the vehicles' paths (every 10th row: the
+    digest of every row would cost a tenth of the recording)."""
+    digest = hashlib.sha256(f"{application_id}|{every}|{list(names)}".encode())
     for rollout in rollouts:
-        digest.update(rollout.position.tobytes())
+        digest.update(np.ascontiguousarray(rollout.position[::10]).tobytes())
+        digest.update(np.ascontiguousarray(rollout.position[-1:]).tobytes())
     return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
@@ -193,11 +654,12 @@ def save_batch_rrd(
     if not rollouts:
         raise ValueError("save_batch_rrd: no rollout to record")
     names = _ids(rollouts, ids)
+    _check_every(every)
     kwargs = {"ids": names, "schedules": schedules, "outcomes": outcomes, "params": params, "every": every}
     return write_rrd(
         path,
         lambda rec: log_batch(rec, rollouts, **kwargs),
         application_id=application_id,
-        recording_id=_recording_id(names, rollouts, application_id),
-        default_blueprint=batch_blueprint(names, plotted=plotted),
+        recording_id=_recording_id(names, rollouts, application_id, every),
+        default_blueprint=batch_blueprint(names, plotted=plotted, channels=[r.channels for r in rollouts]),
     )
