@@ -11,9 +11,11 @@ With ``frame_periods > 0`` the same signals (pose, outputs, faults, thrusts, sat
 Prints one JSON line.
 
 With ``--batch N``: N vehicles (paper-1's faults at seeds 0 .. N-1, observer and FTC on) fly one
-:func:`~quadsim.simulation.simulate_batch` of ``duration`` s, timed, then
+:func:`~quadsim.simulation.simulate_batch` of ``duration`` s, timed once, then
 :func:`~quadsim.simulation.batch_recording.save_batch_rrd` writes all of them (every period, and every 10th), and
-the first 8 alone (what ``quadsim campaign --record-runs 8`` writes); each ratio is to the batch's simulation time.
+the first 8 alone (what ``quadsim campaign --record-runs 8`` writes), each ``rounds`` times (median, the whole
+save: blueprint, logging, the file's fsync); each ratio is to the batch's simulation time in the same run (the goal
+of issue 12: at most 0.05 with all vehicles).
 """
 
 from __future__ import annotations
