@@ -30,7 +30,6 @@ from __future__ import annotations
 import ast
 import dataclasses
 import functools
-import math
 import os
 import zipfile
 import zlib
@@ -83,6 +82,7 @@ FLY_AWAY = 50.0
 CRASH_HEIGHT = 0.05
 #: It and the flip threshold as 0-d arrays for the per-period tests (NumPy 2 takes them faster than Python floats).
 _CRASH_HEIGHT, _HALF = np.array(CRASH_HEIGHT), np.array(0.5)
+_ONE_PERIOD = np.array(1, dtype=np.int64)  # k += 1 as a 0-d int64: NumPy 2 adds it faster than a Python int
 #: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
 _WIND_STREAM = 1
 #: ... and of the accelerometer noise of the altitude filter, SeedSequence([seed, 2]), and of the optional sensors'
@@ -552,6 +552,7 @@ class ClosedLoop:
         self._start = plant.home.copy()  # (N, 3) m
         self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
         self._limited = bool(np.isfinite(self._fly_away).any())
+        self._fly_away3 = np.repeat(self._fly_away[:, None], 3, axis=1)  # (N, 3): the test per axis, equal shapes
 
         groups: dict[tuple, list[int]] = {}
         self.channels: list[tuple[Channel, ...]] = []
@@ -890,9 +891,9 @@ class ClosedLoop:
                 else:  # the state before this period's physics: position, quat, velocity, body_rates
                     record[key] = self._state_signal(key)
         # A vehicle whose command went non-finite stops here; the others are stepped. The thrusts are NaN or within
-        # the rotor limits (clipped above), so their total over every vehicle is finite exactly when each row is:
-        # one reduction in the usual case, the per-vehicle test only when some row is NaN.
-        if not math.isfinite(thrusts.sum()):
+        # the rotor limits (clipped above): one count of NaNs in the usual case, the per-vehicle test only when some
+        # row has one.
+        if np.count_nonzero(np.isnan(thrusts)):
             self.stop(~np.isfinite(thrusts.sum(axis=1)), "non-finite state")
         step = self._flying.copy()
         ids = None if self._all_flying else np.nonzero(step)[0]
@@ -937,7 +938,7 @@ class ClosedLoop:
         if self.width > 4:  # the next fix's frame: the heading the controllers saw (FTC-compensated)
             self._heading = y_c[:, 3].copy()
         if ids is None:  # every vehicle was stepped
-            self.k += 1
+            self.k += _ONE_PERIOD
             self._k_max += 1
         else:
             self.k[step] += 1
@@ -961,12 +962,13 @@ class ClosedLoop:
         flip = np.square(qpos[:, 4:6]).sum(axis=1) >= _HALF
         bad = non_finite | crash
         bad |= flip
-        away = None
-        if self._limited:
-            away = np.abs(qpos[:, 0:3] - self._start).max(axis=1) > self._fly_away
-            bad |= away
-        if not np.count_nonzero(bad):  # a direct C call: several times cheaper than bad.any() on a few vehicles
+        # Fly-away: some axis of the offset from the start beyond the limit, tested per axis (equal shapes) and reduced
+        # to vehicles only when one is (a NaN offset is a non-finite state, and stopped as that first)
+        beyond = np.abs(qpos[:, 0:3] - self._start) > self._fly_away3 if self._limited else None
+        # np.count_nonzero: a direct C call, several times cheaper than .any() on a few vehicles
+        if not np.count_nonzero(bad) and (beyond is None or not np.count_nonzero(beyond)):
             return
+        away = beyond.any(axis=1) if beyond is not None else None
         for mask, reason in (
             (non_finite, "non-finite state"),
             (crash, "crash: hit the floor"),
