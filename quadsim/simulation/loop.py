@@ -693,6 +693,7 @@ class ClosedLoop:
             self._flying_changed()
 
     def _flying_changed(self) -> None:
+        """Refresh the bools of :attr:`_flying` that each period reads (after stop() or reset() changed it)."""
         self._all_flying = bool(self._flying.all())
         self._any_flying = bool(self._flying.any())
 
@@ -1055,7 +1056,7 @@ def simulate_batch(
     for k in horizon:
         if k in ends:
             loop.stop(periods <= k, _DONE)  # flew its whole duration: stop stepping it
-        if not loop.active.any():
+        if not loop._any_flying:  # loop.active.any() without the copy and the reduction, once per period
             break
         rec = loop.step(ref_of(k * loop.control_dt), keep=keep)
         for key in keep:
