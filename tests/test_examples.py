@@ -17,6 +17,7 @@ SHORT_ARGS = {
     "dm_env_yaw.py": ["--steps", "10"],
     "arena_three_vehicles.py": ["--duration", "2"],
     "batch_to_rerun.py": ["--vehicles", "3", "--duration", "2"],
+    "rotor_fault_policy.py": ["--episodes", "1"],
 }
 
 
@@ -43,5 +44,7 @@ def test_example_runs(name, tmp_path):
         assert (tmp_path / "batch.rrd").stat().st_size > 0 and "3 vehicles" in done.stdout
     if name == "arena_three_vehicles.py":
         assert done.stdout.count("flying") == 3 and "contacts now: 0" in done.stdout
+    if name == "rotor_fault_policy.py":
+        assert "policy        episode 0" in done.stdout and "(success)" in done.stdout
     if name == "dm_env_yaw.py":
         assert "over 10 steps of 0.1 s" in done.stdout
