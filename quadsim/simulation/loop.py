@@ -878,13 +878,14 @@ class ClosedLoop:
         keys = RECORDED if keep is None else keep
         if keys:  # keep=() (a throughput run, the envs' few signals) builds no more than it returns
             signals = {
-                "t": self._time(), "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c,
-                "u_cmd": u_cmd, "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s,
-                "wind": wind,
+                "euler": y[:, 1:4], "reference": r, "y_true": y, "y_meas": y_f, "y_control": y_c, "u_cmd": u_cmd,
+                "u": u, "u_applied": u_f, "thrusts": thrusts, "f_actuator": f_a, "f_sensor": f_s, "wind": wind,
             }  # fmt: skip
             for key in keys:  # copies only for what is asked for
                 if key in signals:
                     record[key] = signals[key]
+                elif key == "t":
+                    record[key] = self._time()
                 elif key == "saturation":
                     record[key] = (requested - clipped) + (faulty - thrusts)
                 elif key == "f_hat":
