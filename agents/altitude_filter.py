@@ -40,7 +40,13 @@ import functools
 import control
 import numpy as np
 
-__all__ = ["ACCEL_NOISE_STD", "AltitudeFilter", "altitude_estimate_std", "altitude_filter_gain"]
+__all__ = [
+    "ACCEL_NOISE_STD",
+    "AltitudeFilter",
+    "altitude_estimate_kick",
+    "altitude_estimate_std",
+    "altitude_filter_gain",
+]
 
 #: White noise of the period-mean vertical acceleration from the IMU's delta-velocity (m/s^2): an MPU-6000-class
 #: accelerometer (about 400 ug/sqrt(Hz), 0.04 m/s^2 over 100 Hz) with rotor vibration, taken as 0.1 m/s^2.
@@ -83,6 +89,30 @@ def altitude_estimate_std(
     W = G @ np.diag([sigma_a**2, bias_rate**2]) @ G.T + np.outer(L, L) * sigma_z**2
     P = scipy.linalg.solve_discrete_lyapunov(F, W)
     return float(np.sqrt(P[0, 0]))
+
+
+@functools.lru_cache(maxsize=64)
+def altitude_estimate_kick(
+    dt: float, sigma_z: float, sigma_a: float = ACCEL_NOISE_STD, bias_rate: float = 1e-4
+) -> np.ndarray:
+    """(2, 2) covariance of the kick the filter gives its estimate [z_hat, w_hat] each period (m, m/s): how the
+    estimate moves besides the vehicle's own motion, the model of it for an estimator fed z_hat (the PI observer's
+    Kalman design, :func:`quadsim.agents.pi_observer.kalman_weights`).
+
+    z_hat and w_hat integrate the measured acceleration, so they move as the vehicle does, plus
+    ``L[:2] * innovation + [dt^2 / 2, dt] * accelerometer noise`` each period. The innovation y_k - z_hat_k of the
+    stationary predictor is white, of variance sigma_z^2 + P_zz (:func:`altitude_estimate_std`), and independent of
+    the period's accelerometer noise, so the kick is white with covariance
+    ``(sigma_z^2 + P_zz) L L^T + sigma_a^2 [h, dt] [h, dt]^T``. At 10 ms with 3 cm of altitude noise its standard
+    deviations are 0.81 mm and 1.5 mm/s: to an estimator fed z_hat, the height of the vehicle kicked that much,
+    not a height measured with 4.9 mm of white noise (its error is slow: 3 cm filtered at the filter's bandwidth).
+    """
+    _, _, L = altitude_filter_gain(dt, sigma_z, sigma_a, bias_rate)
+    innovation = sigma_z**2 + altitude_estimate_std(dt, sigma_z, sigma_a, bias_rate) ** 2
+    drive = np.array([dt * dt / 2, dt])
+    kick = innovation * np.outer(L[:2], L[:2]) + sigma_a**2 * np.outer(drive, drive)
+    kick.flags.writeable = False
+    return kick
 
 
 class AltitudeFilter:

@@ -7,7 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from quadsim.agents.altitude_filter import AltitudeFilter, altitude_filter_gain
+from quadsim.agents.altitude_filter import (
+    ACCEL_NOISE_STD,
+    AltitudeFilter,
+    altitude_estimate_kick,
+    altitude_filter_gain,
+)
 from quadsim.faults import preset
 from quadsim.simulation import SimulationConfig, simulate
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
@@ -25,6 +30,29 @@ def test_filter_is_stable_and_learns_the_accelerometer_bias() -> None:
         f.update(np.array([0.2]))
     assert f.estimate(np.array([1.0]))[0] == pytest.approx(1.0, abs=1e-6)
     assert f.x[0, 1] == pytest.approx(0.0, abs=1e-6) and f.x[0, 2] == pytest.approx(0.2, abs=1e-6)
+
+
+def test_the_kick_is_what_moves_the_estimate_beyond_the_vehicle() -> None:
+    """altitude_estimate_kick against the filter (a known vertical acceleration, 3 cm of altitude noise, seed 0):
+    each period [z_hat, w_hat] moves by the true acceleration plus a kick, white, of the predicted covariance."""
+    dt, sigma = 0.01, 0.03
+    A, B, _ = altitude_filter_gain(dt, sigma)
+    rng = np.random.default_rng(0)
+    f = AltitudeFilter(dt, np.array([sigma]))
+    z, w, kicks = 1.0, 0.0, []
+    for k in range(30000):
+        a = 0.5 * np.sin(0.3 * k * dt)  # the true vertical acceleration (m/s^2)
+        f.estimate(np.array([z + sigma * rng.standard_normal()]))
+        before = f.x[0].copy()
+        f.update(np.array([a + ACCEL_NOISE_STD * rng.standard_normal()]))
+        kicks.append(f.x[0, :2] - (A @ before + B * a)[:2])
+        z, w = z + dt * w + dt * dt / 2 * a, w + dt * a
+    kicks = np.array(kicks[2000:])
+    np.testing.assert_allclose(np.cov(kicks.T), altitude_estimate_kick(dt, sigma), rtol=0.1)
+    for j in range(2):
+        assert abs(np.corrcoef(kicks[1:, j], kicks[:-1, j])[0, 1]) < 0.05  # white
+    with pytest.raises(ValueError, match="need sigma_z"):
+        altitude_estimate_kick(dt, 0.0)
 
 
 def test_vehicles_without_altitude_noise_pass_the_measurement() -> None:
