@@ -14,10 +14,22 @@ chosen to put eig(A_bar - L_bar C_bar) inside the unit circle: :func:`design_pi_
 
 With the filter, the observer's measurement is the filter state z_k (built from y_0 .. y_{k-1}), so a sensor
 fault is seen one period later than an actuator fault's effect.
+
+Two rates (:func:`noise_weighted_design`). Under noise one fault walk cannot serve both a quiet estimate of a
+settled fault and a fast catch of a large sudden one: the two-rate design runs a slow and a fast observer of the
+same model on the same (u, y) and returns the slow one's estimates, except after a jump: where the two fault
+estimates differ by more than a threshold (a multiple of the difference's stationary standard deviation under the
+design's noise model), the fast one's state is copied into the slow one in every period until the fast one's own
+transient has decayed (to 1 %, by its spectral radius) since the last such period. The fast one also serves in
+every period where the estimated thrust effectiveness (the estimated applied thrust u_T + f_hat_T over the command
+u_T) is below :data:`EFFECTIVENESS_FLOOR`: with a loss of effectiveness alpha the compensated z loop sees the thrust
+alpha u_cmd / (1 - (1 - alpha) F) (F the fault estimate's response to the fault), so the smaller alpha, the more of
+the loop goes through the estimate, and a slow one destabilises it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -25,19 +37,27 @@ from typing import Literal
 
 import control
 import numpy as np
+import scipy.linalg
 
+from quadsim.agents.altitude_filter import altitude_estimate_kick
 from quadsim.control.augmented import AugmentedSystem
 from quadsim.faults import Channel
+from quadsim.physics.linear_model import FULL_STATE_NAMES, STATE_NAMES
 
 __all__ = [
     "DEFAULT_FAULT_RATE",
+    "EFFECTIVENESS_FLOOR",
     "FAULT_RATE",
+    "JUMP_SIGMAS",
     "NOISE_FLOOR",
+    "SLOW_FAULT_RATE",
     "PIObserver",
     "PIObserverDesign",
     "default_poles",
     "design_pi_observer",
+    "difference_std",
     "kalman_weights",
+    "noise_weighted_design",
 ]
 
 
@@ -55,12 +75,26 @@ class PIObserverDesign:
         Integral (fault) gain (r x p).
     method
         ``"place"`` or ``"lqr"``.
+    fast
+        The fast observer of a two-rate design (:func:`noise_weighted_design`), same system; None: one rate. The
+        gains and poles above are then the slow observer's.
+    jump_threshold
+        (r,) per fault channel: a difference |f_hat_fast - f_hat_slow| above it is a jump (inf: not tested).
+    jump_hold
+        Periods the fast observer serves after the last period of a jump.
+    effectiveness_floor
+        The fast observer serves wherever the estimated thrust effectiveness (u_T + f_hat_T) / u_T is below it
+        (None: no such rule; needs the thrust among the fault channels).
     """
 
     system: AugmentedSystem
     L_P: np.ndarray
     L_I: np.ndarray
     method: str
+    fast: PIObserverDesign | None = None
+    jump_threshold: np.ndarray | None = None
+    jump_hold: int = 0
+    effectiveness_floor: float | None = None
 
     @property
     def L_bar(self) -> np.ndarray:
@@ -110,6 +144,25 @@ NOISE_FLOOR = 1e-3
 #: attitude, are fast at 0.01 already (0.16 s to 5 % on roll) and keep it (README, "Altitude noise").
 FAULT_RATE: dict[str, float] = {"T": 0.3}
 DEFAULT_FAULT_RATE = 1e-2
+#: The slow observer's fault walk in the two-rate design (:func:`noise_weighted_design`), whose fast observer has
+#: :data:`FAULT_RATE` (and the measurements above are of a one-rate design, the altitude estimate taken as white
+#: noise). Chosen on the linear z loop at hover (plant, altitude filter, the z PID with the filter's climb rate as its
+#: rate term, this observer fed the altitude estimate and weighted by its kick, FTC;
+#: ``tests/test_altitude_noise_observer.py::z_loop``), whose stationary mean error, by Lyapunov, is within 2 % of
+#: MuJoCo runs: on paper-1's multiplicative thrust fault (alpha 0.5) it is 5.7 / 4.7 / 4.1 / 3.9 / 4.1 / 6.9 % of the
+#: fault at 0.01 / 0.02 / 0.03 / 0.04 / 0.05 / 0.1 (faster, the estimate's own noise; slower, the lag behind a fault
+#: that follows the thrust command), on paper-2's (alpha 0.75) 1.3 / 1.9 / 2.6 / 3.3 / 3.9 / 6.5 %, on paper-3's 5 N
+#: bias 0.4 / 0.7 / 0.9 / 1.1 / 1.3 / 2.1 %; the fast walk alone 16, 14 and 4.4 %. With the differentiated altitude
+#: estimate as the PID's rate term paper-1 stays above 16 % at any walk: its thrust command is too noisy.
+SLOW_FAULT_RATE: dict[str, float] = {"T": 0.03}
+#: Jump threshold of the two-rate design in stationary standard deviations of f_hat_fast - f_hat_slow
+#: (:func:`difference_std`): 1.6 N on the thrust fed the altitude estimate of 3 cm of noise (a std of 0.32 N; in the
+#: linear z loop's time-domain runs 0.27 N, and the largest difference over 32 runs of 55 s 1.34 N).
+JUMP_SIGMAS = 5.0
+#: Thrust effectiveness below which the two-rate design serves the fast observer (module docstring). The linear z
+#: loop with the slow observer is unstable below an effectiveness of 0.27 (0.28 without the climb-rate term), with
+#: the fast one below 0.18 (0.21); paper-1's 0.5 and paper-2's 0.75 stay on the slow one.
+EFFECTIVENESS_FLOOR = 0.4
 
 
 def kalman_weights(
@@ -118,6 +171,7 @@ def kalman_weights(
     *,
     state_rate: float = 1e-4,
     fault_rate: float | Mapping[str, float] | None = None,
+    altitude_kick: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(Q, R) of the dual LQR for the sensor noise ``noise_std`` (one per output of the plant, m and rad): the
     steady-state Kalman predictor for white noise of that size (floored at :data:`NOISE_FLOOR`), process noise of
@@ -125,7 +179,13 @@ def kalman_weights(
 
     ``fault_rate``: one number for every channel, or a mapping from channel names (``"T"``, ``"tau_phi"``, ...,
     ``"theta"``) to rates, the channels it does not name at :data:`DEFAULT_FAULT_RATE`; default :data:`FAULT_RATE`
-    (fast on the thrust, slow elsewhere)."""
+    (fast on the thrust, slow elsewhere).
+
+    ``altitude_kick``: the observer's z is the altitude filter's estimate, which moves as the vehicle does with a
+    white kick of this (2, 2) covariance on [z, w] each period
+    (:func:`quadsim.agents.altitude_filter.altitude_estimate_kick`): the kick is process noise on the z and w
+    states, and z's measurement noise is the floor (the estimate has no white noise of its own; ``noise_std``'s z
+    entry is not used)."""
     sigma = np.maximum(np.asarray(noise_std, dtype=float), NOISE_FLOOR)
     p = system.plant.p
     if sigma.shape != (p,):
@@ -142,6 +202,19 @@ def kalman_weights(
     if not np.all(np.isfinite(rates) & (rates > 0)):
         raise ValueError(f"fault_rate: every rate must be a finite number > 0, got {rates.tolist()}")
     Q = np.diag(np.r_[state_rate**2 * np.ones(system.n), rates**2])
+    if altitude_kick is not None:
+        kick = np.asarray(altitude_kick, dtype=float)
+        if kick.shape != (2, 2) or not np.all(np.isfinite(kick)) or np.any(np.linalg.eigvalsh(kick) < 0):
+            raise ValueError(f"altitude_kick: need a (2, 2) covariance of the kick on [z, w], got {kick!r}")
+        outputs = system.plant.outputs
+        if "z" not in outputs:
+            raise ValueError(f"altitude_kick: the observer's model does not measure z (outputs {list(outputs)})")
+        names = {len(STATE_NAMES): STATE_NAMES, len(FULL_STATE_NAMES): FULL_STATE_NAMES}.get(system.plant.n)
+        if names is None:
+            raise ValueError(f"altitude_kick: unknown state layout of a {system.plant.n}-state model")
+        zw = [names.index("z"), names.index("w")]
+        Q[np.ix_(zw, zw)] = kick
+        sigma[outputs.index("z")] = NOISE_FLOOR
     return Q, np.diag(sigma**2)
 
 
@@ -211,6 +284,91 @@ def design_pi_observer(
     return design
 
 
+def difference_std(slow: PIObserverDesign, fast: PIObserverDesign, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """(r,) stationary standard deviation of f_hat_fast - f_hat_slow per fault channel, two observers of one system
+    fed the same (u, y), under the noise model of a Kalman design: process noise of covariance Q's state block on
+    the states, measurement noise R, constant faults (Q's fault walk is left out: between jumps the faults hold).
+
+    Each error e_i = xi_i - xi obeys e_i+ = Phi_i e_i + L_i v - w (Phi_i = A_bar - L_i C_bar); the joint covariance
+    of [e_slow, e_fast] solves a discrete Lyapunov equation."""
+    if fast.system is not slow.system:
+        raise ValueError("difference_std: the two designs must share one system")
+    sys = slow.system
+    order = sys.n + sys.r
+    W = np.zeros((order, order))
+    W[: sys.n, : sys.n] = np.asarray(Q, dtype=float)[: sys.n, : sys.n]
+    A = scipy.linalg.block_diag(slow.error_matrix, fast.error_matrix)
+    B = np.block([[-np.eye(order), slow.L_bar], [-np.eye(order), fast.L_bar]])
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ scipy.linalg.block_diag(W, R) @ B.T)
+    D = np.hstack([-np.eye(order), np.eye(order)])[sys.n :]
+    return np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", D, P, D), 0.0))
+
+
+def noise_weighted_design(
+    system: AugmentedSystem,
+    noise_std,
+    *,
+    altitude_std: float | None = None,
+    slow_rate: float | Mapping[str, float] | None = None,
+    fast_rate: float | Mapping[str, float] | None = None,
+    jump_sigmas: float = JUMP_SIGMAS,
+    effectiveness_floor: float | None = EFFECTIVENESS_FLOOR,
+    state_rate: float = 1e-4,
+) -> PIObserverDesign:
+    """The two-rate Kalman design for noisy outputs: slow and fast dual-LQR observers (:func:`kalman_weights`)
+    that differ in the fault walk, the fast one's state taken over in a jump (module docstring).
+
+    Parameters
+    ----------
+    system
+        Observer's model and fault channels.
+    noise_std
+        Sensor noise of each output (m, rad).
+    altitude_std
+        The altitude noise (m) when the observer's z is the altitude filter's estimate of it: its kick
+        (:func:`quadsim.agents.altitude_filter.altitude_estimate_kick`) replaces white noise on z. None: z as
+        measured.
+    slow_rate, fast_rate
+        Fault walks (:func:`kalman_weights`'s ``fault_rate``); default :data:`SLOW_FAULT_RATE`, :data:`FAULT_RATE`.
+    jump_sigmas
+        Threshold in stationary standard deviations of the difference (:func:`difference_std`), on the channels
+        whose walks differ.
+    effectiveness_floor
+        Thrust effectiveness below which the fast observer serves (:data:`EFFECTIVENESS_FLOOR`; None: never
+        for that reason). Not used without the thrust among the fault channels.
+
+    Returns
+    -------
+    PIObserverDesign
+        The slow design with ``fast`` and ``jump_threshold`` set, or a plain one-rate design where the two walks
+        are equal on every channel.
+    """
+    if not (np.isfinite(jump_sigmas) and jump_sigmas > 0):
+        raise ValueError(f"jump_sigmas must be a finite number > 0, got {jump_sigmas!r}")
+    if effectiveness_floor is not None and not (0 < effectiveness_floor < 1):
+        raise ValueError(f"effectiveness_floor must be in (0, 1) or None, got {effectiveness_floor!r}")
+    kick = None
+    if altitude_std is not None:
+        if not (np.isfinite(altitude_std) and altitude_std > 0):
+            raise ValueError(f"altitude_std must be a finite number > 0 m or None, got {altitude_std!r}")
+        kick = altitude_estimate_kick(system.plant.dt, float(altitude_std))
+    slow_rate = SLOW_FAULT_RATE if slow_rate is None else slow_rate
+    fast_rate = FAULT_RATE if fast_rate is None else fast_rate
+    weights = {"state_rate": state_rate, "altitude_kick": kick}
+    Q_s, R = kalman_weights(system, noise_std, fault_rate=slow_rate, **weights)
+    Q_f, _ = kalman_weights(system, noise_std, fault_rate=fast_rate, **weights)
+    slow = design_pi_observer(system, method="lqr", Q=Q_s, R=R)
+    jumps = np.diag(Q_s)[system.n :] != np.diag(Q_f)[system.n :]
+    if not jumps.any():
+        return slow
+    fast = design_pi_observer(system, method="lqr", Q=Q_f, R=R)
+    threshold = np.where(jumps, jump_sigmas * difference_std(slow, fast, Q_s, R), np.inf)
+    threshold.flags.writeable = False
+    hold = int(np.ceil(np.log(0.01) / np.log(fast.spectral_radius)))  # the fast transient down to 1 %
+    floor = effectiveness_floor if Channel.T in system.actuator_channels else None
+    return dataclasses.replace(slow, fast=fast, jump_threshold=threshold, jump_hold=hold, effectiveness_floor=floor)
+
+
 class PIObserver:
     """State and fault estimator (33); satisfies :class:`quadsim.control.protocols.Estimator`.
 
@@ -231,6 +389,9 @@ class PIObserver:
     sent in period k, i.e. after compensation, and the measured output y_k (m, rad); it returns the a-priori
     estimates for period k + 1, which the compensator uses in that period. ``x_hat``/``f_hat`` hold them between
     calls. The products are :func:`numpy.einsum` sums, the same for every vehicle whatever N.
+
+    A two-rate design (``design.fast``) runs the fast observer beside it; ``serving_fast`` says, per vehicle,
+    whether the last update returned the fast one's estimates (a jump, or a thrust effectiveness below the floor).
     """
 
     def __init__(self, design: PIObserverDesign, *, x0: np.ndarray | None = None, n: int | None = None) -> None:
@@ -248,6 +409,18 @@ class PIObserver:
         self._L = np.ascontiguousarray(design.L_bar)
         #: [Phi | Gamma | L_bar]: the whole update as one product with [xi; u - u_trim; y_o].
         self._update = np.ascontiguousarray(np.hstack([self._phi, self._gamma, self._L]))
+        self._fast_update = self._threshold = None
+        if design.fast is not None:
+            fast = design.fast
+            if fast.system is not sys or design.jump_threshold is None:
+                raise ValueError("PIObserver: a two-rate design needs a fast design of the same system and thresholds")
+            self._fast_update = np.ascontiguousarray(np.hstack([fast.error_matrix, self._gamma, fast.L_bar]))
+            self._threshold = np.asarray(design.jump_threshold, dtype=float)
+        self._floor = design.effectiveness_floor if self._fast_update is not None else None
+        if self._floor is not None:
+            if Channel.T not in sys.actuator_channels:
+                raise ValueError("PIObserver: effectiveness_floor needs the thrust among the fault channels")
+            self._thrust = self._no + sys.channels.index(Channel.T)  # f_hat_T in xi; u_T is u[..., 0]
         if sys.has_filter:
             M = sys.M
             self._IM = np.eye(M.shape[0]) - M
@@ -267,11 +440,17 @@ class PIObserver:
         if self.system.has_filter:
             xi[self._n : self._no] = z
         if self.n is None:
-            self._xi, self._z = xi, z
+            self._xi, self._z, self.serving_fast, self._hold = xi, z, np.False_, np.int64(0)
         elif ids is None:
             self._xi, self._z = np.tile(xi, (self.n, 1)), np.tile(z, (self.n, 1))
+            self.serving_fast, self._hold = np.zeros(self.n, dtype=bool), np.zeros(self.n, dtype=np.int64)
         else:
-            self._xi[ids], self._z[ids] = xi, z
+            self._xi[ids], self._z[ids], self.serving_fast[ids], self._hold[ids] = xi, z, False, 0
+        if self._fast_update is not None:
+            if self.n is None or ids is None:
+                self._xi_fast = self._xi.copy()
+            else:
+                self._xi_fast[ids] = xi
 
     @property
     def x_hat(self) -> np.ndarray:
@@ -299,4 +478,16 @@ class PIObserver:
         else:
             y_o = y
         self._xi = np.einsum("ij,...j->...i", self._update, np.concatenate([self._xi, du, y_o], axis=-1))
+        if self._fast_update is not None:
+            self._xi_fast = np.einsum(
+                "ij,...j->...i", self._fast_update, np.concatenate([self._xi_fast, du, y_o], axis=-1)
+            )
+            gap = np.abs(self._xi_fast[..., self._no :] - self._xi[..., self._no :])
+            jump = np.any(gap > self._threshold, axis=-1)
+            self._hold = np.where(jump, self.design.jump_hold + 1, np.maximum(self._hold - 1, 0))
+            self.serving_fast = self._hold > 0
+            if self._floor is not None:  # a large loss of effectiveness: the fast one keeps the loop stable
+                thrust = np.asarray(u, dtype=float)[..., 0]
+                self.serving_fast |= (thrust > 0) & (thrust + self._xi_fast[..., self._thrust] < self._floor * thrust)
+            self._xi = np.where(self.serving_fast[..., None], self._xi_fast, self._xi)
         return self._xi[..., : self._n].copy(), self._xi[..., self._no :].copy()
