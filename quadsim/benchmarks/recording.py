@@ -12,7 +12,7 @@ Prints one JSON line.
 
 With ``--batch N``: N vehicles (paper-1's faults at seeds 0 .. N-1, observer and FTC on) fly one
 :func:`~quadsim.simulation.simulate_batch` of ``duration`` s, timed once, then
-:func:`~quadsim.simulation.batch_recording.save_batch_rrd` writes all of them (every period, and every 10th), and
+:func:`~quadsim.simulation.batch_recording.save_batch_rrd` writes all of them (every period, every 2nd, every 10th), and
 the first 8 alone (what ``quadsim campaign --record-runs 8`` writes), each ``rounds`` times (median, the whole
 save: blueprint, logging, the file's fsync); each ratio is to the batch's simulation time in the same run (the goal
 of issue 12: at most 0.05 with all vehicles).
@@ -128,7 +128,8 @@ def run_batch(*, n: int = 256, duration: float = 20.0, rounds: int = 3, chosen: 
     }
     schedules = [schedule] * n
     with tempfile.TemporaryDirectory() as tmp:
-        for name, count, every in (("all", n, 1), ("all_every_10", n, 10), (f"first_{chosen}", min(chosen, n), 1)):
+        cases = (("all", n, 1), ("all_every_2", n, 2), ("all_every_10", n, 10), (f"first_{chosen}", min(chosen, n), 1))
+        for name, count, every in cases:
             samples = []
             for i in range(rounds):
                 start = time.perf_counter()
