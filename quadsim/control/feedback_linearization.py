@@ -35,8 +35,8 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     tilt = np.maximum(cos[..., 0] * cos[..., 1], _MIN_TILT_COSINE)
     shape = (*eta.shape[:-1], 4)
     u = np.empty(shape if v.shape == shape else np.broadcast_shapes(v.shape, shape))
-    u[..., 0] = params.m * (params.g + v[..., 0]) / tilt
-    u[..., 1:] = np.asarray(params.inertia) * v[..., 1:]  # (Ixx, Iyy, Izz) v_eta
+    np.divide(params.m * (params.g + v[..., 0]), tilt, out=u[..., 0])  # written into u: no temporary and copy
+    np.multiply(params.inertia, v[..., 1:], out=u[..., 1:])  # (Ixx, Iyy, Izz) v_eta
     return u
 
 

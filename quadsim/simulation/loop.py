@@ -726,8 +726,8 @@ class ClosedLoop:
         euler_from_quat(qpos[:, 3:7], out=y[:, 1:4])
         # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by the
         # controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
-        prev = self._psi
-        y[:, 3] = np.where(np.isnan(prev), y[:, 3], prev + wrap_angle(y[:, 3] - prev))
+        prev, psi = self._psi, y[:, 3]  # psi: a view of y's column
+        np.copyto(psi, prev + wrap_angle(psi - prev), where=~np.isnan(prev))  # NaN (after a reset): psi as measured
         if self.width > 4:  # the position fix in the heading frame, the barometer and the magnetometer
             dx, dy = qpos[:, 0] - self._start[:, 0], qpos[:, 1] - self._start[:, 1]
             c, s = np.cos(self._heading), np.sin(self._heading)
