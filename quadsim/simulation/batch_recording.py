@@ -70,7 +70,7 @@ __all__ = ["DEFAULT_PLOTTED", "batch_blueprint", "log_batch", "outcome_of", "sav
 DEFAULT_PLOTTED = 8
 
 #: Columns per record batch: Rerun's writer thread encodes one batch while the next is built.
-_COLUMNS_PER_SEND = 96
+_COLUMNS_PER_SEND = 32
 #: Rollout signals a recording logs and the columns it needs of each (f_true and f_hat: the observer's channels).
 _SIGNALS = (("position", 3), ("quat", 4), ("reference", 4), ("y_true", 4), ("y_meas", 4), ("thrusts", 4),
             ("saturation", 4))  # fmt: skip
@@ -497,21 +497,8 @@ def log_batch(
     paper = QuadParams.preset("paper")
     arm_lengths = [float((p or paper).L) for p in geometry]
 
-    # Everything static: the scene, then each vehicle's series names and summary.
-    static = _Columns(rec)
-    static.add_static("world", _static(rr.ViewCoordinates.RIGHT_HAND_Z_UP))
-    static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
-    _add_trails(static, flights, [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)])
-    for name, flight, schedule, outcome in zip(names, flights, schedules, outcomes, strict=True):
-        static.entity_done()
-        static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels))
-        faults = schedule.name if schedule is not None and schedule.faults else "none"
-        static.add_static(f"vehicles/{name}/summary", _summary(name, faults, outcome))
-    static.send()
-
-    _add_fleet(rec, flights, arm_lengths)
-
-    # Each vehicle's series: vehicles with the same time stamps share record batches.
+    # Each vehicle's series first, the bulk of the data: Rerun's writer thread encodes them while the rest is built.
+    # Vehicles with the same time stamps share record batches.
     groups: list[list[int]] = []
     by_span: dict[tuple, list[list[int]]] = {}
     for i, flight in enumerate(flights):
@@ -534,6 +521,20 @@ def log_batch(
             columns.add_list(f"vehicles/{names[i]}/plots", "Scalars:scalars", values, width)
             columns.entity_done()
         columns.send()
+
+    _add_fleet(rec, flights, arm_lengths)
+
+    # Everything static: the scene, then each vehicle's series names and summary.
+    static = _Columns(rec)
+    static.add_static("world", _static(rr.ViewCoordinates.RIGHT_HAND_Z_UP))
+    static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
+    _add_trails(static, flights, [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)])
+    for name, flight, schedule, outcome in zip(names, flights, schedules, outcomes, strict=True):
+        static.entity_done()
+        static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels))
+        faults = schedule.name if schedule is not None and schedule.faults else "none"
+        static.add_static(f"vehicles/{name}/summary", _summary(name, faults, outcome))
+    static.send()
 
     # The events: vehicles with the same event times share record batches.
     by_events: dict[tuple[float, ...], list[tuple[str, list[str], list[str]]]] = {}
