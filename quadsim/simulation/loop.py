@@ -1061,10 +1061,13 @@ def simulate_batch(
             break
         rec = loop.step(ref_of(k * loop.control_dt), keep=keep)
         for key in keep:
-            value = rec[key].reshape(loop.n, -1)
-            if key not in store:  # (K, N, width): memory 8 bytes x K x N x width per recorded signal
-                store[key] = np.zeros((horizon_len, loop.n, value.shape[1]))
-            store[key][k] = value
+            value = rec[key]
+            if value.ndim != 2:  # t: (N,) -> (N, 1)
+                value = value.reshape(loop.n, -1)
+            rows = store.get(key)
+            if rows is None:  # (K, N, width): memory 8 bytes x K x N x width per recorded signal
+                rows = store[key] = np.zeros((horizon_len, loop.n, value.shape[1]))
+            rows[k] = value
     flown = loop.k.copy()  # each vehicle's periods: it is stepped from k = 0 until it stops
     reasons = [None if r == _DONE else r for r in loop.terminated.tolist()]
     out = []
