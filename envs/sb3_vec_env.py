@@ -4,9 +4,9 @@
 conventions: ``reset()`` returns observations only, seeds set by ``seed(s)`` (env i gets s + i, as
 ``DummyVecEnv``), each done env reset in the same step with its last observation in
 ``infos[i]["terminal_observation"]``, ``infos[i]["TimeLimit.truncated"]`` set on truncation and
-``infos[i]["is_success"]`` (read by SB3's success-rate logging and ``VecMonitor(info_keywords=("is_success",))``). The per-env
-``infos`` hold only what SB3 reads (a Python dict per env per step is the one per-env cost kept); the full step
-info, (N, ...) arrays as in the Gymnasium vector env, is :attr:`QuadFaultVecEnv.last_info`.
+``infos[i]["is_success"]`` (read by SB3's success-rate logging and ``VecMonitor(info_keywords=("is_success",))``).
+The per-env ``infos`` hold only what SB3 reads (a Python dict per env per step is the one per-env cost kept); the
+full step info, (N, ...) arrays as in the Gymnasium vector env, is :attr:`QuadFaultVecEnv.last_info`.
 
 DDPG, TD3, SAC and PPO train on it directly: ``DDPG("MlpPolicy", QuadFaultVecEnv(64, reward="dense"))``.
 """

@@ -58,7 +58,7 @@ def test_vector_env_k_equals_the_single_env(env_id):
     np.testing.assert_array_equal(obs_v[k], obs_s)
     for t in range(steps):
         obs_v, rew_v, term_v, trunc_v, info_v = venv.step(actions[t])
-        obs_s, rew_s, term_s, trunc_s, info_s = single.step(actions[t, k])
+        obs_s, rew_s, term_s, trunc_s, _info_s = single.step(actions[t, k])
         assert (rew_v[k], term_v[k], trunc_v[k]) == (rew_s, term_s, trunc_s)
         if term_s or trunc_s:
             np.testing.assert_array_equal(info_v["final_obs"][k], obs_s)
@@ -74,7 +74,7 @@ def test_zero_action_hovers(action):
                        target_range=1e-6)  # fmt: skip
     env.reset(seed=0)
     start = env.loop.plant.position.copy()
-    obs, _, terminated, truncated, info = _run(env, np.zeros(4), 200)
+    _obs, _, terminated, truncated, info = _run(env, np.zeros(4), 200)
     assert truncated and not terminated and info["is_success"]
     np.testing.assert_allclose(env.loop.plant.position, start, atol=1e-9)
     np.testing.assert_allclose(env.loop.plant.body_rates, 0.0, atol=1e-9)
@@ -158,7 +158,7 @@ def test_trajectory_targets():
     home = np.array([[0.0, 0.0, 1.0], [1.0, 2.0, 1.0]])
     fig8 = TaskTargets("trajectory", home, target_range=0.5, period=20.0, trajectory="figure8")
     t = np.array([5.0, 5.0])
-    p, v, psi = fig8.at(t)
+    p, _v, _psi = fig8.at(t)
     np.testing.assert_allclose(p[0], [0.5, 0.0, 1.0], atol=1e-12)  # a quarter period: x at its amplitude
     np.testing.assert_allclose(p[1] - p[0], [1.0, 2.0, 0.0])
     rand = TaskTargets("trajectory", home, target_range=0.5, period=20.0, trajectory="random")
@@ -180,7 +180,7 @@ def test_position_reward_terms_and_success():
     env = QuadFaultEnv(action="thrust_rates", task="hover", observation="state", agent_dt=0.02, episode_steps=50)
     env.reset(seed=2)
     target = env.task.targets.at(env.loop.t)[0][0]
-    obs, reward, _, truncated, info = _run(env, np.zeros(4), 50)
+    _obs, reward, _, truncated, info = _run(env, np.zeros(4), 50)
     assert truncated and reward == pytest.approx(sum(info["reward_terms"].values()))
     assert set(info["reward_terms"]) == {"alive", "position", "velocity", "rates", "action"}
     assert 0.2 <= reward <= 2.0
