@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.agents.altitude_filter import AltitudeFilter, altitude_estimate_std
+from quadsim.agents.altitude_filter import AltitudeFilter
 from quadsim.agents.ftc import FaultTolerantCompensator, basic_index
-from quadsim.agents.pi_observer import PIObserver, design_pi_observer, kalman_weights
+from quadsim.agents.pi_observer import PIObserver, design_pi_observer, noise_weighted_design
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
@@ -138,8 +138,9 @@ class SimulationConfig:
     gains are designed (:func:`~quadsim.agents.pi_observer.design_pi_observer`): ``"place"`` (pole placement, the
     paper model's default) or ``"lqr"`` (the dual LQR, a steady-state Kalman predictor; the full model's default:
     pole placement with the default poles gives it a transient of 0.77 rad in theta on paper-3's sensor bias,
-    the Kalman predictor 0.014 rad), or ``"kalman"`` (the dual LQR weighted by this config's sensor noise,
-    :func:`~quadsim.agents.pi_observer.kalman_weights`: the design for noisy outputs).
+    the Kalman predictor 0.014 rad), or ``"kalman"`` (the design for noisy outputs,
+    :func:`~quadsim.agents.pi_observer.noise_weighted_design`: two dual-LQR observers weighted by this config's
+    sensor noise, a slow one on the fault walk and a fast one that takes over after a jump or a large thrust loss).
 
     ``altitude_filter``: where the altitude noise (``sensor_noise_std[0]``) is > 0, the controllers see the
     estimate of :class:`~quadsim.agents.altitude_filter.AltitudeFilter` (the altitude sensor fused with the IMU's
@@ -561,16 +562,16 @@ class ClosedLoop:
             self.channels.append(act + sen)
             if c.observer:
                 noise = c.observer_noise if c.observer_method == "kalman" else None
-                if noise is not None and z_noise[i] > 0 and Channel.Z not in sen:  # fed the altitude estimate
-                    noise = (altitude_estimate_std(first.control_dt, float(z_noise[i])), *noise[1:])
+                fed = noise is not None and z_noise[i] > 0 and Channel.Z not in sen  # fed the altitude estimate
+                altitude = float(z_noise[i]) if fed else None
                 key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise,
-                       float(plant.home[i, 2]))  # fmt: skip
+                       altitude, float(plant.home[i, 2]))  # fmt: skip
                 groups.setdefault(key, []).append(i)
         #: Vehicles whose observer is fed the altitude filter's estimate of z (end_period), not the measured z.
         self._fed_z = (z_noise > 0) & np.array([Channel.Z not in ch for ch in self.channels])
         self._groups = []
-        for (params, act, sen, ftc, model, outputs, method, noise, height), rows in groups.items():
-            design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise)
+        for (params, act, sen, ftc, model, outputs, method, noise, altitude, height), rows in groups.items():
+            design = _observer_design(params, first.control_dt, act, sen, model, outputs, method, noise, altitude)
             x0 = np.zeros(design.system.plant.n)
             x0[0 if model == "paper" else 2] = height  # z among the states: the vehicles' start height (m)
             columns = np.array([ALL_CHANNELS.index(ch) for ch in act + sen], dtype=int)
@@ -994,14 +995,16 @@ def _observer_design(
     outputs: tuple[str, ...] = PAPER_SENSORS,
     method: str = "place",
     noise: tuple[float, ...] | None = None,
+    altitude: float | None = None,
 ):
     """PI observer gains for the linear model (``model``, measuring ``outputs``) and fault channels by ``method``
-    (``kalman``: weighted by the outputs' ``noise``), computed once per process (the design is immutable)."""
+    (``kalman``: the two-rate design weighted by the outputs' ``noise``, with z the altitude filter's estimate of
+    an altitude of noise ``altitude`` (m) where that is what the observer is fed), computed once per process (the
+    design is immutable)."""
     plant = linear_model(params, dt=dt, model=model, outputs=None if model == "paper" else outputs)
     system = augment(plant, actuator_channels=act, sensor_channels=sen)
     if method == "kalman":
-        Q, R = kalman_weights(system, noise)
-        return design_pi_observer(system, method="lqr", Q=Q, R=R)
+        return noise_weighted_design(system, noise, altitude_std=altitude)
     return design_pi_observer(system, method=method)
 
 
