@@ -40,6 +40,8 @@ def test_every_output_exists_and_parses(runs):
     assert markdown.startswith("# Reproduction") and "| scenario |" in markdown
     meta = json.loads((out / "meta.json").read_text())
     assert meta["seeds"] == 1 and meta["wall_time_s"] > 0
+    assert meta["altitude_rate"] is True  # the command flies the z PID's climb-rate term
+    assert "climb rate (altitude_rate)" in markdown
     for scenario in scenarios:
         assert (out / "recordings" / f"{scenario}.rrd").stat().st_size > 0
 
@@ -71,9 +73,12 @@ def test_ftc_on_survives_and_ftc_off_is_lost(runs):
 
 
 def test_altitude_rate_reaches_every_run(tmp_path):
-    """ReproductionConfig.altitude_rate (off by default) is passed to every flight's SimulationConfig."""
+    """ReproductionConfig.altitude_rate (on by default, unlike SimulationConfig's) is passed to every flight's
+    SimulationConfig; off, the reproduction flies the z PID's differentiated height estimate."""
     from quadsim.experiments import reproduction
+    from quadsim.simulation import SimulationConfig
 
+    assert ReproductionConfig().altitude_rate is True and SimulationConfig().altitude_rate is False
     for flag in (False, True):
         jobs = reproduction._jobs(ReproductionConfig(seeds=1, sweep=False, altitude_rate=flag), tmp_path)
         assert jobs and all(job["altitude_rate"] is flag for job in jobs)

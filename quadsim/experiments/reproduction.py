@@ -3,9 +3,11 @@
 Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
 hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on every output at the default levels
 of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (3 cm on z; so that the seeds differ). The
-controllers and the PI observer see the altitude filter's estimate of z (README, "Altitude noise"), and the observer
-is the noise-weighted Kalman design (``observer_method="kalman"``, :data:`OBSERVER_METHOD`: a fast fault walk on the
-thrust, which must catch the large losses of Fig. 4a, slow ones elsewhere).
+controllers and the PI observer see the altitude filter's estimate of z (README, "Altitude noise"), the z PID takes
+its rate term from the filter's climb rate (``SimulationConfig.altitude_rate``;
+:attr:`ReproductionConfig.altitude_rate`, on by default here), and the observer is the noise-weighted Kalman design
+(``observer_method="kalman"``, :data:`OBSERVER_METHOD`: the two-rate design, a slow thrust walk that a fast one
+replaces after a jump and at large losses of effectiveness, which Fig. 4a needs caught at once).
 Scenario 3 is flown twice: on the paper's 8-state model (``paper-3``: its sensor biases cannot be estimated, the
 observer takes the actuator channels) and on the full 12-state model with a horizontal position fix and a
 magnetometer (``paper-3-full``, :data:`FULL_SENSORS`, with their default noise and the noise-weighted observer
@@ -83,8 +85,14 @@ def default_policy() -> Path | None:
 @dataclass(frozen=True, kw_only=True)
 class ReproductionConfig:
     """What to run. ``time_shift`` moves the paper's fault onsets (50-80 s) for short runs (tests).
-    ``altitude_rate``: the z PID's rate term from the altitude filter's climb rate (``SimulationConfig.altitude_rate``,
-    off as there; README, "Altitude noise")."""
+
+    ``altitude_rate`` (on by default here, off in ``SimulationConfig``): the z PID's rate term from the altitude
+    filter's climb rate instead of the differentiated height estimate (``SimulationConfig.altitude_rate``; README,
+    "Altitude noise"). The differentiated estimate puts the altitude noise into the thrust command, and with it into
+    the true multiplicative thrust fault (alpha - 1) u + beta, which no observer can then follow to 5 %
+    (REPRODUCTION.md, claim 1). ``altitude_rate=False`` flies the reproduction without it, the z PID as it is
+    everywhere else (``reproduce(out, ReproductionConfig(policy=..., altitude_rate=False))``; the ``quadsim
+    reproduce`` command has no switch for it)."""
 
     seeds: int = 5
     duration: float = 100.0
@@ -93,7 +101,7 @@ class ReproductionConfig:
     policy: str | None = None
     workers: int = 2
     sweep: bool = True
-    altitude_rate: bool = False
+    altitude_rate: bool = True
 
     def __post_init__(self) -> None:
         if self.seeds < 1:
@@ -128,7 +136,7 @@ def _run(job: dict) -> dict:
     kind, seed = job["kind"], job["seed"]
     noise = NOISE if job.get("noise", True) else (0.0, 0.0, 0.0, 0.0)
     base = SimulationConfig(
-        duration=job["duration"], sensor_noise_std=noise, seed=seed, altitude_rate=job.get("altitude_rate", False)
+        duration=job["duration"], sensor_noise_std=noise, seed=seed, altitude_rate=job.get("altitude_rate", True)
     )
     reference_value = np.array([1.0, 0.0, 0.0, PSI_SETPOINT])
     controller_axis = "psi"
@@ -340,7 +348,11 @@ def _write_numbers(rows: list[dict], out: Path, cfg: ReproductionConfig, wall: f
         "",
         f"{cfg.seeds} seeds, {cfg.duration:g}-s flights (fault onsets shifted by {cfg.time_shift:g} s), "
         f"policy: {cfg.policy or 'none (PID on psi)'}; wall time {wall:.1f} s. Mean ± std over the seeds."
-        + (" z PID's rate term from the altitude filter's climb rate (altitude_rate)." if cfg.altitude_rate else ""),
+        + (
+            " z PID's rate term from the altitude filter's climb rate (altitude_rate)."
+            if cfg.altitude_rate
+            else " z PID's rate term from the differentiated height estimate (altitude_rate off)."
+        ),
     ]
     titles = {
         "tracking": "Tracking RMSE (m, rad) before the faults and from 5 s after the last onset",
