@@ -123,6 +123,30 @@ def test_vehicles_that_stop_early_keep_their_last_pose(batch, tmp_path):
     assert labels == ["ok: survived", "a b:c: crash"]
 
 
+def test_the_recording_does_not_depend_on_how_the_rollouts_sit_in_memory(batch, tmp_path):
+    _, rollouts = batch  # simulate_batch's rollouts are columns of its (K, N, width) arrays
+    copies = [
+        dataclasses.replace(r, **{f.name: np.array(getattr(r, f.name)) for f in dataclasses.fields(Rollout)
+                                  if isinstance(getattr(r, f.name), np.ndarray)})
+        for r in rollouts
+    ]  # fmt: skip
+    assert not rollouts[0].thrusts.flags.c_contiguous and copies[0].thrusts.flags.c_contiguous
+    found = []
+    for name, batch_ in (("views", rollouts), ("copies", copies)):
+        entities = entity_chunks(save_batch_rrd(batch_, tmp_path / f"{name}.rrd", every=7))
+        plots = [np.array(_temporal(entities[f"/vehicles/{i}/plots"]).column("Scalars:scalars").to_pylist())
+                 for i in range(3)]  # fmt: skip
+        fleet = _temporal(entities["/world/fleet"]).column("InstancePoses3D:quaternions").to_pylist()
+        trails = _static(entities["/world/trails"]).column("LineStrips3D:strips").to_pylist()
+        found.append((plots, fleet, trails))
+    for a, b in zip(found[0][0], found[1][0], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert found[0][1:] == found[1][1:]
+    r = thinned(rollouts[1], 7)  # 100 periods: every 7th and the last
+    np.testing.assert_array_equal(found[0][0][1][:, 12:16], r.thrusts)
+    np.testing.assert_allclose(np.array(found[0][1])[:, 1], r.quat[:, [1, 2, 3, 0]], rtol=1e-6)
+
+
 def _views(item):
     if hasattr(item, "class_identifier"):
         yield item

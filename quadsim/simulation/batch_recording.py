@@ -113,25 +113,21 @@ def thinned(rollout: Rollout, every: int) -> Rollout:
 
 @dataclasses.dataclass(frozen=True)
 class _Flight:
-    """The signals of one vehicle that a batch recording logs, at the logged periods."""
+    """One vehicle's signals that a batch recording logs: the rollout's arrays (not copied) and the rows logged."""
 
-    t: np.ndarray
-    position: np.ndarray
-    quat: np.ndarray
-    reference: np.ndarray
-    y_true: np.ndarray
-    y_meas: np.ndarray
-    thrusts: np.ndarray
-    saturation: np.ndarray
-    f_true: np.ndarray
-    f_hat: np.ndarray
+    signals: dict[str, np.ndarray]  # (K, columns) each, and "t" (K,)
+    rows: slice | np.ndarray  # every ``every``-th row and the last
+    t: np.ndarray  # the logged times
     channels: tuple[str, ...]
     terminated: str | None
 
+    def logged(self, signal: str, count: int) -> np.ndarray:
+        """The first ``count`` columns of ``signal`` at the logged rows."""
+        return self.signals[signal][self.rows, :count]
+
 
 def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
-    """Vehicle ``name``'s logged signals at every ``every``-th period and the last (as :func:`thinned`, copying
-    only these)."""
+    """Vehicle ``name``'s logged signals, at every ``every``-th period and the last (the rows of :func:`thinned`)."""
     k = np.size(rollout.t)
     if k == 0:
         raise ValueError(f"log_batch: vehicle {name}'s rollout has no control period to log")
@@ -142,13 +138,32 @@ def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
         if values.ndim != 2 or values.shape[0] != k or values.shape[1] < width:
             raise ValueError(f"log_batch: vehicle {name}'s rollout has no {signal} of {k} periods ({values.shape})")
         signals[signal] = values
-    if every > 1:  # the rows of _rows(k, every), as views where they are evenly spaced
-        last = (k - 1) % every != 0
-        signals = {
-            key: np.concatenate((values[::every], values[-1:])) if last else values[::every]
-            for key, values in signals.items()
-        }
-    return _Flight(**signals, channels=channels, terminated=rollout.terminated)
+    rows = slice(None, None, every) if (k - 1) % every == 0 else _rows(k, every)
+    return _Flight(signals, rows, signals["t"][rows], channels, rollout.terminated)
+
+
+def _time_major(flights: Sequence[_Flight], signal: str, count: int) -> np.ndarray | None:
+    """The (K, n, count) time-major view of ``signal`` of the n ``flights``, when their arrays are evenly spaced
+    columns of one buffer (simulate_batch's rollouts are columns of its (K, N, c) arrays), else None.
+
+    Copying vehicle by vehicle out of such columns reads one row per memory page; a time-major copy reads the
+    rows of all vehicles at once."""
+    arrays = [f.signals[signal] for f in flights]
+    first = arrays[0]
+    if first.base is None:
+        return None
+    pointers = [a.__array_interface__["data"][0] for a in arrays]
+    step = pointers[1] - pointers[0] if len(arrays) > 1 else 0
+    for i, (a, pointer) in enumerate(zip(arrays, pointers, strict=True)):
+        if a.base is not first.base or a.shape != first.shape or a.strides != first.strides:
+            return None
+        if pointer != pointers[0] + i * step:
+            return None
+    view = np.lib.stride_tricks.as_strided(
+        first, shape=(first.shape[0], len(arrays), first.shape[1]), strides=(first.strides[0], step, first.strides[1]),
+        writeable=False,
+    )  # fmt: skip
+    return view[:, :, :count]
 
 
 def _ids(rollouts: Sequence[Rollout], ids: Sequence[str | int] | None) -> list[str]:
@@ -321,15 +336,32 @@ def _series_style(channels: tuple[str, ...]) -> list:
     return _static(rr.SeriesLines(names=list(series.names), colors=list(series.colors)))
 
 
-def _plot_values(flight: _Flight, out: np.ndarray) -> None:
-    """Fill ``out``, (K, series) row-major, with the values of ``vehicles/{id}/plots``."""
-    start = 0
-    for signal, count in _series(flight.channels).blocks:
-        if signal == "clipped":
-            np.not_equal(flight.saturation[:, :count], 0, out=out[:, start : start + count], casting="unsafe")
-        else:
-            out[:, start : start + count] = getattr(flight, signal)[:, :count]
-        start += count
+def _plot_values(flights: Sequence[_Flight], out: np.ndarray) -> None:
+    """Fill ``out``, (n, K, series), with the ``plots`` values of n vehicles of the same times and channels."""
+    blocks = [(signal, count) for signal, count in _series(flights[0].channels).blocks if count]
+    views = [_time_major(flights, "saturation" if signal == "clipped" else signal, count) for signal, count in blocks]
+    if all(view is not None for view in views):  # gather time-major, then one transpose
+        rows = flights[0].rows
+        gathered = np.empty((out.shape[1], out.shape[0], out.shape[2]))
+        start = 0
+        for (signal, count), view in zip(blocks, views, strict=True):
+            target = gathered[:, :, start : start + count]
+            if signal == "clipped":
+                np.not_equal(view[rows], 0, out=target, casting="unsafe")
+            else:
+                target[...] = view[rows]
+            start += count
+        out[...] = gathered.transpose(1, 0, 2)
+        return
+    for flight, values in zip(flights, out, strict=True):
+        start = 0
+        for signal, count in blocks:
+            target = values[:, start : start + count]
+            if signal == "clipped":
+                np.not_equal(flight.logged("saturation", count), 0, out=target, casting="unsafe")
+            else:
+                target[...] = flight.logged(signal, count)
+            start += count
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -379,39 +411,41 @@ def _quad_mesh(arm_length: float) -> list:
     return _static(mesh)
 
 
-def _add_trails(columns: _Columns, flights: Sequence[_Flight], labels: Sequence[str]) -> None:
-    """Every vehicle's flown path in one static LineStrips3D, ``world/trails``."""
-    types = _temporal_types()
-    strips_type = types["LineStrips3D:strips"][1].value_type  # list of points
-    lengths = np.array([f.position.shape[0] for f in flights])
-    points = pa.array(np.concatenate([f.position for f in flights]).astype(np.float32).ravel())
-    points = pa.FixedSizeListArray.from_arrays(points, type=strips_type.value_type)
-    offsets = pa.array(np.append(0, np.cumsum(lengths)).astype(np.int32))
-    strips = pa.ListArray.from_arrays(offsets, points, type=strips_type)
-    stopped = [bool(f.terminated) for f in flights]
-    style = _static(rr.LineStrips3D.from_fields(colors=[_TRAIL_COLORS[s] for s in stopped], radii=0.004))
-    parts = [(types["LineStrips3D:strips"][0], _one_row(strips)), *style]
-    parts.append((types["LineStrips3D:labels"][0], _one_row(pa.array(list(labels), pa.string()))))
-    columns.add_static("world/trails", parts)
-
-
-def _add_fleet(rec: rr.RecordingStream, flights: Sequence[_Flight], arm_lengths: Sequence[float]) -> None:
-    """Every vehicle's pose per period as instances of one quad mesh, ``world/fleet``: on the union of the
-    vehicles' times, each at its latest pose (its first before it starts)."""
+def _poses(flights: Sequence[_Flight]) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The times of ``world/fleet`` (the union of the vehicles'), its translations (K, n, 3) and quaternions
+    (K, n, 4; x, y, z, w) as float32, each vehicle at its latest pose (its first before it starts), and whether
+    every vehicle has exactly these times."""
     times = flights[0].t
-    if any(f.t.shape != times.shape or not np.array_equal(f.t, times) for f in flights):
+    shared = all(f.t.shape == times.shape and np.array_equal(f.t, times) for f in flights)
+    if not shared:
         times = np.unique(np.concatenate([f.t for f in flights]))
     k, n = times.size, len(flights)
+    position = _time_major(flights, "position", 3) if shared else None
+    quat = _time_major(flights, "quat", 4) if shared else None
+    if position is not None and quat is not None:
+        rows = flights[0].rows
+        translations = np.asarray(position[rows], dtype=np.float32, order="C")
+        quaternions = np.empty((k, n, 4), np.float32)
+        quaternions[..., :3] = quat[rows, :, 1:]  # (w, x, y, z) -> (x, y, z, w)
+        quaternions[..., 3] = quat[rows, :, 0]
+        return times, translations, quaternions, shared
     poses = np.empty((n, k, 7), np.float32)  # vehicle-major: each vehicle's rows at once
     for i, flight in enumerate(flights):
-        rows = slice(None)
-        if flight.t.shape != times.shape or not np.array_equal(flight.t, times):
-            rows = np.clip(np.searchsorted(flight.t, times, side="right") - 1, 0, flight.t.size - 1)
-        poses[i, :, :3] = flight.position[rows]
-        poses[i, :, 3:6] = flight.quat[rows, 1:]  # (w, x, y, z) -> (x, y, z, w)
-        poses[i, :, 6] = flight.quat[rows, 0]
+        rows = slice(None) if shared else np.searchsorted(flight.t, times, side="right") - 1
+        rows = np.clip(rows, 0, flight.t.size - 1) if not shared else rows
+        poses[i, :, :3] = flight.logged("position", 3)[rows]
+        quat = flight.logged("quat", 4)[rows]
+        poses[i, :, 3:6], poses[i, :, 6] = quat[:, 1:], quat[:, 0]
     poses = poses.transpose(1, 0, 2)  # time-major: a row per period, an instance per vehicle
-    translations, quaternions = np.ascontiguousarray(poses[..., :3]), np.ascontiguousarray(poses[..., 3:])
+    return times, np.ascontiguousarray(poses[..., :3]), np.ascontiguousarray(poses[..., 3:]), shared
+
+
+def _add_fleet(
+    rec: rr.RecordingStream, poses: tuple[np.ndarray, np.ndarray, np.ndarray, bool], arm_lengths: Sequence[float]
+) -> None:
+    """Every vehicle's pose per period as an instance of one quad mesh, ``world/fleet`` (:func:`_poses`)."""
+    times, translations, quaternions, _ = poses
+    k, n = translations.shape[:2]
     columns = _Columns(rec, times)
     columns.add_list("world/fleet", "InstancePoses3D:translations", translations.ravel(), n)
     columns.add_list("world/fleet", "InstancePoses3D:quaternions", quaternions.ravel(), n)
@@ -419,6 +453,29 @@ def _add_fleet(rec: rr.RecordingStream, flights: Sequence[_Flight], arm_lengths:
     if np.any(scale != 1):  # vehicles of other sizes than the mesh
         columns.add_list("world/fleet", "InstancePoses3D:scales", np.broadcast_to(scale[:, None], (k, n, 3)).ravel(), n)
     columns.send()
+
+
+def _add_trails(
+    columns: _Columns, flights: Sequence[_Flight], labels: Sequence[str], poses: tuple[np.ndarray, ...]
+) -> None:
+    """Every vehicle's flown path in one static LineStrips3D, ``world/trails``."""
+    types = _temporal_types()
+    strips_type = types["LineStrips3D:strips"][1].value_type  # list of points
+    _, translations, _, shared = poses
+    if shared:  # the fleet's translations are every vehicle's positions
+        lengths = np.full(len(flights), translations.shape[0])
+        points = np.ascontiguousarray(translations.transpose(1, 0, 2))
+    else:
+        lengths = np.array([f.t.size for f in flights])
+        points = np.concatenate([f.logged("position", 3) for f in flights]).astype(np.float32)
+    points = pa.FixedSizeListArray.from_arrays(pa.array(points.ravel()), type=strips_type.value_type)
+    offsets = pa.array(np.append(0, np.cumsum(lengths)).astype(np.int32))
+    strips = pa.ListArray.from_arrays(offsets, points, type=strips_type)
+    stopped = [bool(f.terminated) for f in flights]
+    style = _static(rr.LineStrips3D.from_fields(colors=[_TRAIL_COLORS[s] for s in stopped], radii=0.004))
+    parts = [(types["LineStrips3D:strips"][0], _one_row(strips)), *style]
+    parts.append((types["LineStrips3D:labels"][0], _one_row(pa.array(list(labels), pa.string()))))
+    columns.add_static("world/trails", parts)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -498,12 +555,13 @@ def log_batch(
     arm_lengths = [float((p or paper).L) for p in geometry]
 
     # Each vehicle's series first, the bulk of the data: Rerun's writer thread encodes them while the rest is built.
-    # Vehicles with the same time stamps share record batches.
+    # Vehicles with the same times and channels share record batches.
     groups: list[list[int]] = []
     by_span: dict[tuple, list[list[int]]] = {}
     for i, flight in enumerate(flights):
-        candidates = by_span.setdefault((flight.t.size, float(flight.t[0]), float(flight.t[-1])), [])
-        group = next((g for g in candidates if np.array_equal(flights[g[0]].t, flight.t)), None)
+        t = flight.signals["t"]
+        candidates = by_span.setdefault((t.size, float(t[0]), float(t[-1]), flight.channels), [])
+        group = next((g for g in candidates if np.array_equal(flights[g[0]].signals["t"], t)), None)
         if group is None:
             group = []
             candidates.append(group)
@@ -511,24 +569,24 @@ def log_batch(
         group.append(i)
     for group in groups:
         columns = _Columns(rec, flights[group[0]].t)
-        widths = [_series(flights[i].channels).width for i in group]
-        buffer = np.empty(columns.rows * sum(widths))  # one allocation: large pages, not one fault per 4 kB
-        start = 0
-        for i, width in zip(group, widths, strict=True):
-            values = buffer[start : start + columns.rows * width]
-            start += values.size
-            _plot_values(flights[i], values.reshape(columns.rows, width))
-            columns.add_list(f"vehicles/{names[i]}/plots", "Scalars:scalars", values, width)
-            columns.entity_done()
-        columns.send()
+        width = _series(flights[group[0]].channels).width
+        for start in range(0, len(group), _COLUMNS_PER_SEND):
+            chunk = group[start : start + _COLUMNS_PER_SEND]
+            values = np.empty((len(chunk), columns.rows, width))
+            _plot_values([flights[i] for i in chunk], values)
+            for i, vehicle_values in zip(chunk, values, strict=True):
+                columns.add_list(f"vehicles/{names[i]}/plots", "Scalars:scalars", vehicle_values.ravel(), width)
+            columns.send()
 
-    _add_fleet(rec, flights, arm_lengths)
+    poses = _poses(flights)
+    _add_fleet(rec, poses, arm_lengths)
 
     # Everything static: the scene, then each vehicle's series names and summary.
     static = _Columns(rec)
     static.add_static("world", _static(rr.ViewCoordinates.RIGHT_HAND_Z_UP))
     static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
-    _add_trails(static, flights, [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)])
+    labels = [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)]
+    _add_trails(static, flights, labels, poses)
     for name, flight, schedule, outcome in zip(names, flights, schedules, outcomes, strict=True):
         static.entity_done()
         static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels))
