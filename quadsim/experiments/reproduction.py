@@ -70,7 +70,8 @@ PSI_SETPOINT = 0.5  # rad
 #: Sensor noise of every run (m, rad): the default levels on every output, z included (module docstring).
 NOISE = DEFAULT_SENSOR_NOISE_STD
 #: The PI observer's design in every run with one: weighted by the sensor noise. Pole placement, the paper model's
-#: default, is too fast for it: 4.9 % off paper-3's 5 N thrust bias, the Kalman design 3.0 % (README "Altitude noise").
+#: default, is too fast for it: 4.9 % off paper-3's 5 N thrust bias, the one-rate Kalman design 3.0 % (README
+#: "Altitude noise"); the closed loop's Kalman design is now the two-rate one, 1.3 % here (REPRODUCTION.md).
 OBSERVER_METHOD = "kalman"
 STEP_AXES = ("phi", "theta", "psi")
 STEP_SIZE = {"phi": 0.2, "theta": 0.2, "psi": 0.5}  # rad
