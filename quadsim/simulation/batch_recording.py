@@ -116,14 +116,29 @@ class _Flight:
     """One vehicle's signals that a batch recording logs: the rollout's arrays (not copied) and the rows logged."""
 
     signals: dict[str, np.ndarray]  # (K, columns) each, and "t" (K,)
-    rows: slice | np.ndarray  # every ``every``-th row and the last
+    every: int  # the rows logged: every ``every``-th ...
+    last: bool  # ... and the last, if not among them
     t: np.ndarray  # the logged times
     channels: tuple[str, ...]
     terminated: str | None
 
     def logged(self, signal: str, count: int) -> np.ndarray:
-        """The first ``count`` columns of ``signal`` at the logged rows."""
-        return self.signals[signal][self.rows, :count]
+        """The first ``count`` columns of ``signal`` at the logged rows (a copy where the last is added)."""
+        values = self.signals[signal][:, :count]
+        return np.concatenate((values[:: self.every], values[-1:])) if self.last else values[:: self.every]
+
+
+def _copy_rows(target: np.ndarray, source: np.ndarray, flight: _Flight, *, clipped: bool = False) -> None:
+    """``target[...] = source`` at ``flight``'s logged rows (axis 0), or ``source != 0`` with ``clipped``: slices,
+    not a gather, which is slow on a strided view."""
+    parts = [(target, source[:: flight.every])]
+    if flight.last:
+        parts = [(target[:-1], source[:: flight.every]), (target[-1:], source[-1:])]
+    for into, values in parts:
+        if clipped:
+            np.not_equal(values, 0, out=into, casting="unsafe")
+        else:
+            into[...] = values
 
 
 def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
@@ -138,8 +153,9 @@ def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
         if values.ndim != 2 or values.shape[0] != k or values.shape[1] < width:
             raise ValueError(f"log_batch: vehicle {name}'s rollout has no {signal} of {k} periods ({values.shape})")
         signals[signal] = values
-    rows = slice(None, None, every) if (k - 1) % every == 0 else _rows(k, every)
-    return _Flight(signals, rows, signals["t"][rows], channels, rollout.terminated)
+    last = (k - 1) % every != 0
+    t = np.append(signals["t"][::every], signals["t"][-1]) if last else signals["t"][::every]
+    return _Flight(signals, every, last, t, channels, rollout.terminated)
 
 
 def _time_major(flights: Sequence[_Flight], signal: str, count: int) -> np.ndarray | None:
@@ -341,15 +357,11 @@ def _plot_values(flights: Sequence[_Flight], out: np.ndarray) -> None:
     blocks = [(signal, count) for signal, count in _series(flights[0].channels).blocks if count]
     views = [_time_major(flights, "saturation" if signal == "clipped" else signal, count) for signal, count in blocks]
     if all(view is not None for view in views):  # gather time-major, then one transpose
-        rows = flights[0].rows
         gathered = np.empty((out.shape[1], out.shape[0], out.shape[2]))
         start = 0
         for (signal, count), view in zip(blocks, views, strict=True):
             target = gathered[:, :, start : start + count]
-            if signal == "clipped":
-                np.not_equal(view[rows], 0, out=target, casting="unsafe")
-            else:
-                target[...] = view[rows]
+            _copy_rows(target, view, flights[0], clipped=signal == "clipped")
             start += count
         out[...] = gathered.transpose(1, 0, 2)
         return
@@ -423,11 +435,11 @@ def _poses(flights: Sequence[_Flight]) -> tuple[np.ndarray, np.ndarray, np.ndarr
     position = _time_major(flights, "position", 3) if shared else None
     quat = _time_major(flights, "quat", 4) if shared else None
     if position is not None and quat is not None:
-        rows = flights[0].rows
-        translations = np.asarray(position[rows], dtype=np.float32, order="C")
+        translations = np.empty((k, n, 3), np.float32)
         quaternions = np.empty((k, n, 4), np.float32)
-        quaternions[..., :3] = quat[rows, :, 1:]  # (w, x, y, z) -> (x, y, z, w)
-        quaternions[..., 3] = quat[rows, :, 0]
+        _copy_rows(translations, position, flights[0])
+        _copy_rows(quaternions[..., :3], quat[..., 1:], flights[0])  # (w, x, y, z) -> (x, y, z, w)
+        _copy_rows(quaternions[..., 3], quat[..., 0], flights[0])
         return times, translations, quaternions, shared
     poses = np.empty((n, k, 7), np.float32)  # vehicle-major: each vehicle's rows at once
     for i, flight in enumerate(flights):
