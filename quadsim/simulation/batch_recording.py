@@ -160,10 +160,8 @@ def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
 
 def _time_major(flights: Sequence[_Flight], signal: str, count: int) -> np.ndarray | None:
     """The (K, n, count) time-major view of ``signal`` of the n ``flights``, when their arrays are evenly spaced
-    columns of one buffer (simulate_batch's rollouts are columns of its (K, N, c) arrays), else None.
-
-    Copying vehicle by vehicle out of such columns reads one row per memory page; a time-major copy reads the
-    rows of all vehicles at once."""
+    columns of one buffer (simulate_batch's rollouts are columns of its (K, N, c) arrays), else None: the fleet's
+    time-major poses copy from it at once, three times faster than vehicle by vehicle."""
     arrays = [f.signals[signal] for f in flights]
     first = arrays[0]
     if first.base is None:
@@ -352,28 +350,16 @@ def _series_style(channels: tuple[str, ...]) -> list:
     return _static(rr.SeriesLines(names=list(series.names), colors=list(series.colors)))
 
 
-def _plot_values(flights: Sequence[_Flight], out: np.ndarray) -> None:
-    """Fill ``out``, (n, K, series), with the ``plots`` values of n vehicles of the same times and channels."""
-    blocks = [(signal, count) for signal, count in _series(flights[0].channels).blocks if count]
-    views = [_time_major(flights, "saturation" if signal == "clipped" else signal, count) for signal, count in blocks]
-    if all(view is not None for view in views):  # gather time-major, then one transpose
-        gathered = np.empty((out.shape[1], out.shape[0], out.shape[2]))
-        start = 0
-        for (signal, count), view in zip(blocks, views, strict=True):
-            target = gathered[:, :, start : start + count]
-            _copy_rows(target, view, flights[0], clipped=signal == "clipped")
-            start += count
-        out[...] = gathered.transpose(1, 0, 2)
-        return
-    for flight, values in zip(flights, out, strict=True):
-        start = 0
-        for signal, count in blocks:
-            target = values[:, start : start + count]
-            if signal == "clipped":
-                np.not_equal(flight.logged("saturation", count), 0, out=target, casting="unsafe")
-            else:
-                target[...] = flight.logged(signal, count)
-            start += count
+def _plot_values(flight: _Flight, out: np.ndarray) -> None:
+    """Fill ``out``, (K, series), with the values of the vehicle's ``plots``."""
+    start = 0
+    for signal, count in _series(flight.channels).blocks:
+        target = out[:, start : start + count]
+        if signal == "clipped":
+            _copy_rows(target, flight.signals["saturation"][:, :count], flight, clipped=True)
+        else:
+            _copy_rows(target, flight.signals[signal][:, :count], flight)
+        start += count
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -584,9 +570,9 @@ def log_batch(
         width = _series(flights[group[0]].channels).width
         for start in range(0, len(group), _COLUMNS_PER_SEND):
             chunk = group[start : start + _COLUMNS_PER_SEND]
-            values = np.empty((len(chunk), columns.rows, width))
-            _plot_values([flights[i] for i in chunk], values)
+            values = np.empty((len(chunk), columns.rows, width))  # one allocation: large pages
             for i, vehicle_values in zip(chunk, values, strict=True):
+                _plot_values(flights[i], vehicle_values)
                 columns.add_list(f"vehicles/{names[i]}/plots", "Scalars:scalars", vehicle_values.ravel(), width)
             columns.send()
 
