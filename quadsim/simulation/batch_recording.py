@@ -5,9 +5,9 @@ chunk) goes into one recording. The 3D scene holds all vehicles in two entities;
 plots, events and summary (timeline ``sim_time``, a duration, s, the start of each control period)::
 
     world                           static view coordinates (right-handed, z up)
-    world/trails                 static line strips, one per vehicle (m): its flown path, labelled
+    world/trails                    static line strips, one per vehicle (m): its flown path, labelled
                                     "{id}: {outcome}", blue if it flew its whole duration, red if it stopped early
-    world/fleet                  a static quad mesh (arms and rotors, rotor 1 red, at +x) drawn once per vehicle
+    world/fleet                     a static quad mesh (arms and rotors, rotor 1 red, at +x) drawn once per vehicle
                                     by InstancePoses3D: instance i is vehicle i's pose (m, quaternion x, y, z, w),
                                     per period; a vehicle that stopped early stays at its last pose
     vehicles/{id}/plots             every series of the vehicle, per period, in one multi-value Scalars (names and
@@ -30,10 +30,16 @@ other series greyed, a click shows one), so any other vehicle's plots are one dr
 entity into a view, or edit a view's origin. :func:`save_batch_rrd` writes the file; ``quadsim view FILE`` opens
 it.
 
-Cost: Rerun charges about 0.2 ms per logging call and tens of microseconds per entity and per column, so the
-batch goes out as Arrow record batches of many entities each (``RecordingStream.send_record_batch``), with one
-temporal entity per vehicle and the 3D scene shared: the cost is that of the data. ``quadsim bench recording
---batch 256`` (256 paper-1 flights of 20 s) measures it against the simulation (the README has the numbers).
+Unlike a single recording (:mod:`quadsim.simulation.recording`) there is no entity per series, no per-vehicle
+pose entity and no thrust arrows: these would cost an entity (and a chunk) each per vehicle.
+
+Cost: Rerun charges about 0.2 ms per logging call and tens of microseconds per entity and per column, which the
+batch's size multiplies; so the batch goes out as Arrow record batches of many entities each
+(``RecordingStream.send_record_batch``), with one temporal entity per vehicle and the 3D scene shared by all.
+What remains is the data: about half a microsecond per vehicle and control period at every period on the 2-core
+development machine (``quadsim bench recording --batch 256``, 256 paper-1 flights of 20 s, against their simulation; the
+README has the line); ``every=10`` costs half of that, since the blueprint, the static parts and the file's
+fsync do not thin.
 """
 
 from __future__ import annotations
