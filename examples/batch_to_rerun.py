@@ -2,7 +2,8 @@
 
 python examples/batch_to_rerun.py [--vehicles N] [--duration S] [--out DIR]
 
-Open the file with ``quadsim view DIR/batch.rrd``: every trajectory in one 3D view, a tab of plots per vehicle.
+Open the file with ``quadsim view DIR/batch.rrd``: every trajectory in one 3D view, a tab of plots for each of the
+first 8 vehicles (the others one drag away).
 """
 
 from __future__ import annotations
