@@ -14,7 +14,7 @@ Settings (:data:`BASELINES`, per algorithm; ``--total-steps``, ``--n-envs``, ``-
     gamma 0.99, GAE 0.95, clip 0.2, [64, 64] tanh networks, initial log-std -1 (the actions are normalised thrusts
     and rates, a std of 1 would flip the vehicle at once).
 ``sac``
-    3e5 env steps on 16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per
+    1.5e5 env steps on 16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per
     vector step), learning rate 1e-3, gamma 0.99, [64, 64] ReLU networks.
 
 Evaluation
@@ -82,7 +82,7 @@ class BaselineConfig:
 
 BASELINES = {
     "ppo": BaselineConfig(algo="ppo", n_envs=64),
-    "sac": BaselineConfig(algo="sac", n_envs=16, batch_size=256, total_steps=300_000, eval_every=50_000),
+    "sac": BaselineConfig(algo="sac", n_envs=16, batch_size=256, total_steps=150_000, eval_every=50_000),
 }
 
 
