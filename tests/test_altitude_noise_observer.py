@@ -126,16 +126,20 @@ def test_design_is_stable_estimable_and_fast_on_the_thrust_only() -> None:
 
 def test_design_converges_to_the_injected_faults_on_the_linear_plant() -> None:
     """Noise-free linear loop with FTC, paper-1's faults (onsets 10 s): every estimate within 2 % of its fault."""
-    design = kalman_design()
+    err, fault = _settled_errors(kalman_design(), preset("paper-1", time_shift=-40.0))
+    assert np.all(err <= 0.02 * np.abs(fault)), (err, fault)
+
+
+def _settled_errors(design, schedule) -> tuple[np.ndarray, np.ndarray]:
+    """(max |f_hat - f| over the last 5 s, the final f) of the noise-free linear loop with FTC under ``schedule``
+    (onsets 10 s, 25 s)."""
     K, L = nominal_controller(PLANT)
-    schedule = preset("paper-1", time_shift=-40.0)
     res = run_linear_loop(
         PLANT, design=design, controller_gain=K, state_observer_gain=L, schedule=schedule,
         reference=lambda t: np.array([1.2, 0.0, 0.0, 0.1]), t_end=25.0,
     )  # fmt: skip
     late = res.t >= 20.0
-    err = np.max(np.abs(res.f_hat[late] - res.f[late]), axis=0)
-    assert np.all(err <= 0.02 * np.abs(res.f[-1])), (err, res.f[-1])
+    return np.max(np.abs(res.f_hat[late] - res.f[late]), axis=0), res.f[-1]
 
 
 def _run(config: SimulationConfig):
@@ -327,18 +331,12 @@ def test_two_rate_batch_rows_are_independent_and_reset_alone() -> None:
 def test_two_rate_design_converges_to_the_injected_faults_on_the_linear_plant(name, alpha) -> None:
     """Noise-free linear loop with FTC (onsets 10 s): paper-1's faults, and an 80 % loss of effectiveness on every
     actuator channel: every estimate within 2 % of its fault from 10 s after the onset."""
-    K, L = nominal_controller(PLANT)
     if alpha is None:
         schedule = preset(name, time_shift=-40.0)
     else:
         schedule = FaultSchedule([FaultSpec(target=c, onset=10.0, alpha=alpha) for c in ACT], name="loss")
-    res = run_linear_loop(
-        PLANT, design=TWO_RATE, controller_gain=K, state_observer_gain=L, schedule=schedule,
-        reference=lambda t: np.array([1.2, 0.0, 0.0, 0.1]), t_end=25.0,
-    )  # fmt: skip
-    late = res.t >= 20.0
-    err = np.max(np.abs(res.f_hat[late] - res.f[late]), axis=0)
-    assert np.all(err <= 0.02 * np.abs(res.f[-1]) + 1e-9), (err, res.f[-1])  # a loss of a zero torque is zero
+    err, fault = _settled_errors(TWO_RATE, schedule)
+    assert np.all(err <= 0.02 * np.abs(fault) + 1e-9), (err, fault)  # a loss of a zero torque is zero
 
 
 # ---------------------------------------------------------------------- the linear z loop behind the rates
