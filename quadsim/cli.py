@@ -114,7 +114,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         policy = args.policy
     config = ReproductionConfig(
         seeds=args.seeds, duration=args.duration, time_shift=args.time_shift, step_duration=args.step_duration,
-        policy=policy, workers=args.workers, sweep=not args.no_sweep,
+        policy=policy, workers=args.workers, sweep=not args.no_sweep, altitude_rate=not args.no_altitude_rate,
     )  # fmt: skip
     result = reproduce(args.out, config, progress=not args.quiet)
     print(
@@ -245,6 +245,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", help="policy .zip for psi (default: the shipped one; 'none': PID everywhere)")
     p.add_argument("--workers", type=_positive_int, default=2, help="worker processes (default 2)")
     p.add_argument("--no-sweep", action="store_true", help="skip the loss-of-effectiveness sweep")
+    p.add_argument(
+        "--no-altitude-rate",
+        action="store_true",
+        help="the z PID differentiates the height estimate instead of taking the altitude filter's climb rate",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_reproduce)
 

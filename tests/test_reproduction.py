@@ -82,3 +82,20 @@ def test_altitude_rate_reaches_every_run(tmp_path):
     for flag in (False, True):
         jobs = reproduction._jobs(ReproductionConfig(seeds=1, sweep=False, altitude_rate=flag), tmp_path)
         assert jobs and all(job["altitude_rate"] is flag for job in jobs)
+
+
+def test_no_altitude_rate_reaches_the_config(monkeypatch, tmp_path):
+    """``quadsim reproduce --no-altitude-rate`` flies the z PID's differentiated height estimate."""
+    import quadsim.experiments.reproduction as reproduction
+
+    seen = {}
+
+    def fake(out, config, progress=True):
+        seen["config"] = config
+        return {"runs": 0, "wall_time_s": 0.0}
+
+    monkeypatch.setattr(reproduction, "reproduce", fake)
+    assert main(["reproduce", "--out", str(tmp_path), "--quiet", "--no-altitude-rate"]) == 0
+    assert seen["config"].altitude_rate is False
+    assert main(["reproduce", "--out", str(tmp_path), "--quiet"]) == 0
+    assert seen["config"].altitude_rate is True

@@ -92,8 +92,8 @@ class ReproductionConfig:
     "Altitude noise"). The differentiated estimate puts the altitude noise into the thrust command, and with it into
     the true multiplicative thrust fault (alpha - 1) u + beta, which no observer can then follow to 5 %
     (REPRODUCTION.md, claim 1). ``altitude_rate=False`` flies the reproduction without it, the z PID as it is
-    everywhere else (``reproduce(out, ReproductionConfig(policy=..., altitude_rate=False))``; the ``quadsim
-    reproduce`` command has no switch for it)."""
+    everywhere else (``reproduce(out, ReproductionConfig(policy=..., altitude_rate=False))``, or ``quadsim
+    reproduce --no-altitude-rate``)."""
 
     seeds: int = 5
     duration: float = 100.0
