@@ -486,9 +486,17 @@ class AxisTask:
         p_star[:, 2] = r[:, 0]
         return p_star, np.zeros((self.n, 3)), r[:, 1:]
 
-    def _observation(self, core: np.ndarray | None, y_control: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _target(self) -> tuple[np.ndarray, ...] | None:
+        """:meth:`target_state` where the observation or the reward reads it, else None."""
+        needed = self.position_task or self.observation in ("state", "sensors")
+        return self.target_state() if needed else None
+
+    def _observation(
+        self, core: np.ndarray | None, y_control: np.ndarray, target: tuple[np.ndarray, ...] | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N, D) observation of every env and (N,) flags of the clipped ones, from the paper's part ``core``
-        (N, 3; None in the state and sensors modes) and the (N, width) outputs the controllers see."""
+        (N, 3; None in the state and sensors modes), the (N, width) outputs the controllers see and the
+        :meth:`target_state` of the period (None in the paper's modes, which do not read it)."""
         if self.layout.names == ["axis"]:  # the paper's observation: clipped and reported in _observe
             return core, np.zeros(self.n, dtype=bool)
         loop, values = self.loop, {}
@@ -496,16 +504,18 @@ class AxisTask:
             values["axis"] = core
         elif self.observation == "state":
             plant = loop.plant
-            values.update(state_values(plant.qpos[:, :7], plant.qvel[:, :6], plant.home, self.target_state(),
+            values.update(state_values(plant.qpos[:, :7], plant.qvel[:, :6], plant.home, target,
                                        self.attitude))  # fmt: skip
         else:
-            target = None
+            p_star, _, att_star = target
+            reference = np.column_stack([p_star[:, 2], att_star])  # [z, phi, theta, psi]: :meth:`reference`
+            fix = None
             if "x" in self.sensors:  # the target in the position fix's frame: relative to the start, heading-aligned
-                rel = self.target_state()[0][:, :2] - loop.plant.home[:, :2]
+                rel = p_star[:, :2] - loop.plant.home[:, :2]
                 c, s = np.cos(y_control[:, 3]), np.sin(y_control[:, 3])
-                target = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+                fix = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
             values.update(sensors_values(y_control, self._sensor_columns, self.sensors, loop.plant.qvel[:, 3:6],
-                                         self.reference(), target))  # fmt: skip
+                                         reference, fix))  # fmt: skip
         if "fault_estimates" in self.layout.slices:
             values["fault_estimates"] = loop.f_hat[:, :4]
         if "last_action" in self.layout.slices:
@@ -550,7 +560,7 @@ class AxisTask:
                 y_axis = self.estimator.correct(y_axis, ids)
             core = np.zeros((self.n, 3), dtype=np.float32)
             core[ids] = self._observe(y_axis, self._error(y_axis, ids), ids)
-        obs = self._observation(core, y_control)[0][ids]
+        obs = self._observation(core, y_control, self._target())[0][ids]
         self.last_obs[ids] = obs
         infos = [{"setpoint": float(self.setpoint[i]), "faults": self.fault_names[i]} for i in ids.tolist()]
         return obs, infos
@@ -668,7 +678,8 @@ class AxisTask:
         if self.observation in ("measurement", "estimate"):
             bound = float(self.layout.bound[1])
             core = self._observe(y_obs, np.clip(e, -bound, bound))
-        new_obs, obs_clipped = self._observation(core, y_all)
+        target = self._target()  # the observation's and the reward's, once per step
+        new_obs, obs_clipped = self._observation(core, y_all, target)
         if core is None or len(self.layout.names) > 1:
             finite &= np.isfinite(new_obs).all(axis=1)
         obs = np.where(finite[:, None], new_obs, self.last_obs)
@@ -680,7 +691,7 @@ class AxisTask:
         ended = truncated  # a successful episode runs to its end
         if self.position_task:
             plant = loop.plant
-            p_star, v_star, _ = self.target_state()
+            p_star, v_star, _ = target
             p_err, v_err = p_star - plant.qpos[:, 0:3], v_star - plant.qvel[:, 0:3]
             rates = plant.qvel[:, 3:6]
             p_err, v_err, rates = (np.where(np.isfinite(x), x, np.inf) for x in (p_err, v_err, rates))
