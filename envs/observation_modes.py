@@ -60,6 +60,7 @@ class ObservationLayout:
         ]
         self.bound = np.concatenate([b for _, _, b in self.parts]).astype(np.float32)
         self.space = spaces.Box(-self.bound, self.bound, dtype=np.float32)
+        self._bound = self.bound.astype(float)  # the float32 bounds, as the float64 the parts are clipped in
         self.slices, start = {}, 0
         for name, size, _ in self.parts:
             self.slices[name] = slice(start, start + size)
@@ -73,7 +74,7 @@ class ObservationLayout:
         """(obs (N, D) float32, clipped (N,) bool) from one (N, size) array per part."""
         obs = np.concatenate([np.asarray(values[name], dtype=float).reshape(-1, size) for name, size, _ in self.parts],
                              axis=1)  # fmt: skip
-        bound = self.bound.astype(float)
+        bound = self._bound
         clipped = np.any(np.abs(obs) > bound, axis=1)
         return np.clip(obs, -bound, bound).astype(np.float32), clipped
 
