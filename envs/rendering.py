@@ -7,13 +7,11 @@ What can go wrong, and what the caller sees instead of a dead process:
   GLFW first (the same GLFW library the viewer loads, through the ``glfw`` package: ``glfw.init()`` and a hidden
   1x1 window, which fail fast and return instead of exiting) and :func:`require_viewer` turns a failure into a
   :class:`RuntimeError` that says how to render headless.
-* ``MUJOCO_GL`` names a back-end whose library is missing (``osmesa`` without Debian's ``libosmesa6``: ``import
-  mujoco`` fails inside PyOpenGL) or an unknown value: :func:`gl_backend_problem` explains the failure in one line
-  (the variable, the back-end and the Debian package that provides it); :func:`import_mujoco` imports MuJoCo and
-  raises :class:`GLBackendError` with that line, or, in the ``quadsim`` command, prints it and exits with status 2.
+* ``MUJOCO_GL`` names a back-end that cannot load, at import or at the first offscreen render:
+  :class:`~quadsim.gl_backend.GLBackendError` (:mod:`quadsim.gl_backend`, whose names this module re-exports).
 
-This module imports only the standard library and NumPy at its top, so that :func:`import_mujoco` can run before
-anything imports MuJoCo.
+This module imports MuJoCo only where it renders, so that importing it leaves the back-end choice to
+:mod:`quadsim`.
 """
 
 from __future__ import annotations
@@ -23,9 +21,10 @@ import re
 import sys
 import warnings
 from collections.abc import Mapping
-from pathlib import Path
 
 import numpy as np
+
+from quadsim.gl_backend import GL_BACKENDS, GLBackendError, gl_backend_problem, import_mujoco, offscreen_renderer
 
 __all__ = [
     "GL_BACKENDS",
@@ -33,81 +32,15 @@ __all__ = [
     "VehicleRenderer",
     "gl_backend_problem",
     "import_mujoco",
+    "offscreen_renderer",
     "require_viewer",
     "viewer_problem",
 ]
 
-#: MUJOCO_GL value -> what provides it on Debian/Ubuntu (the values MuJoCo accepts on Linux).
-GL_BACKENDS: dict[str, str] = {
-    "egl": "the Debian packages libegl1 and libegl-mesa0",
-    "osmesa": "the Debian package libosmesa6",
-    "glfw": "a display (DISPLAY or WAYLAND_DISPLAY) and the glfw Python package",
-    "glx": "a display (DISPLAY) and the Debian package libgl1",
-}
-#: Values MuJoCo reads as "no rendering" or "the default back-end" (glfw).
-_DISABLED = ("disable", "disabled", "off", "false", "0")
-_DEFAULT = ("", "enable", "enabled", "on", "true", "1")
 HEADLESS_HINT = (
     "on a headless machine render offscreen with render_mode='rgb_array' (MUJOCO_GL=egl, which quadsim chooses "
     "when MUJOCO_GL is unset and there is no display), or start a virtual display (xvfb-run)"
 )
-
-
-class GLBackendError(ImportError):
-    """MuJoCo could not load the OpenGL back-end that ``MUJOCO_GL`` names (the message says what provides it)."""
-
-
-def gl_backend_problem(exc: BaseException | None = None, environ: Mapping[str, str] | None = None) -> str | None:
-    """One line explaining why ``import mujoco`` failed with ``exc`` under the ``MUJOCO_GL`` of ``environ``.
-
-    Returns None when ``MUJOCO_GL`` is unset or names the default or no back-end (the failure is then not a
-    back-end choice; the caller re-raises ``exc``). An unknown value gets the list of allowed ones; a known one
-    the Debian package that provides it and the headless alternative.
-    """
-    env = os.environ if environ is None else environ
-    raw = env.get("MUJOCO_GL")
-    if raw is None:
-        return None
-    value = raw.strip().lower()
-    if value in _DISABLED or value in _DEFAULT:
-        return None
-    if value not in GL_BACKENDS:
-        return (
-            f"MUJOCO_GL={raw!r} is not an OpenGL back-end MuJoCo knows; allowed: {', '.join(GL_BACKENDS)} or "
-            f"disable (unset MUJOCO_GL to let quadsim choose: egl without a display)"
-        )
-    other = "MUJOCO_GL=egl (libegl1 and libegl-mesa0)" if value != "egl" else "MUJOCO_GL=osmesa (libosmesa6)"
-    detail = f" ({type(exc).__name__}: {exc})" if exc is not None and value not in ("osmesa",) else ""
-    return (
-        f"MuJoCo could not load the OpenGL back-end MUJOCO_GL={value}{detail}: it needs {GL_BACKENDS[value]}; "
-        f"install that, or choose another back-end, e.g. {other}, or MUJOCO_GL=disable to run without rendering"
-    )
-
-
-def _in_command() -> bool:
-    """Whether this process is the ``quadsim`` console command."""
-    return bool(sys.argv) and Path(sys.argv[0]).stem == "quadsim"
-
-
-def import_mujoco() -> None:
-    """Import MuJoCo, which loads the OpenGL back-end ``MUJOCO_GL`` names; explain a back-end failure.
-
-    Raises
-    ------
-    GLBackendError
-        If the import fails and :func:`gl_backend_problem` explains it (the original error is its cause). In the
-        ``quadsim`` command the line is printed to stderr instead and the process exits with status 2.
-    """
-    try:
-        import mujoco  # noqa: F401
-    except Exception as exc:
-        problem = gl_backend_problem(exc)
-        if problem is None:
-            raise
-        if _in_command():
-            print(f"error: {problem}", file=sys.stderr)
-            raise SystemExit(2) from None
-        raise GLBackendError(problem) from exc
 
 
 def viewer_problem(environ: Mapping[str, str] | None = None) -> str | None:
@@ -115,7 +48,8 @@ def viewer_problem(environ: Mapping[str, str] | None = None) -> str | None:
 
     On Linux (and other X11/Wayland systems) no ``DISPLAY`` and no ``WAYLAND_DISPLAY`` is a problem at once;
     otherwise GLFW, through the ``glfw`` package the viewer itself uses, is initialised and a hidden 1x1 window
-    created and destroyed: failures there return with GLFW's own description. On macOS the viewer raises its own
+    created and destroyed: failures there return naming the display tried, followed by GLFW's own description
+    (whose wording depends on how GLFW was built). On macOS the viewer raises its own
     ``RuntimeError`` (it needs ``mjpython``), so no probe is made there.
     """
     env = os.environ if environ is None else environ
@@ -127,14 +61,15 @@ def viewer_problem(environ: Mapping[str, str] | None = None) -> str | None:
         import glfw
     except Exception as exc:  # the package or its shared library is missing
         return f"the glfw Python package cannot be loaded ({type(exc).__name__}: {exc})"
+    shown = ", ".join(f"{name}={env[name]}" for name in ("DISPLAY", "WAYLAND_DISPLAY") if env.get(name))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")  # glfw reports its errors as GLFWError warnings
         if not glfw.init():
-            return "GLFW could not be initialised" + _glfw_messages(caught)
+            return f"GLFW could not be initialised with {shown or 'no display'}" + _glfw_messages(caught)
         glfw.window_hint(glfw.VISIBLE, glfw.FALSE)
         window = glfw.create_window(1, 1, "quadsim display probe", None, None)
         if not window:
-            return "GLFW could not open an OpenGL window" + _glfw_messages(caught)
+            return f"GLFW could not open an OpenGL window on {shown or 'no display'}" + _glfw_messages(caught)
         glfw.destroy_window(window)
         glfw.default_window_hints()
     return None
@@ -165,22 +100,12 @@ class VehicleRenderer:
     def rgb_array(self, vehicle: int) -> np.ndarray:
         """An (height, width, 3) uint8 frame of ``vehicle`` from its ``chase`` camera.
 
-        Raises :class:`RuntimeError` naming ``MUJOCO_GL`` and the headless back-ends if MuJoCo's offscreen
-        renderer cannot start.
+        Raises :class:`GLBackendError` (:func:`offscreen_renderer`) naming ``MUJOCO_GL`` and what provides the
+        back-end if MuJoCo's offscreen renderer cannot start.
         """
         model = self.plant.get_model(vehicle)
         if self._renderer is None:
-            import mujoco  # quadsim/__init__.py chose MUJOCO_GL=egl on a headless machine
-
-            try:
-                self._renderer = mujoco.Renderer(model, self.height, self.width)
-            except Exception as exc:  # the GL back-end is the usual culprit on headless machines
-                chosen = os.environ.get("MUJOCO_GL", "unset (glfw)")
-                raise RuntimeError(
-                    f"offscreen rendering failed with MUJOCO_GL={chosen} ({type(exc).__name__}: {exc}); on a "
-                    "headless machine set MUJOCO_GL=egl (Debian libegl1 and libegl-mesa0) or MUJOCO_GL=osmesa "
-                    "(Debian libosmesa6) before importing mujoco"
-                ) from exc
+            self._renderer = offscreen_renderer(model, height=self.height, width=self.width)
         self._data = self.plant.get_data(vehicle, self._data)
         self._renderer.update_scene(self._data, camera="chase")
         return self._renderer.render()

@@ -14,7 +14,7 @@ import os
 import sys
 
 import quadsim.envs  # noqa: F401  registers QuadFault-v0 with Gymnasium
-from quadsim.envs.rendering import import_mujoco
+from quadsim.gl_backend import import_mujoco
 
 # Headless offscreen rendering: MuJoCo picks its OpenGL back-end when it is first imported, so choose EGL before
 # that when nothing else was chosen and there is no display (set MUJOCO_GL yourself to override).

@@ -15,6 +15,7 @@ Subcommands
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
 ``quadsim steps``                PID and position-hold step responses on the MuJoCo plant
 ``quadsim bench NAME``           speed benchmarks of the engine (one JSON line each)
+``quadsim info``                 versions of quadsim and its key dependencies, the GL back-end, whether rendering works
 """
 
 from __future__ import annotations
@@ -224,6 +225,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_info(args: argparse.Namespace) -> int:
+    from quadsim.diagnostics import info_lines
+
+    print("\n".join(info_lines(render=not args.no_render)))
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -234,6 +242,7 @@ def _positive_int(text: str) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="quadsim", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action="version", version=f"quadsim {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("reproduce", help="the paper's experiments (Figs 4-5): figures, numbers, recordings")
@@ -300,7 +309,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name", choices=BENCHMARKS)
     p.add_argument("rest", nargs=argparse.REMAINDER, help="options passed to the benchmark")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "info", help="versions of quadsim and its key dependencies, GL back-end, rendering (bug reports)"
+    )
+    p.add_argument("--no-render", action="store_true", help="skip the offscreen rendering probe")
+    p.set_defaults(func=_cmd_info)
     return parser
+
+
+def _version() -> str:
+    from quadsim import __version__
+
+    return __version__
 
 
 #: Errors that name a file and what is wrong with it (module, class): the command prints them as one line.
@@ -323,7 +344,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand. Bad input is printed as one line and the exit status is 2: a missing, truncated or
     foreign input file (:data:`FILE_ERRORS`, ``FileNotFoundError``), ``error: <message naming the file>``, and a
     bad value (``ValueError``, which quadsim raises naming the field and its allowed range), ``error: <message>``;
-    with ``--verbose`` a bad value's traceback is shown instead."""
+    with ``--verbose`` a bad value's traceback is shown instead. An OpenGL back-end that cannot start
+    (:class:`~quadsim.gl_backend.GLBackendError`) is printed the same way."""
+    from quadsim.gl_backend import GLBackendError
+
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         if argv and argv[0] in DELEGATED:
@@ -332,6 +356,9 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
         return args.func(args)
+    except GLBackendError as exc:  # the OpenGL back-end failed at the first render (at import: import_mujoco)
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except (ValueError, OSError) as exc:
         bad_value = isinstance(exc, ValueError) and "--verbose" not in argv
         if not (bad_value or isinstance(exc, _file_errors())):

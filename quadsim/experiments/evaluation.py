@@ -351,6 +351,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             from quadsim.simulation.video import _imageio
 
             _imageio()  # the extra is missing: say so before flying anything
+            from quadsim.gl_backend import probe_offscreen
+
+            probe_offscreen()  # so is a GL back-end that cannot render (GLBackendError: one line, exit 2)
 
         def on_rollout(name: str, rollout) -> None:
             if args.video is not None:

@@ -2,9 +2,10 @@
 
 :func:`save_video` replays the rollout's recorded poses (``position``, ``quat``) in the vehicle's model, one frame
 every ``1 / fps`` s of simulated time, through :class:`mujoco.Renderer` (headless with ``MUJOCO_GL=egl``), and
-writes them with imageio's ffmpeg writer. It needs the ``video`` extra (``pip install 'quadsim[video]'``: moviepy,
-which Gymnasium's ``RecordVideo`` also uses, and imageio-ffmpeg with its own ffmpeg); without it a clear
-``ImportError`` says so. ``quadsim evaluate --video DIR`` writes one per evaluated episode.
+writes them with imageio's ffmpeg writer. A GL back-end that cannot start raises
+:class:`~quadsim.gl_backend.GLBackendError` at the first frame. It needs the ``video`` extra (``pip install
+'quadsim[video]'``: moviepy, which Gymnasium's ``RecordVideo`` also uses, and imageio-ffmpeg with its own ffmpeg);
+without it a clear ``ImportError`` says so. ``quadsim evaluate --video DIR`` writes one per evaluated episode.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from quadsim.gl_backend import offscreen_renderer
 from quadsim.physics.model import build_model
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.atomic import replacing
@@ -66,7 +68,7 @@ def iter_frames(
 
 def _render(model: mujoco.MjModel, camera_id: int, rollout: Rollout, rows: np.ndarray, width: int, height: int):
     data = mujoco.MjData(model)
-    with mujoco.Renderer(model, height=height, width=width) as renderer:
+    with offscreen_renderer(model, height=height, width=width) as renderer:
         for k in rows:
             data.qpos[0:3] = rollout.position[k]
             data.qpos[3:7] = rollout.quat[k]
