@@ -20,6 +20,16 @@ def make(**kwargs) -> QuadFaultEnv:
     return gym.make("quadsim:QuadFault-v0", **kwargs).unwrapped
 
 
+#: Warnings about a library's own future (a release deprecating its API), not about the env under check.
+LIBRARY_FUTURE = (DeprecationWarning, PendingDeprecationWarning, FutureWarning)
+
+
+def complaints(caught: list[warnings.WarningMessage]) -> list[str]:
+    """What the checkers (or the env) warned about the env: every warning but a library's deprecation notices,
+    which a new release of Gymnasium, SB3 or their dependencies may add inside its own code."""
+    return [f"{w.category.__name__}: {w.message}" for w in caught if not issubclass(w.category, LIBRARY_FUTURE)]
+
+
 @pytest.mark.parametrize("axis", ["psi", "phi", "theta", "z"])
 def test_checkers_pass_without_warnings(axis):
     # "human" needs a display, which CI has not: the declared-modes pass is skipped, rgb_array is checked below.
@@ -28,7 +38,7 @@ def test_checkers_pass_without_warnings(axis):
         env = make(axis=axis, faults="paper-1", episode_steps=20)
         check_env(env, skip_render_check=True)
         sb3_check_env(env)
-    assert [str(w.message) for w in caught] == []
+    assert complaints(caught) == []
 
 
 def test_rgb_array_rendering():
@@ -179,7 +189,7 @@ def test_full_model_keyword_flies_the_12_state_observer():
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)
         sb3_check_env(env)
-    assert [str(w.message) for w in caught] == []
+    assert complaints(caught) == []
     group = env.loop._groups[0]
     assert group.observer.design.system.plant.n == 12 and env.loop.width == 8
     obs, _ = env.reset(seed=0)

@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-from stable_baselines3.common.save_util import load_from_pkl
 
 from quadsim.agents.ddpg import load_policy
 from quadsim.cli import main
@@ -43,10 +42,11 @@ def _assert_consistent(out: Path, steps: int) -> dict:
     manifest = verify_checkpoint(folder)
     for name in CHECKPOINT_FILES:
         assert _sha256(out / name) == manifest["files"][name]["sha256"], name
-    assert load_policy(out / "checkpoint.zip").num_timesteps == steps
-    buffer = load_from_pkl(out / "replay_buffer.pkl")
-    rows = buffer.buffer_size if buffer.full else buffer.pos
-    assert rows == min(steps // buffer.n_envs, buffer.buffer_size)  # the buffer holds every step it has room for
+    model = load_policy(out / "checkpoint.zip")
+    assert model.num_timesteps == steps
+    model.load_replay_buffer(out / "replay_buffer.pkl")  # SB3's public API, as a resumed run loads it
+    rows = model.replay_buffer.size()  # transitions per env
+    assert rows == min(steps // model.n_envs, model.buffer_size)  # the buffer holds every step it has room for
     state = json.loads((out / "state.json").read_text())
     assert state["num_timesteps"] == steps
     assert state["episodes"] == len(state["episode_returns"])

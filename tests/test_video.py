@@ -45,7 +45,10 @@ def test_gymnasium_record_video_works_through_the_extra(tmp_path):
         done = terminated or truncated
     env.close()
     (video,) = (tmp_path / "videos").glob("*.mp4")
-    assert iio.get_reader(str(video)).count_frames() == 4  # the reset frame and three steps
+    reader = iio.get_reader(str(video))
+    # the episode's frames at the env's size: its three steps, and the reset frame where the wrapper captures it
+    assert 3 <= reader.count_frames() <= 4 and reader.get_meta_data()["size"] == (64, 48)
+    assert np.asarray(reader.get_data(0)).std() > 0
 
 
 def test_quadsim_evaluate_writes_a_video_and_a_recording_per_episode(tmp_path, monkeypatch):
