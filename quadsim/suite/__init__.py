@@ -4,6 +4,9 @@ Each task is a ``dm_control.rl.control.Environment`` (a ``dm_env.Environment``) 
 built from the same MJCF as the Gymnasium env, running the same task implementation as ``QuadFault-v0``
 (:mod:`quadsim.suite.quadfault`). Seed it as every suite task: ``task_kwargs={"random": seed}``; any other key of
 ``task_kwargs`` is a keyword of ``QuadFault-v0`` (``faults``, ``sensor_noise_std``, ``wind``, ``episode_steps``, ...).
+Each episode is drawn from the task's ``random`` when it starts, as dm_control's tasks are, so reseeding it
+(``env.task.random.seed(s)``) or replacing it (shimmy's ``DmControlCompatibilityV0.reset(seed=s)``) before
+``reset()`` gives the same episode for the same s: ``QuadFault-v0``'s after ``reset(seed=s)``.
 Watch a policy fly where a display exists: ``from dm_control import viewer; viewer.launch(env, policy=...)``.
 """
 

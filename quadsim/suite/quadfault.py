@@ -6,6 +6,25 @@ env ``QuadFault-v0`` (its N = 1 case), flown in the MuJoCo data of a :class:`Phy
 same trajectory: with ``task_kwargs={"random": s}`` (an integer) the episodes equal ``QuadFault-v0``'s after
 ``reset(seed=s)`` and the resets after it, bit for bit (``tests/test_suite.py``).
 
+Seeding
+-------
+dm_control's convention: an episode's randomness comes from the task's ``random`` (a ``numpy.random.RandomState``)
+at ``initialize_episode``, so replacing it (``task._random = RandomState(s)``, as shimmy's
+``DmControlCompatibilityV0.reset(seed=s)`` does) or reseeding it (``task.random.seed(s)``) before ``reset()``
+gives the same episode for the same s. The episode's generator G (set-point, fault draw, the seeds of its noise,
+fault and wind streams: what ``QuadFault-v0`` draws from ``np_random``) follows from the state of ``random`` when
+the episode starts:
+
+* ``random`` freshly seeded with an integer s (its state is ``RandomState(s)``'s): G = ``default_rng(s)``, the
+  generator of ``QuadFault-v0``'s ``reset(seed=s)``;
+* ``random`` as the previous episode left it: G continues from the previous episode, as ``QuadFault-v0``'s
+  ``reset()`` without a seed;
+* any other state (None at construction, a RandomState seeded otherwise, drawn from elsewhere):
+  G = ``default_rng(e)`` with e = ``random.randint(2**32)``.
+
+Every episode draws one number from ``random`` (e above), so an untouched ``random`` advances one draw per
+episode, as a dm_control suite task's does.
+
 How a step runs
 ---------------
 ``Environment.step(action)`` calls ``task.before_step`` (the agent's action becomes the override of its axis,
@@ -56,6 +75,38 @@ __all__ = ["SUITE", "Physics", "QuadFaultTask", "fault_recovery", "hover", "pitc
 OBSERVATIONS = ("measured", "error", "integral")
 
 
+#: MT19937's state length: the position of a freshly seeded RandomState in its key.
+_MT_STATE = 624
+
+
+def _fresh_seed(random: np.random.RandomState) -> int | None:
+    """The integer s if ``random`` is in the state ``RandomState(s)`` starts in, else None.
+
+    MT19937 seeded with an integer s in [0, 2**32) starts with key[0] = s at position 624 (Matsumoto and
+    Nishimura's ``init_genrand``); the candidate s is checked against the whole state of ``RandomState(s)``.
+    """
+    state = random.get_state(legacy=False)
+    if state["bit_generator"] != "MT19937" or state["has_gauss"] or state["state"]["pos"] != _MT_STATE:
+        return None
+    seed = int(state["state"]["key"][0])
+    fresh = np.random.RandomState(seed).get_state(legacy=False)
+    return seed if np.array_equal(fresh["state"]["key"], state["state"]["key"]) else None
+
+
+def _same_state(a: Any, b: Any) -> bool:
+    """Whether two ``RandomState.get_state(legacy=False)`` values are equal (dicts of numbers and arrays)."""
+    if isinstance(a, dict) or isinstance(b, dict):
+        return (
+            isinstance(a, dict)
+            and isinstance(b, dict)
+            and a.keys() == b.keys()
+            and all(_same_state(a[k], b[k]) for k in a)
+        )
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
 class Physics(dm_mujoco.Physics):
     """The vehicle's Physics: :meth:`step` runs the onboard closed loop every control period once a task flies it."""
 
@@ -91,17 +142,15 @@ class Physics(dm_mujoco.Physics):
 class QuadFaultTask(base.Task):
     """QuadFault-v0's task (keyword arguments of :class:`quadsim.envs.quad_fault.QuadFaultEnv`; module docstring).
 
-    ``random``: an integer seed, a ``numpy.random.RandomState`` or None, as every suite task takes. An integer s
-    seeds the episodes' generator with ``default_rng(s)``, as ``QuadFault-v0``'s ``reset(seed=s)`` does; otherwise
-    the generator is seeded from the RandomState.
+    ``random``: an integer seed, a ``numpy.random.RandomState`` or None, as every suite task takes; each episode's
+    generator follows from its state at ``initialize_episode`` (module docstring, Seeding): an integer s gives the
+    episodes of ``QuadFault-v0`` after ``reset(seed=s)`` and the resets after it.
     """
 
     def __init__(self, *, random: int | np.random.RandomState | None = None, **env_kwargs: Any) -> None:
         super().__init__(random=random)
-        if isinstance(random, int | np.integer) and not isinstance(random, bool):
-            rng = np.random.default_rng(int(random))
-        else:
-            rng = np.random.default_rng(int(self.random.randint(2**31)))
+        #: The state of :attr:`random` after the last episode's draw (None before the first episode).
+        self._left: dict | None = None
         params = env_kwargs.get("params") or QuadParams.preset("paper")
         physics_dt = env_kwargs.get("physics_dt", DEFAULT_PHYSICS_DT)
         try:
@@ -113,7 +162,6 @@ class QuadFaultTask(base.Task):
         plant = ScenePlant(self.physics.model.ptr, self.physics.data.ptr, params)
         #: QuadFault-v0's task of one env over :attr:`physics` (validates the keywords as the env does).
         self.task = AxisTask(n=1, plant=plant, **env_kwargs)
-        self.task.rngs[0] = rng
         self.physics.fly(self.task)
         self._obs = np.zeros(self.task.observation_space.shape, dtype=np.float32)
         #: (name, columns) of the named observation arrays: the paper's three, or each part of the env's layout.
@@ -133,13 +181,35 @@ class QuadFaultTask(base.Task):
         """The agent's step (s): ``agent_dt``."""
         return self.task.agent_dt
 
+    def _episode_generator(self) -> np.random.Generator:
+        """The next episode's generator from the state of :attr:`random` (module docstring, Seeding); draws one
+        number from :attr:`random`.
+
+        ``default_rng(s)`` where :attr:`random` is freshly seeded with the integer s, the previous episode's
+        generator (continued) where :attr:`random` is as that episode left it, else ``default_rng(e)`` with
+        e = ``random.randint(2**32)``.
+        """
+        random = self.random
+        seed = _fresh_seed(random)
+        untouched = self._left is not None and _same_state(random.get_state(legacy=False), self._left)
+        drawn = int(random.randint(2**32, dtype=np.int64))
+        self._left = random.get_state(legacy=False)
+        if seed is not None:
+            return np.random.default_rng(seed)
+        if untouched:
+            return self.task.rngs[0]
+        return np.random.default_rng(drawn)
+
     def _check(self, physics: Physics) -> AxisTask:
         if physics is not self.physics:
             raise ValueError("QuadFaultTask flies the Physics it built (task.physics): give the Environment that one")
         return self.task
 
     def initialize_episode(self, physics: Physics) -> None:
-        obs, _ = self._check(physics).reset([0], [None])
+        """Start an episode with the generator that the state of :attr:`random` gives (module docstring, Seeding)."""
+        task = self._check(physics)
+        task.rngs[0] = self._episode_generator()
+        obs, _ = task.reset([0], [None])
         self._obs, self._reward, self._terminated = obs[0], 0.0, False
 
     def action_spec(self, physics: Physics) -> specs.BoundedArray:
