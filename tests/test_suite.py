@@ -11,8 +11,8 @@ import pytest
 from dm_env import StepType, test_utils
 
 from quadsim import suite
-
-NOISE = (0.0, 0.001, 0.001, 0.002)
+from quadsim.faults import preset
+from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD
 
 
 class TestYawConformsToDmEnv(test_utils.EnvironmentTestMixin, unittest.TestCase):
@@ -31,14 +31,22 @@ def _observation(timestep) -> np.ndarray:
     return np.concatenate([timestep.observation[name] for name in ("measured", "error", "integral")])
 
 
+#: paper-1's four actuator faults moved from 50 s to 1.5 s: inside the 3-s episodes the trajectory test compares.
+FAULT_ONSET = 1.5
+
+
 @pytest.mark.parametrize("task_name", ["yaw", "hover"])
 def test_same_seed_same_trajectory_as_quadfault_v0(task_name):
     """With random = s the suite's episodes are QuadFault-v0's after reset(seed=s) and the resets after it, bit for
-    bit: observations, rewards, episode ends and the vehicle's state, under paper-1's faults and sensor noise."""
-    kwargs = {"faults": "paper-1", "sensor_noise_std": NOISE, "episode_steps": 30}
-    env = suite.load("quadfault", task_name, task_kwargs={"random": 7, **kwargs})
+    bit: observations, rewards, episode ends and the vehicle's state, under paper-1's faults (from 1.5 s of each
+    3-s episode) and sensor noise on all four outputs (the altitude filter on)."""
+    shift = FAULT_ONSET - preset("paper-1").onsets[0]
+    kwargs = {"sensor_noise_std": DEFAULT_SENSOR_NOISE_STD, "episode_steps": 30}
+    env = suite.load(
+        "quadfault", task_name, task_kwargs={"random": 7, "faults": preset("paper-1", time_shift=shift), **kwargs}
+    )
     extra = {"axis": "z", "setpoint_range": (1.0, 1.0)} if task_name == "hover" else {}
-    genv = gym.make("quadsim:QuadFault-v0", **kwargs, **extra)
+    genv = gym.make("quadsim:QuadFault-v0", faults=preset("paper-1", time_shift=shift), **kwargs, **extra)
     rng = np.random.default_rng(0)
     steps = 0
     for episode in range(2):
@@ -46,11 +54,13 @@ def test_same_seed_same_trajectory_as_quadfault_v0(task_name):
         obs, _ = genv.reset(seed=7 if episode == 0 else None)
         assert timestep.step_type == StepType.FIRST
         np.testing.assert_array_equal(_observation(timestep), obs)
+        faulted = 0
         while True:
             action = rng.uniform(-1, 1, size=1).astype(np.float32)
             timestep = env.step(action.astype(np.float64))
-            obs, reward, terminated, truncated, _ = genv.step(action)
+            obs, reward, terminated, truncated, info = genv.step(action)
             steps += 1
+            faulted += bool(np.any(info["f_actuator"]))
             np.testing.assert_array_equal(_observation(timestep), obs)
             assert timestep.reward == reward
             np.testing.assert_array_equal(env.physics.data.qpos, genv.unwrapped.loop.plant.qpos[0])
@@ -59,6 +69,7 @@ def test_same_seed_same_trajectory_as_quadfault_v0(task_name):
             if timestep.last():
                 assert timestep.discount == (0.0 if terminated else 1.0)
                 break
+        assert faulted == 15  # the faults act over the second half of the compared window
     assert steps == 60
     genv.close()
 
@@ -74,6 +85,37 @@ def test_a_crash_ends_the_episode_with_discount_zero():
     assert env.physics.termination.startswith("crash")
     assert np.all(np.isfinite(_observation(timestep)))
     assert env.reset().step_type == StepType.FIRST and env.physics.termination is None
+
+
+def _flipped(data) -> None:
+    data.qpos[3:7] = (0.0, 1.0, 0.0, 0.0)  # quaternion (w, x, y, z): rolled by pi, body z points down
+
+
+def _far(data) -> None:
+    data.qpos[0] += 60.0  # 60 m from the start in x, beyond the 50-m fly-away limit
+
+
+def _nan_velocity(data) -> None:
+    data.qvel[0] = np.nan
+
+
+@pytest.mark.parametrize(
+    ("make_state", "reason"),
+    [(_flipped, "flip"), (_far, "fly-away"), (_nan_velocity, "non-finite state")],
+    ids=["flip", "fly-away", "non-finite"],
+)
+def test_flip_fly_away_and_non_finite_end_the_episode_with_discount_zero(make_state, reason):
+    """The documented episode ends besides a crash: the vehicle's state set to it after a reset, the next step is
+    the last, with discount 0 and env.physics.termination naming why; the next reset starts a new episode."""
+    env = suite.load("quadfault", "yaw", task_kwargs={"random": 0})
+    env.reset()
+    assert env.step(np.zeros(1)).step_type == StepType.MID and env.physics.termination is None
+    make_state(env.physics.data)
+    timestep = env.step(np.zeros(1))
+    assert timestep.step_type == StepType.LAST and timestep.discount == 0.0
+    assert env.physics.termination.startswith(reason)
+    assert env.reset().step_type == StepType.FIRST and env.physics.termination is None
+    assert env.step(np.zeros(1)).step_type == StepType.MID
 
 
 def test_time_limit_and_control_timestep():
