@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 
 from quadsim.agents.ddpg import PolicyController, PolicyLoadError, check_policy_archive, load_policy
 from quadsim.assets import shipped_policy
@@ -24,7 +25,7 @@ POLICY = shipped_policy("ddpg")
 
 @pytest.fixture(scope="module", autouse=True)
 def rerun_home(tmp_path_factory):
-    """The rerun CLI (``rrd verify``) writes its config and data under a temp folder, not the user's."""
+    """Rerun (its SDK and CLI) writes its config and data under a temp folder, not the user's."""
     home = tmp_path_factory.mktemp("rerun_home")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
@@ -175,7 +176,15 @@ def test_saved_recording_passes_the_check(rrd):
     assert not list(rrd.parent.glob("*.tmp*")), "temporary recording left behind"
 
 
-@pytest.mark.parametrize("kind", ["empty", "text", "npz", "truncated", "header-only"])
+def _blank_recording(path: Path) -> None:
+    """A whole Rerun recording that nothing was logged to (``rerun rrd verify`` accepts it)."""
+    rec = rr.RecordingStream("quadsim", recording_id="blank")
+    rec.save(path)
+    rec.flush()
+    rec.disconnect()
+
+
+@pytest.mark.parametrize("kind", ["empty", "text", "npz", "truncated", "header-only", "no-footer", "blank"])
 def test_bad_recording_is_named(rrd, rollout, tmp_path, kind):
     path = tmp_path / "bad.rrd"
     data = rrd.read_bytes()
@@ -185,18 +194,35 @@ def test_bad_recording_is_named(rrd, rollout, tmp_path, kind):
         "npz": b"PK\x03\x04" + bytes(100),
         "truncated": data[: len(data) // 2],
         "header-only": data[:64],
+        "no-footer": data[:-10],  # every chunk, not the footer Rerun writes on closing the file
     }
-    path.write_bytes(contents[kind])
+    if kind == "blank":
+        _blank_recording(path)
+    else:
+        path.write_bytes(contents[kind])
     with pytest.raises(RecordingFileError, match=str(path)):
         check_rrd(path)
 
 
-def test_view_of_a_bad_recording_is_one_line(tmp_path, capsys):
+def test_recording_of_another_application_or_without_an_entity_is_named(rrd):
+    check_rrd(rrd, application_id="quadsim", entities=["/world/quad", "/plots/thrusts/rotor1"])
+    with pytest.raises(RecordingFileError, match=rf"{rrd} holds no recording of application 'other'"):
+        check_rrd(rrd, application_id="other")
+    with pytest.raises(RecordingFileError, match=rf"{rrd} has no data on the entities \['/vehicles/0/plots'\]"):
+        check_rrd(rrd, entities=["/world/quad", "/vehicles/0/plots"])
+
+
+@pytest.mark.parametrize("kind", ["text", "truncated"])
+def test_view_of_a_bad_recording_is_one_line(rrd, tmp_path, capfd, kind):
     path = tmp_path / "notes.rrd"
-    path.write_text("not a recording")
+    if kind == "text":
+        path.write_text("not a recording")
+    else:
+        data = rrd.read_bytes()
+        path.write_bytes(data[: len(data) // 2])
     assert main(["view", str(path)]) == 2
-    line = _one_error_line(capsys)
-    assert str(path) in line and "not a Rerun recording" in line
+    line = _one_error_line(capfd)  # Rerun's own log lines would go to the process's stderr
+    assert str(path) in line and ("not a Rerun recording" if kind == "text" else "truncated or corrupt") in line
 
 
 def test_failed_recording_save_keeps_the_old_file(rrd, rollout, tmp_path):

@@ -29,6 +29,7 @@ import hashlib
 import subprocess
 import sys
 import uuid
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -265,10 +266,12 @@ def _recording_id(rollout: Rollout, application_id: str) -> str:
 
 
 class RecordingFileError(ValueError):
-    """A file given as a Rerun recording is not one, or not a whole one (the message names the file)."""
+    """A file given as a Rerun recording is not one, not a whole one, or lacks the data asked for (the message
+    names the file; :func:`check_rrd`)."""
 
 
-#: The first bytes of an ``.rrd`` file (Rerun's stream header; 0.41 writes ``RRF2``).
+#: The first bytes of an ``.rrd`` file (Rerun's stream header; 0.41 to 0.46 write ``RRF2``). :func:`check_rrd`
+#: does not read it: Rerun's reader judges the file.
 RRD_MAGIC = b"RRF"
 
 
@@ -332,38 +335,82 @@ def _rerun_command() -> list[str]:
     return [str(exe)] if exe.is_file() else [sys.executable, "-m", "rerun"]
 
 
-def check_rrd(path: str | Path) -> None:
-    """Check that ``path`` is a whole Rerun recording: its header, then ``rerun rrd verify`` (footer, chunks).
+def check_rrd(path: str | Path, *, application_id: str | None = None, entities: Sequence[str] = ()) -> None:
+    """Check that ``path`` is a whole Rerun recording with data, read back through Rerun's reader.
+
+    The file is opened with :class:`rerun.chunk.RrdReader` and must
+
+    - be an ``.rrd`` file with its footer (Rerun writes the footer when the recording is closed: a file without one
+      was cut short, or is still being written);
+    - hold at least one recording (of ``application_id``, if given), each of whose chunks decodes;
+    - have data on at least one entity (beyond Rerun's own recording properties): a recording nothing was logged
+      to fails, although ``rerun rrd verify`` accepts it;
+    - have data on every entity path of ``entities`` (e.g. ``"/world/quad"``) in a recording of ``application_id``.
+
+    Parameters
+    ----------
+    path
+        The file.
+    application_id
+        The application id a recording of the file must have (:func:`save_rrd`'s default: ``"quadsim"``), None for
+        any.
+    entities
+        Entity paths that recording must hold data on, as Rerun writes them (leading ``/``, parts escaped as by
+        :func:`rerun.escape_entity_path_part`).
 
     Raises
     ------
     FileNotFoundError
         If there is no file at ``path``.
     RecordingFileError
-        If the file is empty, does not start with Rerun's header (``RRF``), or ``rerun rrd verify`` finds it
-        truncated or corrupt; the message names the file and the verifier's complaint.
+        If the file is empty, is not a Rerun recording, is truncated or corrupt, has no recording (of
+        ``application_id``), no data, or lacks an entity of ``entities``; the message names the file and what is
+        wrong.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
             f"no Rerun recording at {path}: write one first (quadsim.simulation.recording.save_rrd)"
         )
-    with path.open("rb") as fh:
-        head = fh.read(len(RRD_MAGIC) + 1)
-    if not head:
+    if path.stat().st_size == 0:
         raise RecordingFileError(f"{path} is empty, not a Rerun recording (.rrd)")
-    if not head.startswith(RRD_MAGIC):
-        raise RecordingFileError(
-            f"{path} is not a Rerun recording (.rrd): it starts with {head!r}, a recording with {RRD_MAGIC!r}"
-        )
-    result = subprocess.run(
-        [*_rerun_command(), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=600, check=False
-    )
-    output = result.stdout + result.stderr
-    if result.returncode != 0 or "1 file verified" not in output:
-        complaints = [line.strip() for line in output.splitlines() if line.strip() and "Welcome" not in line]
-        reason = next((c for c in complaints if str(path) in c or "rror" in c), "rerun rrd verify failed")
-        raise RecordingFileError(f"{path} is not a whole Rerun recording (truncated or corrupt): {reason}")
+    not_whole = f"{path} is not a whole Rerun recording (truncated or corrupt)"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            reader = rr.chunk.RrdReader(path)
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise RecordingFileError(f"{path} is not a Rerun recording (.rrd): {_first_line(exc)}") from exc
+    # Rerun warns on opening a file without a footer; ask no more of it (its whole-file scan logs to stderr).
+    complaints = [w for w in caught if issubclass(w.category, rr.error_utils.RerunWarning)]
+    if complaints:
+        raise RecordingFileError(f"{not_whole}: {_first_line(complaints[0].message)}")
+    try:
+        recordings = reader.recordings()
+        wanted = [r for r in recordings if application_id is None or r.application_id == application_id]
+        columns = []
+        for entry in wanted:
+            store = reader.store(store=entry)  # needs the footer
+            for _ in store.stream():  # decodes every chunk
+                pass
+            columns += [c for c in store.schema().component_columns() if not c.is_property]
+    except (RuntimeError, ValueError, OSError) as exc:
+        raise RecordingFileError(f"{not_whole}: {_first_line(exc)}") from exc
+    if not recordings:
+        raise RecordingFileError(f"{path} holds no Rerun recording ({len(reader.blueprints())} blueprint(s) only)")
+    if not wanted:
+        found = sorted({r.application_id for r in recordings})
+        raise RecordingFileError(f"{path} holds no recording of application {application_id!r}, only of {found}")
+    if not columns:
+        raise RecordingFileError(f"{path} is a Rerun recording with no data: nothing was logged to it")
+    missing = sorted(set(entities) - {c.entity_path for c in columns})
+    if missing:
+        raise RecordingFileError(f"{path} has no data on the entities {missing}")
+
+
+def _first_line(message: object) -> str:
+    lines = [line.strip() for line in str(message).splitlines() if line.strip()]
+    return lines[0] if lines else type(message).__name__
 
 
 def view(path: str | Path) -> subprocess.Popen:
