@@ -1,4 +1,5 @@
-"""Rerun for batches: one recording, one entity tree per vehicle, a 3D view of all; campaigns record chosen runs."""
+"""Rerun for batches: one recording, one entity tree per vehicle, a 3D view of all; campaigns record chosen runs.
+Recordings are read back through Rerun's reader (rerun_checks): values, not how the file is laid out."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import os
 import tomllib
 
 import numpy as np
-import pyarrow as pa
 import pytest
+import rerun as rr
 
 from quadsim.campaigns.command import main as campaign_main
 from quadsim.campaigns.recording import chosen_runs
@@ -16,8 +17,9 @@ from quadsim.campaigns.spec import parse_campaign
 from quadsim.faults import preset
 from quadsim.simulation import Rollout, SimulationConfig, simulate_batch
 from quadsim.simulation.batch_recording import batch_blueprint, save_batch_rrd, thinned
+from quadsim.simulation.recording import check_rrd
 
-from rerun_checks import entity_chunks, verified
+from rerun_checks import TIMELINE, entities, entity, layout, read_rows, read_series, read_static, timelines
 
 CAMPAIGN = """
 name = "tiny"
@@ -56,49 +58,68 @@ def batch():
     return configs, simulate_batch(configs)
 
 
-def _temporal(chunks) -> pa.RecordBatch:
-    (chunk,) = [c for c in chunks if not c.is_static]
-    return chunk.to_record_batch()
+SCALARS = rr.Scalars.descriptor_scalars()
+POSES = rr.InstancePoses3D.descriptor_translations()
+QUATERNIONS = rr.InstancePoses3D.descriptor_quaternions()
+STRIPS = rr.LineStrips3D.descriptor_strips()
+TRAIL_LABELS = rr.LineStrips3D.descriptor_labels()
 
 
-def _static(chunks) -> pa.RecordBatch:
-    (chunk,) = [c for c in chunks if c.is_static]
-    return chunk.to_record_batch()
+def _plots(path, vehicle: str) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and the (K, series) values of a vehicle's ``plots`` entity."""
+    return read_series(path, entity("vehicles", vehicle, "plots"), SCALARS)
 
 
-def test_one_recording_holds_a_tree_per_vehicle_and_verifies(batch, tmp_path):
+def _events(path, vehicle: str) -> tuple[list[float], list[str], list[str]]:
+    """Times (s), levels and texts of a vehicle's events, one per row."""
+    path_ = entity("vehicles", vehicle, "events", "faults")
+    t, texts = read_rows(path, path_, rr.TextLog.descriptor_text())
+    t_levels, levels = read_rows(path, path_, rr.TextLog.descriptor_level())
+    np.testing.assert_array_equal(t, t_levels)
+    assert all(len(row) == 1 for row in texts + levels)
+    return t.tolist(), [row[0] for row in levels], [row[0] for row in texts]
+
+
+def test_one_recording_holds_a_tree_per_vehicle_and_every_value(batch, tmp_path):
     configs, rollouts = batch
     path = save_batch_rrd(rollouts, tmp_path / "batch.rrd", ids=["a", "b", "c"], schedules=[c.faults for c in configs])
-    assert verified(path)
-    entities = entity_chunks(path)
+    check_rrd(path, application_id="quadsim")
+    found = entities(path)
     for name in ("a", "b", "c"):
         for leaf in ("plots", "summary"):
-            assert f"/vehicles/{name}/{leaf}" in entities, leaf
-    assert "/vehicles/b/events/faults" in entities  # paper-1's onsets, shifted into the flight
-    assert "/vehicles/a/events/faults" not in entities
-    # One multi-value entity per vehicle holds every series, in the order of its static names.
-    r = rollouts[1]
-    plots = _temporal(entities["/vehicles/b/plots"])
-    assert plots.num_rows == r.t.size
-    values = np.array(plots.column("Scalars:scalars").to_pylist())
-    names = _static(entities["/vehicles/b/plots"]).column("SeriesLines:names").to_pylist()[0]
-    assert values.shape == (r.t.size, 20 + 2 * len(r.channels)) and len(names) == values.shape[1]
-    np.testing.assert_array_equal(values[:, 0:4], r.reference)
-    np.testing.assert_array_equal(values[:, 4:8], r.y_true[:, :4])
-    np.testing.assert_array_equal(values[:, 8:12], r.y_meas[:, :4])
-    np.testing.assert_array_equal(values[:, 12:16], r.thrusts)
-    np.testing.assert_array_equal(values[:, 16:20], r.saturation != 0)
-    np.testing.assert_array_equal(values[:, 20:], np.hstack([r.f_true, r.f_hat]))
+            assert f"/vehicles/{name}/{leaf}" in found, leaf
+    assert "/vehicles/b/events/faults" in found  # paper-1's onsets, shifted into the flight
+    assert "/vehicles/a/events/faults" not in found
+    assert timelines(path) == {TIMELINE}
+    # Each vehicle's plots hold every series at each period, in the order of its series names.
+    for name, r in zip("abc", rollouts, strict=True):
+        t, values = _plots(path, name)
+        names = read_static(path, entity("vehicles", name, "plots"), rr.SeriesLines.descriptor_names())
+        np.testing.assert_allclose(t, r.t, atol=1e-9)
+        assert values.shape == (r.t.size, 20 + 2 * len(r.channels)) and len(names) == values.shape[1]
+        np.testing.assert_array_equal(values[:, 0:4], r.reference)
+        np.testing.assert_array_equal(values[:, 4:8], r.y_true[:, :4])
+        np.testing.assert_array_equal(values[:, 8:12], r.y_meas[:, :4])
+        np.testing.assert_array_equal(values[:, 12:16], r.thrusts)
+        np.testing.assert_array_equal(values[:, 16:20], r.saturation != 0)
+        np.testing.assert_array_equal(values[:, 20:], np.hstack([r.f_true, r.f_hat]))
+    names = read_static(path, "/vehicles/b/plots", rr.SeriesLines.descriptor_names())
     assert names[0] == "z reference (m)" and names[12] == "rotor 1 thrust (N)" and names[20] == "T fault true (N)"
+    times, levels, texts = _events(path, "b")
+    assert times == [pytest.approx(0.5)] and levels == ["WARN"] and texts[0].startswith("fault onset: T ")
+    (summary,) = read_static(path, "/vehicles/b/summary", rr.TextDocument.descriptor_text())
+    assert "vehicle b" in summary and "paper-1" in summary and "survived" in summary
     # The 3D scene: one trail and one mesh instance per vehicle, labelled with its outcome.
-    trails = _static(entities["/world/trails"])
-    assert trails.column("LineStrips3D:labels").to_pylist()[0] == ["a: survived", "b: survived", "c: survived"]
-    assert [len(s) for s in trails.column("LineStrips3D:strips").to_pylist()[0]] == [x.t.size for x in rollouts]
-    poses = _temporal(entities["/world/fleet"])
-    translations = np.array(poses.column("InstancePoses3D:translations").to_pylist())  # (K, vehicles, 3)
-    assert translations.shape == (r.t.size, 3, 3)
-    np.testing.assert_allclose(translations[:, 1], r.position, rtol=1e-6)
-    assert "Mesh3D:vertex_positions" in _static(entities["/world/fleet"]).schema.names
+    assert read_static(path, "/world/trails", TRAIL_LABELS) == ["a: survived", "b: survived", "c: survived"]
+    for strip, r in zip(read_static(path, "/world/trails", STRIPS), rollouts, strict=True):
+        np.testing.assert_allclose(strip, r.position, rtol=1e-6)
+    t, translations = read_series(path, "/world/fleet", POSES)  # (K, vehicles, 3)
+    np.testing.assert_allclose(t, rollouts[0].t, atol=1e-9)
+    assert translations.shape == (rollouts[0].t.size, 3, 3)
+    for i, r in enumerate(rollouts):
+        np.testing.assert_allclose(translations[:, i], r.position, rtol=1e-6)
+    vertices = np.array(read_static(path, "/world/fleet", rr.Mesh3D.descriptor_vertex_positions()))
+    assert vertices.ndim == 2 and vertices.shape[1] == 3 and len(vertices) > 0
 
 
 def test_vehicles_that_stop_early_keep_their_last_pose(batch, tmp_path):
@@ -110,17 +131,25 @@ def test_vehicles_that_stop_early_keep_their_last_pose(batch, tmp_path):
            if isinstance(getattr(rollouts[2], f.name), np.ndarray) and len(getattr(rollouts[2], f.name)) == 100},
     )  # fmt: skip
     path = save_batch_rrd([rollouts[0], stopped], tmp_path / "x.rrd", ids=["ok", "a b:c"], every=3)
-    assert verified(path)
-    entities = entity_chunks(path)
-    assert _temporal(entities["/vehicles/ok/plots"]).num_rows == thinned(rollouts[0], 3).t.size == 34
-    assert _temporal(entities[r"/vehicles/a\ b\:c/plots"]).num_rows == thinned(stopped, 3).t.size == 14
-    (event,) = _temporal(entities[r"/vehicles/a\ b\:c/events/faults"]).column("TextLog:text").to_pylist()
-    assert event == ["stopped early: crash"]
-    translations = np.array(_temporal(entities["/world/fleet"]).column("InstancePoses3D:translations").to_pylist())
-    assert translations.shape == (34, 2, 3)  # every time of either vehicle
-    np.testing.assert_allclose(translations[-1, 1], stopped.position[-1], rtol=1e-6)  # held after its stop
-    labels = _static(entities["/world/trails"]).column("LineStrips3D:labels").to_pylist()[0]
-    assert labels == ["ok: survived", "a b:c: crash"]
+    check_rrd(path, entities=[entity("vehicles", "a b:c", "plots")])  # one entity path part of the id
+    kept, cut = thinned(rollouts[0], 3), thinned(stopped, 3)
+    assert kept.t.size == 34 and cut.t.size == 14
+    for name, r in (("ok", kept), ("a b:c", cut)):
+        t, values = _plots(path, name)
+        np.testing.assert_allclose(t, r.t, atol=1e-9)
+        np.testing.assert_array_equal(values[:, 12:16], r.thrusts)
+    times, levels, texts = _events(path, "a b:c")
+    assert texts == ["stopped early: crash"] and levels == ["ERROR"] and times == [pytest.approx(stopped.t[-1])]
+    t, translations = read_series(path, "/world/fleet", POSES)
+    np.testing.assert_allclose(t, kept.t, atol=1e-9)  # every time of either vehicle
+    assert translations.shape == (34, 2, 3)
+    np.testing.assert_allclose(translations[:, 0], kept.position, rtol=1e-6)
+    flying = t <= stopped.t[-1]
+    np.testing.assert_allclose(translations[flying, 1], cut.position[np.searchsorted(cut.t, t[flying] + 1e-9) - 1],
+                               rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(translations[~flying, 1], np.broadcast_to(stopped.position[-1], (34 - flying.sum(), 3)),
+                               rtol=1e-6)  # held after its stop  # fmt: skip
+    assert read_static(path, "/world/trails", TRAIL_LABELS) == ["ok: survived", "a b:c: crash"]
 
 
 def test_the_recording_does_not_depend_on_how_the_rollouts_sit_in_memory(batch, tmp_path):
@@ -133,41 +162,39 @@ def test_the_recording_does_not_depend_on_how_the_rollouts_sit_in_memory(batch, 
     assert not rollouts[0].thrusts.flags.c_contiguous and copies[0].thrusts.flags.c_contiguous
     found = []
     for name, batch_ in (("views", rollouts), ("copies", copies)):
-        entities = entity_chunks(save_batch_rrd(batch_, tmp_path / f"{name}.rrd", every=7))
-        plots = [np.array(_temporal(entities[f"/vehicles/{i}/plots"]).column("Scalars:scalars").to_pylist())
-                 for i in range(3)]  # fmt: skip
-        fleet = _temporal(entities["/world/fleet"]).column("InstancePoses3D:quaternions").to_pylist()
-        trails = _static(entities["/world/trails"]).column("LineStrips3D:strips").to_pylist()
+        path = save_batch_rrd(batch_, tmp_path / f"{name}.rrd", every=7)
+        plots = [_plots(path, str(i))[1] for i in range(3)]
+        fleet = read_series(path, "/world/fleet", QUATERNIONS)[1]
+        trails = read_static(path, "/world/trails", STRIPS)
         found.append((plots, fleet, trails))
     for a, b in zip(found[0][0], found[1][0], strict=True):
         np.testing.assert_array_equal(a, b)
-    assert found[0][1:] == found[1][1:]
+    np.testing.assert_array_equal(found[0][1], found[1][1])
+    assert found[0][2] == found[1][2]
     r = thinned(rollouts[1], 7)  # 100 periods: every 7th and the last
     np.testing.assert_array_equal(found[0][0][1][:, 12:16], r.thrusts)
-    np.testing.assert_allclose(np.array(found[0][1])[:, 1], r.quat[:, [1, 2, 3, 0]], rtol=1e-6)
+    np.testing.assert_allclose(found[0][1][:, 1], r.quat[:, [1, 2, 3, 0]], rtol=1e-6)
 
 
-def _views(item):
-    if hasattr(item, "class_identifier"):
-        yield item
-    for child in getattr(item, "contents", None) or () if not isinstance(getattr(item, "contents", None), str) else ():
-        yield from _views(child)
-
-
-def test_blueprint_shows_all_vehicles_in_one_3d_view_and_a_tab_each():
+def test_blueprint_shows_all_vehicles_in_one_3d_view_and_a_tab_each(tmp_path):
     channels = [("T", "tau_phi")] * 20
-    blueprint = batch_blueprint([f"v{i}" for i in range(20)], plotted=3, channels=channels)
-    views = list(_views(blueprint.root_container))
-    (spatial,) = [v for v in views if v.class_identifier == "3D"]
+    batch_blueprint([f"v{i}" for i in range(20)], plotted=3, channels=channels).save("quadsim", tmp_path / "batch.rbl")
+    root = layout(tmp_path / "batch.rbl")  # as the viewer loads it
+    views = root.views()
+    (spatial,) = [v for v in views if v.kind == "3D"]
     assert spatial.origin == "world" and spatial.name == "20 vehicles (m)"
-    plots = [v for v in views if v.class_identifier == "TimeSeries"]
-    assert {v.origin for v in plots} == {"vehicles/v0/plots", "vehicles/v1/plots", "vehicles/v2/plots"}
-    shown = {v.name: np.nonzero(v.defaults[0].visible_series.as_arrow_array().to_pylist())[0].tolist() for v in plots}
-    assert shown["z (m)"] == [0, 4, 8] and shown["psi (rad)"] == [3, 7, 11]
-    assert shown["rotor thrusts (N)"] == [12, 13, 14, 15] and shown["saturation (1 = clipped)"] == [16, 17, 18, 19]
-    assert shown["faults: true vs estimated (T, tau_phi)"] == [20, 21, 22, 23]
+    (tabs,) = [n for n in root.walk() if n.kind == "Tabs"]
+    assert [tab.name for tab in tabs.children] == ["vehicle v0", "vehicle v1", "vehicle v2"]
+    for i, tab in enumerate(tabs.children):
+        plots = tab.views()
+        assert {v.origin for v in plots} == {f"vehicles/v{i}/plots"} and {v.kind for v in plots} == {"TimeSeries"}
+        shown = {v.name: list(v.visible_series) for v in plots}
+        assert shown["z (m)"] == [0, 4, 8] and shown["psi (rad)"] == [3, 7, 11]
+        assert shown["rotor thrusts (N)"] == [12, 13, 14, 15] and shown["saturation (1 = clipped)"] == [16, 17, 18, 19]
+        assert shown["faults: true vs estimated (T, tau_phi)"] == [20, 21, 22, 23]
     # Without channels: the tabs of a tree of one entity per series (the live vector env's).
-    live = list(_views(batch_blueprint(["0", "1"]).root_container))
+    batch_blueprint(["0", "1"]).save("quadsim", tmp_path / "live.rbl")
+    live = layout(tmp_path / "live.rbl").views()
     assert {v.origin for v in live} >= {"vehicles", "vehicles/0/plots/outputs/z", "vehicles/1/plots/thrusts"}
 
 
@@ -202,10 +229,9 @@ def test_campaign_records_the_chosen_runs(tmp_path, capsys):
                           "--record-runs", "1", "--record-ids", last]) == 0  # fmt: skip
     assert "recording.rrd" in capsys.readouterr().out
     path = out / "recording.rrd"
-    assert verified(path)
-    entities = entity_chunks(path)
-    assert f"/vehicles/{last}/plots" in entities and f"/vehicles/{spec.runs[0].run_id}/plots" in entities
-    assert len({e.split("/")[2] for e in entities if e.startswith("/vehicles/")}) == 2
+    check_rrd(path, application_id="quadsim-campaign-tiny")
+    vehicles = {e.split("/")[2] for e in entities(path) if e.startswith("/vehicles/")}
+    assert vehicles == {last, spec.runs[0].run_id}
 
 
 def test_an_unknown_run_id_fails_before_the_campaign_flies(tmp_path, capsys):

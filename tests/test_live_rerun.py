@@ -11,8 +11,9 @@ import rerun as rr
 
 import quadsim  # noqa: F401  registers QuadFault-v0
 from quadsim.envs.live_rerun import RerunLive, RerunLiveVector
+from quadsim.simulation.recording import check_rrd
 
-from rerun_checks import verified
+from rerun_checks import read_rows, read_series
 
 
 @pytest.fixture(autouse=True)
@@ -21,12 +22,14 @@ def rerun_home(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path / "data"))
 
 
-def _temporal_rows(path: Path) -> dict[str, int]:
-    rows: dict[str, int] = {}
-    for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
-        if not chunk.is_static:
-            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
-    return rows
+def _times(path: Path, entity: str) -> np.ndarray:
+    """The times (s) of ``entity``'s rows: poses for a ``world/quad``, events for an ``events/faults``, else a
+    series."""
+    if entity.endswith("world/quad"):
+        return read_series(path, entity, rr.Transform3D.descriptor_translation())[0]
+    if entity.endswith("events/faults"):
+        return read_rows(path, entity, rr.TextLog.descriptor_text())[0]
+    return read_series(path, entity, rr.Scalars.descriptor_scalars())[0]
 
 
 def test_single_env_streams_every_step_and_does_not_change_the_env(tmp_path):
@@ -48,11 +51,15 @@ def test_single_env_streams_every_step_and_does_not_change_the_env(tmp_path):
             steps += 1
             done = term or trunc
     live.close()
-    assert verified(tmp_path / "live.rrd")
-    rows = _temporal_rows(tmp_path / "live.rrd")
-    assert rows["/world/quad"] == steps == 24
-    assert rows["/plots/outputs/psi/measured"] == steps and rows["/plots/faults/T/estimated"] == steps
-    assert rows["/events/faults"] == 2  # the two episode starts (each ended by its time limit, no termination)
+    path = tmp_path / "live.rrd"
+    check_rrd(path, application_id="quadsim-live")
+    t = _times(path, "/world/quad")
+    assert steps == 24 and t.size == steps
+    dt = np.diff(t)
+    assert dt[0] > 0 and np.allclose(dt, dt[0], rtol=0, atol=1e-9)  # sim_time runs on across episodes
+    np.testing.assert_array_equal(_times(path, "/plots/outputs/psi/measured"), t)
+    np.testing.assert_array_equal(_times(path, "/plots/faults/T/estimated"), t)
+    assert _times(path, "/events/faults").size == 2  # the episode starts (each ended by its time limit)
 
 
 def test_vector_env_streams_each_env_under_its_vehicle_tree(tmp_path):
@@ -62,12 +69,12 @@ def test_vector_env_streams_each_env_under_its_vehicle_tree(tmp_path):
     for _ in range(10):
         live.step(np.zeros((3, 1), dtype=np.float32))
     live.close()
-    assert verified(tmp_path / "vec.rrd")
-    rows = _temporal_rows(tmp_path / "vec.rrd")
+    path = tmp_path / "vec.rrd"
+    check_rrd(path, application_id="quadsim-live")
     for i in range(3):
-        assert rows[f"/vehicles/{i}/world/quad"] == 10
-        assert rows[f"/vehicles/{i}/events/faults"] == 1 + 2 * 2  # the first start, then (end, start) at 4 and 8
-    assert "/world/quad" not in rows
+        assert _times(path, f"/vehicles/{i}/world/quad").size == 10
+        assert _times(path, f"/vehicles/{i}/events/faults").size == 1 + 2 * 2  # a start, then (end, start) at 4, 8
+    assert _times(path, "/world/quad").size == 0
 
 
 def test_where_the_stream_goes_must_be_said(tmp_path):

@@ -1,4 +1,5 @@
-"""Rerun recording: the .rrd verifies with the rerun CLI and holds every series, one row per control period."""
+"""Rerun recording: the .rrd passes quadsim's check and the rerun CLI's, and holds every signal of the rollout at
+each control period, read back through Rerun's reader (rerun_checks)."""
 
 from __future__ import annotations
 
@@ -15,9 +16,13 @@ import rerun as rr
 
 from quadsim.benchmarks import recording as bench
 from quadsim.faults import preset
+from quadsim.physics.mixer import ROTOR_DIRECTIONS
+from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import quat_wxyz_to_xyzw
 from quadsim.simulation import SimulationConfig, simulate
-from quadsim.simulation.recording import blueprint, fault_events, log_rollout, save_rrd, view
+from quadsim.simulation.recording import blueprint, check_rrd, fault_events, log_rollout, save_rrd, view
+
+from rerun_checks import TIMELINE, entities, layout, read_rows, read_series, read_static, timelines
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -54,59 +59,84 @@ def _rerun(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run([*cmd, *args], capture_output=True, text=True, env={**os.environ, **env}, timeout=60)
 
 
-def _chunks(path: Path) -> dict[str, list]:
-    by_entity: dict[str, list] = {}
-    for chunk in rr.chunk.RrdReader(path).stream().to_chunks():
-        by_entity.setdefault(chunk.entity_path, []).append(chunk)
-    return by_entity
+def _series_entities(rollout) -> dict[str, tuple[np.ndarray, str]]:
+    """Every series entity of a recording of ``rollout``: the signal it must hold and its legend name."""
+    out = {}
+    for i, (y, unit) in enumerate((("z", "m"), ("phi", "rad"), ("theta", "rad"), ("psi", "rad"))):
+        for key, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
+            out[f"/plots/outputs/{y}/{what}"] = (getattr(rollout, key)[:, i], f"{y} {what} ({unit})")
+    units = {"T": "N", "tau_phi": "N m", "tau_theta": "N m", "tau_psi": "N m"}
+    for j, c in enumerate(rollout.channels):
+        out[f"/plots/faults/{c}/true"] = (rollout.f_true[:, j], f"{c} fault true ({units[c]})")
+        out[f"/plots/faults/{c}/estimated"] = (rollout.f_hat[:, j], f"{c} fault estimated ({units[c]})")
+    for i in range(4):
+        out[f"/plots/thrusts/rotor{i + 1}"] = (rollout.thrusts[:, i], f"rotor {i + 1} thrust (N)")
+        clipped = (rollout.saturation[:, i] != 0).astype(float)
+        out[f"/plots/saturation/rotor{i + 1}"] = (clipped, f"rotor {i + 1} clipped (1 = yes)")
+    return out
 
 
-def _temporal(chunks: list):
-    return [c for c in chunks if not c.is_static]
-
-
-def test_rrd_verifies_with_the_cli(rrd, rerun_home):
+def test_rrd_passes_the_check_and_the_cli_verifier(rrd, rollout, rerun_home):
+    check_rrd(rrd, application_id="quadsim", entities=[*_series_entities(rollout), "/world/quad", "/events/faults"])
     result = _rerun("rrd", "verify", str(rrd), env=rerun_home)
     assert result.returncode == 0, result.stderr
-    assert "1 file verified" in result.stdout + result.stderr
 
 
-def test_rrd_holds_every_entity_with_one_row_per_period(rrd, rollout):
-    chunks = _chunks(rrd)
-    k = rollout.t.size
-    assert k == 100
-    series = [
-        f"/plots/outputs/{y}/{w}" for y in ("z", "phi", "theta", "psi") for w in ("reference", "true", "measured")
-    ]
-    series += [f"/plots/faults/{c}/{w}" for c in rollout.channels for w in ("true", "estimated")]
-    series += [f"/plots/{what}/rotor{i}" for what in ("thrusts", "saturation") for i in range(1, 5)]
-    series += ["/world/quad", "/world/quad/thrust"]
-    for path in series:
-        temporal = _temporal(chunks[path])
-        assert sum(c.num_rows for c in temporal) == k, path
-        assert all(c.timeline_names == ["sim_time"] for c in temporal), path
-    for path in ("/world", "/world/quad/arms", "/world/quad/rotors", "/world/trail"):
-        assert chunks[path] and all(c.is_static for c in chunks[path]), path
+def test_every_series_holds_the_rollout_signal_at_each_period(rrd, rollout):
+    assert rollout.t.size == 100 and len(rollout.channels) == 4
+    assert timelines(rrd) == {TIMELINE}
+    series = _series_entities(rollout)
+    assert {e for e in entities(rrd) if e.startswith("/plots/")} == set(series)
+    for path, (signal, label) in series.items():
+        t, values = read_series(rrd, path, rr.Scalars.descriptor_scalars())
+        np.testing.assert_allclose(t, rollout.t, atol=1e-9, err_msg=path)
+        np.testing.assert_array_equal(values[:, 0], signal, err_msg=path)
+        assert read_static(rrd, path, rr.SeriesLines.descriptor_names()) == [label]
+    t, arrows = read_series(rrd, "/world/quad/thrust", rr.Arrows3D.descriptor_vectors())  # (K, 4 rotors, 3)
+    np.testing.assert_allclose(t, rollout.t, atol=1e-9)
+    np.testing.assert_allclose(arrows[..., 2], 0.05 * rollout.thrusts, rtol=1e-6)  # 0.05 m per N, float32
+    assert not arrows[..., :2].any()
+
+
+def test_static_geometry_and_trail(rrd, rollout):
+    arm = QuadParams.preset("paper").L * ROTOR_DIRECTIONS
+    (z_up,) = rr.ViewCoordinates.RIGHT_HAND_Z_UP.as_component_batches()
+    assert read_static(rrd, "/world", rr.ViewCoordinates.descriptor_xyz()) == z_up.as_arrow_array().to_pylist()
+    np.testing.assert_allclose(read_static(rrd, "/world/quad/arms", rr.LineStrips3D.descriptor_strips()),
+                               [arm[[0, 2]], arm[[1, 3]]], rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(read_static(rrd, "/world/quad/rotors", rr.Boxes3D.descriptor_centers()), arm, rtol=1e-6)
+    labels = read_static(rrd, "/world/quad/rotors", rr.Boxes3D.descriptor_labels())
+    assert labels == ["rotor 1", "rotor 2", "rotor 3", "rotor 4"]
+    np.testing.assert_allclose(read_static(rrd, "/world/quad/thrust", rr.Arrows3D.descriptor_origins()), arm, rtol=1e-6)
+    (trail,) = read_static(rrd, "/world/trail", rr.LineStrips3D.descriptor_strips())
+    np.testing.assert_allclose(trail, rollout.position, rtol=1e-6)
+    for path, descriptor in (("/world/quad/arms", rr.LineStrips3D.descriptor_strips()),
+                             ("/world/trail", rr.LineStrips3D.descriptor_strips())):  # fmt: skip
+        assert read_rows(rrd, path, descriptor)[0].size == 0, f"{path} is static"
 
 
 def test_pose_and_time_span_round_trip(rrd, rollout):
-    (chunk,) = _temporal(_chunks(rrd)["/world/quad"])
-    batch = chunk.to_record_batch().to_pydict()
-    t = np.array([d.total_seconds() for d in batch["sim_time"]])
+    t, translation = read_series(rrd, "/world/quad", rr.Transform3D.descriptor_translation())
+    t_q, quaternion = read_series(rrd, "/world/quad", rr.Transform3D.descriptor_quaternion())
     np.testing.assert_allclose(t, rollout.t, atol=1e-9)
+    np.testing.assert_array_equal(t_q, t)
     assert t[0] == pytest.approx(0.0) and t[-1] == pytest.approx(0.99)
-    translation = np.array([row[0] for row in batch["Transform3D:translation"]])
-    quaternion = np.array([row[0] for row in batch["Transform3D:quaternion"]])
-    np.testing.assert_allclose(translation, rollout.position, atol=1e-6)
-    np.testing.assert_allclose(quaternion, quat_wxyz_to_xyzw(rollout.quat), atol=1e-6)  # float32 in the file
+    np.testing.assert_allclose(translation[:, 0], rollout.position, atol=1e-6)
+    np.testing.assert_allclose(quaternion[:, 0], quat_wxyz_to_xyzw(rollout.quat), atol=1e-6)  # float32 in the file
+
+
+def _events(path: Path) -> tuple[list[float], list[str], list[str]]:
+    """Times (s), levels and texts of the events of ``path``, one per row."""
+    t, texts = read_rows(path, "/events/faults", rr.TextLog.descriptor_text())
+    t_levels, levels = read_rows(path, "/events/faults", rr.TextLog.descriptor_level())
+    np.testing.assert_array_equal(t, t_levels)
+    assert all(len(row) == 1 for row in texts + levels)
+    return t.tolist(), [row[0] for row in levels], [row[0] for row in texts]
 
 
 def test_fault_onsets_are_logged_as_events(rrd):
-    (chunk,) = _temporal(_chunks(rrd)["/events/faults"])
-    batch = chunk.to_record_batch().to_pydict()
-    assert [d.total_seconds() for d in batch["sim_time"]] == [pytest.approx(0.5)]
-    assert batch["TextLog:level"] == [["WARN"]]
-    (text,) = batch["TextLog:text"][0]
+    times, levels, (text,) = _events(rrd)
+    assert times == [pytest.approx(0.5)] and levels == ["WARN"]
     assert text.startswith("fault onset:") and all(c in text for c in ("T ", "tau_phi", "tau_theta", "tau_psi"))
 
 
@@ -116,7 +146,20 @@ def test_recording_id_is_deterministic_and_the_blueprint_is_in_the_file(rrd, rol
     first, second = rr.chunk.RrdReader(rrd), rr.chunk.RrdReader(again)
     assert [r.recording_id for r in first.recordings()] == [r.recording_id for r in second.recordings()]
     assert [r.application_id for r in first.recordings()] == ["quadsim"]
-    assert len(first.blueprints()) == 1
+    assert [b.application_id for b in first.blueprints()] == ["quadsim"]
+    # The layout the viewer opens on: the 3D flight and the events, then every plot of the module docstring.
+    root = layout(rrd)
+    assert [(v.kind, v.name, v.origin) for v in root.views()] == [
+        ("3D", "flight (m)", "world"),
+        ("TextLog", "events", "events"),
+        ("TimeSeries", "z (m)", "plots/outputs/z"),
+        ("TimeSeries", "phi (rad)", "plots/outputs/phi"),
+        ("TimeSeries", "theta (rad)", "plots/outputs/theta"),
+        ("TimeSeries", "psi (rad)", "plots/outputs/psi"),
+        ("TimeSeries", "faults: true vs estimated", "plots/faults"),
+        ("TimeSeries", "rotor thrusts (N)", "plots/thrusts"),
+        ("TimeSeries", "saturation (1 = clipped)", "plots/saturation"),
+    ]
 
 
 def test_onsets_outside_the_rollout_are_left_out_and_labels_must_match(rollout, tmp_path):
@@ -125,10 +168,8 @@ def test_onsets_outside_the_rollout_are_left_out_and_labels_must_match(rollout, 
     log_rollout(rec, rollout, onsets=(0.2, 5.0))
     rec.flush()
     rec.disconnect()
-    (chunk,) = _temporal(_chunks(tmp_path / "onsets.rrd")["/events/faults"])
-    batch = chunk.to_record_batch().to_pydict()
-    assert [d.total_seconds() for d in batch["sim_time"]] == [pytest.approx(0.2)]
-    assert batch["TextLog:text"] == [["fault onset at 0.2 s"]]
+    times, levels, texts = _events(tmp_path / "onsets.rrd")
+    assert times == [pytest.approx(0.2)] and levels == ["WARN"] and texts == ["fault onset at 0.2 s"]
     with pytest.raises(ValueError, match="one label per onset"):
         log_rollout(rr.RecordingStream("quadsim-test", recording_id="bad"), rollout, onsets=(0.2,), fault_labels=())
 
@@ -146,8 +187,6 @@ def test_benchmark_smoke():
 
 def test_an_early_stop_is_logged_as_an_error_event(rollout, tmp_path):
     crashed = replace(rollout, terminated="crash: hit the floor")
-    (chunk,) = _temporal(_chunks(save_rrd(crashed, tmp_path / "crash.rrd"))["/events/faults"])
-    batch = chunk.to_record_batch().to_pydict()
-    assert batch["TextLog:level"] == [["ERROR"]]
-    assert batch["TextLog:text"] == [["stopped early: crash: hit the floor"]]
-    assert [d.total_seconds() for d in batch["sim_time"]] == [pytest.approx(rollout.t[-1])]
+    times, levels, texts = _events(save_rrd(crashed, tmp_path / "crash.rrd"))
+    assert levels == ["ERROR"] and texts == ["stopped early: crash: hit the floor"]
+    assert times == [pytest.approx(rollout.t[-1])]
