@@ -8,7 +8,7 @@ import pytest
 from quadsim.control.augmented import FaultObservabilityError
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate, simulate_batch
-from quadsim.simulation.metrics import convergence_times, summarize, tracking_rmse
+from quadsim.simulation.metrics import convergence_times, summarize
 
 SHIFT = -48.0  # paper onsets 50, 60, 70, 80 s -> 2, 12, 22, 32 s
 
@@ -61,8 +61,21 @@ def test_summary_numbers_follow_the_rollout():
     rollout = simulate(SimulationConfig(duration=10.0, faults=schedule))
     summary = summarize(rollout, schedule)
     assert summary["onsets_s"] == [4.0] and summary["terminated"] is None
-    np.testing.assert_allclose(list(summary["rmse_all"].values()), tracking_rmse(rollout))
+    assert summary["flown_s"] == pytest.approx(rollout.t[-1])
+    # The RMS tracking errors from the rollout's own arrays (angle errors stay far below pi here: no wrapping).
+    error = rollout.y_true[:, :4] - rollout.reference
+    assert np.max(np.abs(error[:, 1:])) < 1.0
+    for key, rows in (("rmse_all", rollout.t >= 0.0), ("rmse_before_faults", rollout.t < 4.0),
+                      ("rmse_after_faults", rollout.t >= 4.0 + 5.0)):  # fmt: skip
+        assert list(summary[key]) == ["z", "phi", "theta", "psi"]
+        by_hand = [np.sqrt(np.sum(error[rows, i] ** 2) / np.count_nonzero(rows)) for i in range(4)]
+        np.testing.assert_allclose(list(summary[key].values()), by_hand, rtol=1e-6, atol=0, err_msg=key)
+    assert summary["rmse_after_faults"]["phi"] > 0.0  # the comparison above is not between zeros
     assert summary["rmse_before_faults"]["z"] < 1e-6  # hover before the faults
+    for j, channel in enumerate(rollout.channels):
+        final = summary["estimation"][channel]
+        assert final["final_true"] == rollout.f_true[-1, j] and final["final_estimate"] == rollout.f_hat[-1, j]
+        assert final["final_abs_error"] == abs(rollout.f_hat[-1, j] - rollout.f_true[-1, j])
     for channel in ("T", "tau_phi", "tau_theta", "tau_psi"):
         assert summary["estimation"][channel]["convergence_time_s"]["4"] <= 1.5
 
