@@ -125,18 +125,21 @@ def test_a_full_reset_clears_a_scene_instability():
     loop = ClosedLoop([SimulationConfig(seed=i) for i in range(2)], plant=arena.plant())
     arena.data.qvel[0] = np.nan  # MuJoCo resets the whole scene on its next step and counts a warning
     loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
-    assert loop.plant.failed().all() and set(loop.terminated) == {"non-finite state"}
+    # vehicle 0 went non-finite; MuJoCo may reset the whole scene with it, so the others end with it or fly on
+    assert loop.plant.failed()[0] and loop.terminated[0] == "non-finite state"
+    assert all(reason in (None, "non-finite state") for reason in loop.terminated[1:])
     loop.reset()
     assert not loop.plant.failed().any() and all(r is None for r in loop.terminated)
     loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
     assert loop.active.all()
 
 
-def test_a_users_scene_keeps_its_angle_unit(tmp_path):
-    path = tmp_path / "degrees.xml"  # MJCF's default angle unit is the degree
-    path.write_text('<mujoco><worldbody><geom name="ground" type="plane" size="5 5 0.1"/>'
-                    '<body name="post" pos="2 2 0.5" euler="0 0 90"><geom type="box" size="0.1 0.2 0.5"/></body>'
-                    "</worldbody></mujoco>")  # fmt: skip
+@pytest.mark.parametrize(("unit", "quarter_turn"), [("degree", "90"), ("radian", f"{np.pi / 2!r}")])
+def test_a_users_scene_keeps_its_angle_unit(tmp_path, unit, quarter_turn):
+    path = tmp_path / f"{unit}.xml"
+    path.write_text(f'<mujoco><compiler angle="{unit}"/><worldbody><geom name="ground" type="plane" size="5 5 0.1"/>'
+                    f'<body name="post" pos="2 2 0.5" euler="0 0 {quarter_turn}"><geom type="box" size="0.1 0.2 0.5"/>'
+                    "</body></worldbody></mujoco>")  # fmt: skip
     arena = build_arena(1, scene=path)
     np.testing.assert_allclose(arena.model.body("post").quat, [np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)], atol=1e-12)
 

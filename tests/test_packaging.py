@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> zipfile.ZipFile:
     out = tmp_path_factory.mktemp("wheel")
-    subprocess.run(
+    proc = subprocess.run(
         [
             sys.executable,
             "-m",
@@ -28,9 +28,11 @@ def wheel(tmp_path_factory) -> zipfile.ZipFile:
             str(out),
             str(ROOT),
         ],
-        check=True,
+        check=False,
         capture_output=True,
+        text=True,
     )
+    assert proc.returncode == 0, proc.stderr
     (path,) = out.glob("quadsim-*.whl")
     return zipfile.ZipFile(path)
 

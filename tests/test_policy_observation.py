@@ -127,7 +127,7 @@ def test_band_bonus_is_added_inside_the_band():
 
     cfg = dataclasses.replace(CONFIGS["noise-band"], n_envs=2, episode_steps=5)
     env = make_env(axis="psi", config=cfg)
-    inner = env.venv.venv  # VecMonitor(BandBonus(QuadFaultVecEnv))
+    inner = env.unwrapped  # the QuadFaultVecEnv under VecMonitor(BandBonus(...)), through SB3's public property
     inner.set_options([{"setpoint": 0.0}, {"setpoint": 1.0}])
     env.seed(0)  # the noise of each env's measurement
     env.reset()

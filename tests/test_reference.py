@@ -88,7 +88,8 @@ def test_rate_matrices_are_inverse_and_rotation_is_eq5():
 def test_closed_form_euler_matches_scipy():
     from scipy.spatial.transform import Rotation
 
-    quats = Rotation.random(500, random_state=0)
+    q = np.random.default_rng(0).standard_normal((500, 4))  # uniform on SO(3): normalised Gaussian quaternions
+    quats = Rotation.from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
     ours = euler_from_quat(quat_xyzw_to_wxyz(quats.as_quat()))
     reference = quats.as_euler("ZYX")[:, ::-1]
     np.testing.assert_allclose(ours, reference, atol=1e-9)
