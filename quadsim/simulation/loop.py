@@ -1008,6 +1008,11 @@ def _observer_design(
     return design_pi_observer(system, method=method)
 
 
+#: tqdm's bar for simulated seconds: "12.30/100.00 sim-s" rounded to the 10-ms control period, not the float
+#: sum of periods ("36.910000000000004/100.0").
+SIM_SECONDS_BAR = "{l_bar}{bar}| {n:.2f}/{total:.2f}{unit} [{elapsed}<{remaining}, {rate_fmt}]"
+
+
 def simulate_batch(
     configs: Sequence[SimulationConfig],
     reference: Reference | np.ndarray | None = None,
@@ -1056,7 +1061,10 @@ def simulate_batch(
     if progress:
         from tqdm import tqdm
 
-        horizon = tqdm(horizon, desc="simulating", unit=" sim-s", unit_scale=loop.control_dt, mininterval=0.5)
+        horizon = tqdm(
+            horizon, desc="simulating", unit=" sim-s", unit_scale=loop.control_dt, mininterval=0.5,
+            bar_format=SIM_SECONDS_BAR,
+        )  # fmt: skip
     for k in horizon:
         if k in ends:
             loop.stop(periods <= k, _DONE)  # flew its whole duration: stop stepping it
