@@ -190,8 +190,9 @@ class RerunLive(gym.Wrapper):
 class RerunLiveVector(gym.vector.VectorWrapper):
     """Stream every step of the native vector env (``gym.make_vec("quadsim:QuadFault-v0", num_envs=N,
     vectorization_mode="vector_entry_point")``) to Rerun, env i under ``vehicles/{i}/`` (same arguments as
-    :class:`RerunLive`). With its SAME_STEP autoreset, an env that ends an episode logs the end and the next
-    episode's start in the same step."""
+    :class:`RerunLive`). Each episode's end is logged at the step that ends it and its successor's start at its
+    reset: the same step in ``SAME_STEP`` autoreset, the next step in ``NEXT_STEP`` (the default), the call of
+    ``reset(options={"reset_mask": ...})`` in ``DISABLED``."""
 
     def __init__(self, env: gym.vector.VectorEnv, *, recording: rr.RecordingStream | None = None,
                  path: str | Path | None = None, spawn: bool = False,
@@ -204,24 +205,39 @@ class RerunLiveVector(gym.vector.VectorWrapper):
         self.rec = _stream(recording, path, spawn, "quadsim-live", batch_blueprint(ids))
         self._own = recording is None
         self.logger = LiveLogger(task, self.rec, [f"vehicles/{i}/" for i in ids], flush_every)
+        self._mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+        self._pending = np.zeros(task.n, dtype=bool)  # NEXT_STEP: the envs the next step resets
 
     def reset(self, **kwargs):
         self.logger.flush()
+        mask = (kwargs.get("options") or {}).get("reset_mask")  # read before a wrapper below pops it
+        ids = np.arange(self.num_envs) if mask is None else np.nonzero(mask)[0]
         out = self.env.reset(**kwargs)
-        mask = (kwargs.get("options") or {}).get("reset_mask")
-        self.logger.started(np.arange(self.num_envs) if mask is None else np.nonzero(mask)[0])
+        self._pending[ids] = False
+        self.logger.started(ids)
         return out
 
     def step(self, actions):
         out = self.env.step(actions)
         _, _, terminated, truncated, info = out
-        self.logger.stepped()
-        ended = np.nonzero(np.asarray(terminated) | np.asarray(truncated))[0]
-        if ended.size:  # SAME_STEP: reset within this step, so the loop already flies their next episode
-            reasons = info.get("final_info", {}).get("termination", np.full(self.num_envs, None))
-            for i in ended.tolist():
-                self.logger.event(i, f"episode {self.logger.episodes[i]} ended: {reasons[i] or 'time limit'}", "ERROR")
-            self.logger.started(ended)
+        self.logger.stepped()  # logs the terminations the loop still holds (NEXT_STEP, DISABLED)
+        terminated, truncated = np.asarray(terminated), np.asarray(truncated)
+        if self._mode is gym.vector.AutoresetMode.SAME_STEP:
+            ended = np.nonzero(terminated | truncated)[0]
+            if ended.size:  # reset within this step, so the loop already flies their next episode
+                reasons = info.get("final_info", {}).get("termination", np.full(self.num_envs, None))
+                for i in ended.tolist():
+                    self.logger.event(i, f"episode {self.logger.episodes[i]} ended: {reasons[i] or 'time limit'}",
+                                      "ERROR")  # fmt: skip
+                self.logger.started(ended)
+            return out
+        restarted = np.nonzero(self._pending)[0]
+        if restarted.size:  # NEXT_STEP: reset by this step instead of stepped
+            self.logger.started(restarted)
+        for i in np.nonzero(truncated & ~terminated)[0].tolist():
+            self.logger.event(i, f"episode {self.logger.episodes[i]} ended: time limit", "ERROR")
+        if self._mode is gym.vector.AutoresetMode.NEXT_STEP:
+            self._pending = terminated | truncated
         return out
 
     def close(self, **kwargs) -> None:
