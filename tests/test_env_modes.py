@@ -49,7 +49,8 @@ def test_vector_env_k_equals_the_single_env(env_id):
     episode ends)."""
     n, k, steps = 3, 2, 40
     kwargs = {"episode_steps": 15}
-    venv = gym.make_vec(f"quadsim:{env_id}", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    venv = gym.make_vec(f"quadsim:{env_id}", num_envs=n, vectorization_mode="vector_entry_point",
+                        autoreset_mode="SameStep", **kwargs)  # fmt: skip
     single = gym.make(f"quadsim:{env_id}", **kwargs).unwrapped
     rng = np.random.default_rng(3)
     actions = rng.uniform(-1, 1, size=(steps, n, *venv.single_action_space.shape)).astype(np.float32)

@@ -32,7 +32,7 @@ def test_env_k_of_the_vector_env_is_the_single_env_with_seed_plus_k():
     """Faults drawn per episode, sensor noise and Dryden wind: env k of 5, seeded s, flies as the single env
     seeded s + k, step for step and through the episode end (its final_obs is the single env's last obs)."""
     n, seed, k = 5, 11, 3
-    vec = make_vec(n, **KWARGS)
+    vec = make_vec(n, autoreset_mode="SameStep", **KWARGS)
     single = gym.make("quadsim:QuadFault-v0", **KWARGS)
     obs_v, info_v = vec.reset(seed=seed)
     obs_s, info_s = single.reset(seed=seed + k)
@@ -43,8 +43,9 @@ def test_env_k_of_the_vector_env_is_the_single_env_with_seed_plus_k():
         obs_v, rew_v, term_v, trunc_v, info_v = vec.step(a)
         obs_s, rew_s, term_s, trunc_s, info_s = single.step(a[k])
         assert rew_v[k] == rew_s and term_v[k] == term_s and trunc_v[k] == trunc_s
+        step_info = info_v["final_info"] if term_s or trunc_s else info_v  # SAME_STEP: an ended env's step info
         for key in ("f_actuator", "f_sensor"):
-            np.testing.assert_array_equal(info_v[key][k], info_s[key])
+            np.testing.assert_array_equal(step_info[key][k], info_s[key])
         if step < len(actions):
             np.testing.assert_array_equal(obs_v[k], obs_s)
     assert trunc_v.all() and info_v["_final_obs"].all()  # every env truncated in the same step
@@ -73,8 +74,9 @@ def test_partial_reset_and_spaces():
 
 
 def test_256_envs_step_through_episode_ends_without_leaks():
-    """256 envs, 3-step episodes with faults redrawn each episode: 90 steps (30 autoresets each) keep every
-    observation finite and inside the space, and the traced Python memory does not grow with the resets."""
+    """256 envs, 3-step episodes with faults redrawn each episode, the default (NEXT_STEP) autoreset: 90 steps
+    (22 autoresets each) keep every observation finite and inside the space, and the traced Python memory does not
+    grow with the resets."""
     vec = make_vec(256, faults=FaultDistribution(probability=1.0, onset=(0.0, 0.2)), episode_steps=3)
     vec.reset(seed=0)
     actions = np.zeros((256, 1), dtype=np.float32)
@@ -90,7 +92,7 @@ def test_256_envs_step_through_episode_ends_without_leaks():
         assert vec.observation_space.contains(obs)
     grown, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    assert ends == 256 * 20
+    assert ends == 256 * 15  # NEXT_STEP: 4-step cycles, the 4th resets
     assert grown - base < 2_000_000, grown - base  # bytes; one step's arrays and a fault bank are ~100 kB
 
 
@@ -101,7 +103,7 @@ def test_sb3_vec_env_matches_the_gymnasium_vector_env_and_trains():
     sb3 = QuadFaultVecEnv(n, **KWARGS)
     assert isinstance(sb3, VecEnv) and sb3.num_envs == n
     sb3.seed(7)
-    vec = make_vec(n, **KWARGS)
+    vec = make_vec(n, autoreset_mode="SameStep", **KWARGS)  # SB3's autoreset is SAME_STEP's
     obs_v, _ = vec.reset(seed=7)
     np.testing.assert_array_equal(sb3.reset(), obs_v)
     actions = np.random.default_rng(1).uniform(-1, 1, (KWARGS["episode_steps"], n, 1)).astype(np.float32)
@@ -128,7 +130,7 @@ def test_an_env_that_crashes_mid_step_reports_its_last_flown_period():
         "observer": False, "ftc": False, "episode_steps": 12,
     }  # fmt: skip
     n, seed = 6, 3
-    vec = make_vec(n, **kwargs)
+    vec = make_vec(n, autoreset_mode="SameStep", **kwargs)
     vec.reset(seed=seed)
     singles = [gym.make("quadsim:QuadFault-v0", **kwargs) for _ in range(n)]
     for k, env in enumerate(singles):
@@ -154,15 +156,17 @@ def test_an_env_that_crashes_mid_step_reports_its_last_flown_period():
 
 
 def test_seed_lists_reset_info_of_autoreset_envs_and_shared_wind_models():
-    vec = make_vec(3, faults=FaultDistribution(probability=1.0, onset=(0.0, 0.1)), episode_steps=2)
+    vec = make_vec(3, autoreset_mode="SameStep", faults=FaultDistribution(probability=1.0, onset=(0.0, 0.1)),
+                   episode_steps=2)  # fmt: skip
     obs, _ = vec.reset(seed=[5, None, 7])  # a seed per env (None: that env's generator goes on)
     single = gym.make("quadsim:QuadFault-v0", faults=FaultDistribution(probability=1.0, onset=(0.0, 0.1)))
     np.testing.assert_array_equal(obs[2], single.reset(seed=7)[0])
     vec.step(np.zeros((3, 1), dtype=np.float32))
     _, _, _, truncated, info = vec.step(np.zeros((3, 1), dtype=np.float32))
     assert truncated.all()
-    # as SyncVectorEnv (SAME_STEP): the reset info at the top level, the finished step's in final_info
-    assert not info["_error"].any() and info["final_info"]["_error"].all()
+    # as SyncVectorEnv (SAME_STEP): the reset info at the top level (no env has the step's keys there), the
+    # finished step's in final_info
+    assert "error" not in info and "_error" not in info and info["final_info"]["_error"].all()
     assert info["_faults"].all() and all(name == "random" for name in info["faults"])
     assert not np.array_equal(info["setpoint"], info["final_info"]["setpoint"])
     from quadsim.disturbances import ConstantWind
