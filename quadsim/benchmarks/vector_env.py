@@ -58,13 +58,15 @@ def _rss_kb() -> int:
 
 
 def soak(*, env_steps: int = 1_000_000, n: int = 256, episode_steps: int = 150, samples: int = 10) -> dict:
-    """``env_steps`` env steps of N envs (episodes of ``episode_steps``, faults drawn per episode, sensor noise):
-    resident memory at ``samples`` points; the record says how much it grew after the first sample."""
+    """``env_steps`` env steps of N envs (episodes of ``episode_steps``, faults drawn per episode, sensor noise,
+    SAME_STEP autoreset): resident memory at ``samples`` points; the record says how much it grew after the first
+    sample."""
     from quadsim.faults.sampling import FaultDistribution
 
     env = gym.make_vec(
         "quadsim:QuadFault-v0", num_envs=n, vectorization_mode="vector_entry_point", episode_steps=episode_steps,
         faults=FaultDistribution(probability=1.0, onset=(1.0, 10.0)), sensor_noise_std=(0.03, 0.003, 0.003, 0.008),
+        autoreset_mode="SameStep",  # every step flies (the records' episode_ends count 150-step episodes)
     )  # fmt: skip
     env.reset(seed=0)
     steps = env_steps // n
