@@ -17,6 +17,8 @@ from quadsim.envs.live_rerun import RerunLiveVector
 from quadsim.envs.quad_fault_vector import QuadFaultVectorEnv
 from quadsim.faults.sampling import FaultDistribution
 
+from rerun_checks import read_rows
+
 ID = "quadsim:QuadFault-v0"
 MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
 SCENARIOS = {
@@ -265,11 +267,8 @@ def rerun_home(tmp_path, monkeypatch):
 
 
 def _events(path: Path, entity: str) -> int:
-    return sum(
-        chunk.num_rows
-        for chunk in rr.chunk.RrdReader(path).stream().to_chunks()
-        if not chunk.is_static and chunk.entity_path == entity
-    )
+    """The number of text events logged on ``entity`` (read back by the shared public-reader helper)."""
+    return len(read_rows(path, entity, rr.TextLog.descriptor_text())[0])
 
 
 @pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
