@@ -198,6 +198,9 @@ def test_from_dict_and_toml(tmp_path):
         Airframe.from_dict({"name": "x", "mass": 1.0})
     with pytest.raises(ValueError, match="unknown airframe preset 'octo'"):
         Airframe.preset("octo")
+    assert Airframe.load("firefly") == Airframe.preset("firefly") and Airframe.load(path) == a
+    with pytest.raises(ValueError, match=r"airframe must be a preset .* or a \.toml file, got 'octo'"):
+        Airframe.load("octo")
 
 
 # ---------------------------------------------------------------------- the MJCF

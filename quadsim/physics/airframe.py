@@ -432,6 +432,16 @@ class Airframe:
                 raise ValueError(f"{path}: not valid TOML: {exc}") from exc
         return cls.from_dict(data)
 
+    @classmethod
+    def load(cls, spec: str | Path) -> Airframe:
+        """A preset name or the path of a TOML file (``.toml``): what ``quadsim model --airframe`` takes."""
+        text = str(spec)
+        if text in AIRFRAME_PRESETS:
+            return cls.preset(text)
+        if text.endswith(".toml") or Path(text).is_file():
+            return cls.from_toml(text)
+        raise ValueError(f"airframe must be a preset {sorted(AIRFRAME_PRESETS)} or a .toml file, got {text!r}")
+
     def to_dict(self) -> dict[str, Any]:
         """The fields as plain Python values (lists, a ``sources`` dict): ``Airframe.from_dict(a.to_dict()) == a``."""
         out: dict[str, Any] = {}

@@ -33,7 +33,10 @@ opposite to a lost one). :func:`acai_hull` computes the same number from :class:
 Published results the table reproduces (:func:`airframes_table`): every quadrotor loses full control (rho <= 0
 with yaw) after any single rotor loss; the hexacopter with alternating spins P N P N P N is not controllable after
 any single rotor loss (Du et al. 2015, rho = 0: it can still hover, but with no margin), while P P N N P N
-(Schneider et al. 2012) stays controllable after the loss of some rotors. Mueller and D'Andrea (2014) fly a quad
+(Schneider et al. 2012) stays controllable after the loss of some rotors (four of the six here: 1 to 4, not 5 or
+6; McKay, Niemiec and Gandhi, "An analysis of classical and alternate hexacopter configurations with single rotor
+failure", RPI, find the same four of six, and that the classical hexacopter trims in hover only by stopping the
+rotor opposite the failed one, which is where its rho = 0 comes from). Mueller and D'Andrea (2014) fly a quad
 that has lost a rotor by giving up yaw and spinning (relaxed hover); the static index without yaw is 0 for the
 plus and X quads: the rotor opposite the lost one must stop (f = 0 is on the boundary), so there is no static
 margin, which is why their vehicle spins.
