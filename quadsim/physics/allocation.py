@@ -19,13 +19,21 @@ The allocation, per row u (vectorised over a leading axis of vehicles or samples
    :func:`scipy.optimize.lsq_linear` (BVLS), one call per saturated row: the smallest wrench error there is.
    ``method="rpi+lsq"`` runs (2), then (3) on the rows where (2) left an error.
 
-Why ``rpi`` by default (measured with :func:`compare_methods`, ``firefly`` and ``paper``, 2 000 wrenches drawn
-around hover from inside and outside the attainable set; numbers in the README, "Airframes"): the pseudo-inverse
-pass costs a few microseconds per call and is exact whenever the minimum-norm solution is within limits, which is
-every wrench near hover; RPI on saturated rows costs tens of microseconds and reaches the wrench whenever it can in
-the large majority of the feasible-but-saturated cases, while ``lsq_linear`` costs about a millisecond per row (its
-Python set-up dominates) and is what guarantees the least error. RPI can miss a feasible wrench (it fixes rotors
-greedily); when that matters use ``rpi+lsq``, which costs ``lsq`` only on those rows.
+Why ``rpi`` by default (measured with :func:`compare_methods`: ``paper``, ``firefly`` healthy and with rotor 1 lost,
+``firefly_ppnnpn`` with rotor 1 lost, 2 000 wrenches drawn around hover, 38-90 % of them attainable; 2026-12-18 on
+the 2-core machine under a load of about 8, so absolute times are inflated and only their ratios count):
+
+* accuracy: every method met every attainable wrench of these draws exactly (to 1e-9 m g), RPI included (it fixes
+  rotors greedily and is not guaranteed to; it missed none here). On the unattainable ones
+  RPI's wrench error exceeds the least-squares optimum by 3e-5 to 0.07 on average (norm of the [N, N m] error),
+  0.02 to 4 at worst; ``lsq`` and ``rpi+lsq`` reach the optimum (to 1e-14).
+* cost per wrench in one batched call of 2 000 rows: RPI 12-53 us, ``lsq`` 350-960 us (one ``lsq_linear`` call per
+  saturated row, its Python set-up dominates), ``rpi+lsq`` 160-880 us; a single-wrench call within limits costs
+  the same for all three (the pseudo-inverse pass).
+
+So RPI is exact where it matters (attainable wrenches), vectorised and 15-30 times cheaper; choose ``rpi+lsq`` when
+the degraded wrench of an unattainable request must be the least-squares best (after a rotor loss, say), at
+``lsq``'s cost on those rows only.
 
 An allocation whose healthy columns cannot span the allocated axes (rank < number of axes: a quad with a rotor lost,
 which cannot hold T, tau_x, tau_y and tau_z at once) is a :class:`ValueError` naming the airframe, the failed rotors
