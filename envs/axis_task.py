@@ -31,8 +31,19 @@ observation
 
 Reward
 ------
-``"paper"``: 10 if |e| < ``tolerance`` (0.01) else 1 (NOTES item 7). ``"dense"``: -|e| / e_scale - 0.01 a^2,
-e_scale = 1 rad (z: 1 m). ``info["reward_terms"]`` has the parts.
+``"paper"``: 10 if |e| < ``tolerance`` (0.01) else 1 (NOTES item 7). ``"dense"``, at agent step k of
+N = ``episode_steps``::
+
+    tracking     -min(|e|, e_max) / e_scale                e_scale = 1 rad (z: 1 m)
+    action       -0.01 a^2
+    termination  -(N - k) (e_max / e_scale + 0.01)         on the step that ends the episode by a crash, flip,
+                                                          fly-away or non-finite state; 0 on every other step
+
+with e_max the observation's bound of e (:data:`OBSERVATION_BOUND`: pi rad, z: 50 m; a non-finite e costs e_max).
+A flying step costs at most e_max / e_scale + 0.01, so the termination term charges at least what the N - k steps
+the episode had left could have cost: ending an episode early never raises its return (the ``paper`` reward, at
+least 1 a step, and the position tasks' reward, positive while flying, ensure the same). Before this term an
+episode that crashed early beat one that flew on far from its set-point. ``info["reward_terms"]`` has the parts.
 
 Episodes (NOTES item 8)
 -----------------------
@@ -708,9 +719,12 @@ class AxisTask:
             in_tolerance = finite & (np.abs(np.where(finite, e, np.inf)) < self.tolerance)
             if self.reward_mode == "paper":
                 terms = {"tracking": np.where(in_tolerance, 10.0, 1.0)}
-            else:
-                terms = {"tracking": np.where(finite, -np.abs(np.where(finite, e, 0.0)), -np.pi),
-                         "action": -0.01 * np.mean(clipped**2, axis=1)}  # fmt: skip
+            else:  # dense (module docstring): the termination term makes ending early never pay
+                e_max = OBSERVATION_BOUND[self.axis]
+                cost = np.minimum(np.abs(np.where(finite, e, np.inf)), e_max)
+                terms = {"tracking": -cost, "action": -0.01 * np.mean(clipped**2, axis=1),
+                         "termination": np.where(terminated, -(self.episode_steps - self.steps) * (e_max + 0.01),
+                                                 0.0)}  # fmt: skip
             band = self.tolerance if self.task_name == "setpoint" else self.success_band
             success = ended & finite & (np.abs(np.where(finite, e, np.inf)) < band)
             error = np.where(finite, e, np.nan)
