@@ -3,7 +3,7 @@
 Install with ``pip install quadsim[ray]``. With no ``address`` :func:`execute` starts a local instance with
 ``num_cpus`` CPUs and shuts it down at the end; with one (``ray start --head`` prints it, ``auto`` finds a running
 local one) it joins that cluster, whose nodes need quadsim installed (and any user controller module importable).
-A task flies a whole chunk (:func:`quadsim.campaigns.runner.run_chunk`) with the spec shared once through the
+A task flies a whole chunk (:func:`quadsim.campaigns.chunks.run_chunk`) with the spec shared once through the
 object store; its rows come back to the driver, which writes them. Every run's seed is its own, so the table is
 the local backend's, row for row.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from typing import Any
 
+from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
 from quadsim.campaigns.spec import CampaignSpec
 
 __all__ = ["execute"]
@@ -27,14 +28,17 @@ def _import_ray():
 
 
 def _chunk_task(spec: CampaignSpec, index: int, nthread: int) -> list[dict[str, Any]]:
-    from quadsim.campaigns.runner import chunks_of, run_chunk
-
     return run_chunk(spec, chunks_of(spec)[index].runs, nthread)
 
 
 def execute(
-    spec: CampaignSpec, pending: Sequence, *, address: str | None = None, num_cpus: int | None = None, nthread: int = 1
-) -> Iterator[tuple[Any, list[dict[str, Any]]]]:
+    spec: CampaignSpec,
+    pending: Sequence[Chunk],
+    *,
+    address: str | None = None,
+    num_cpus: int | None = None,
+    nthread: int = 1,
+) -> Iterator[tuple[Chunk, list[dict[str, Any]]]]:
     """Yield (chunk, rows) for each of the ``pending`` chunks as their Ray tasks finish."""
     ray = _import_ray()
     started = False

@@ -1,10 +1,11 @@
 """Running a campaign: its runs in chunks (one batched closed loop each), on a backend, resumable.
 
-Chunks are fixed by the spec: runs in order, cut into groups of at most ``chunk_size`` that share a controller.
-A chunk flies as one :func:`~quadsim.simulation.simulate_batch` (one ``mujoco.batch``); its rows are written as
-one file when it finishes (:mod:`quadsim.campaigns.results`), so a campaign stopped at any point (even by SIGKILL)
-resumes with ``resume=True`` from its finished chunks and gives the same table as an uninterrupted run: every
-vehicle's numbers depend on its own parameters and seed only, not on the chunk, worker or backend.
+Chunks are fixed by the spec (:mod:`quadsim.campaigns.chunks`): runs in order, cut into groups of at most
+``chunk_size`` that share a controller. A chunk flies as one :func:`~quadsim.simulation.simulate_batch` (one
+``mujoco.batch``); its rows are written as one file when it finishes (:mod:`quadsim.campaigns.results`), so a
+campaign stopped at any point (even by SIGKILL) resumes with ``resume=True`` from its finished chunks and gives the
+same table as an uninterrupted run: every vehicle's numbers depend on its own parameters and seed only, not on the
+chunk, worker or backend.
 
 A run that raises becomes a row with outcome ``error`` and the exception: a chunk whose batch raises is flown
 again run by run, so that the error lands on the run that caused it.
@@ -22,7 +23,6 @@ Backends:
 
 from __future__ import annotations
 
-import logging
 import multiprocessing
 import os
 import time
@@ -34,28 +34,13 @@ from typing import Any
 
 import pyarrow as pa
 
-from quadsim.campaigns import results
-from quadsim.campaigns.scoring import RECORD, error_row, score
-from quadsim.campaigns.spec import CampaignSpec, Run
-from quadsim.simulation.loop import constant_reference, simulate_batch
+from quadsim.campaigns import ray_backend, results
+from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
+from quadsim.campaigns.spec import CampaignSpec
 
 __all__ = ["BACKENDS", "CampaignResult", "Chunk", "chunks_of", "run_campaign", "run_chunk"]
 
-log = logging.getLogger(__name__)
-
 BACKENDS = ("local", "ray")
-
-
-@dataclass(frozen=True)
-class Chunk:
-    """Runs flown together: consecutive runs of one controller."""
-
-    index: int
-    runs: tuple[Run, ...]
-
-    @property
-    def run_ids(self) -> list[str]:
-        return [r.run_id for r in self.runs]
 
 
 @dataclass(frozen=True)
@@ -68,40 +53,6 @@ class CampaignResult:
     resumed_chunks: int
     wall_time_s: float
     simulated_s: float
-
-
-def chunks_of(spec: CampaignSpec) -> list[Chunk]:
-    """The spec's runs cut into chunks (module docstring)."""
-    chunks: list[Chunk] = []
-    current: list[Run] = []
-    for run in spec.runs:
-        if current and (len(current) == spec.chunk_size or run.controller != current[0].controller):
-            chunks.append(Chunk(len(chunks), tuple(current)))
-            current = []
-        current.append(run)
-    chunks.append(Chunk(len(chunks), tuple(current)))
-    return chunks
-
-
-def _fly(spec: CampaignSpec, runs: Sequence[Run], nthread: int) -> list[dict[str, Any]]:
-    configs = [spec.config(r) for r in runs]
-    controller = spec.controller(runs[0].controller).build(spec.params, spec.control_dt, len(runs))
-    rollouts = simulate_batch(
-        configs, constant_reference(*spec.reference), controller=controller, record=RECORD, nthread=nthread
-    )
-    return [score(spec, run, rollout) for run, rollout in zip(runs, rollouts, strict=True)]
-
-
-def run_chunk(spec: CampaignSpec, runs: Sequence[Run], nthread: int = 1) -> list[dict[str, Any]]:
-    """The rows of ``runs`` (one controller) flown in one batch; a run that raises becomes an error row."""
-    try:
-        return _fly(spec, runs, nthread)
-    except Exception as exc:  # find the run that raised: fly them one at a time
-        if len(runs) == 1:
-            log.warning("run %s raised %s: %s", runs[0].run_id, type(exc).__name__, exc)
-            return [error_row(runs[0], exc)]
-        log.info("chunk of %d runs raised %s; flying its runs one at a time", len(runs), type(exc).__name__)
-        return [row for run in runs for row in run_chunk(spec, [run], nthread)]
 
 
 # ---------------------------------------------------------------------- local backend
@@ -210,9 +161,7 @@ def run_campaign(
     simulated = 0.0
     try:
         if backend == "ray":
-            from quadsim.campaigns.ray_backend import execute
-
-            stream = execute(spec, pending, address=address, num_cpus=workers, nthread=nthread)
+            stream = ray_backend.execute(spec, pending, address=address, num_cpus=workers, nthread=nthread)
         else:
             stream = _local(spec, pending, workers, nthread)
         for chunk, rows in stream:
