@@ -13,6 +13,7 @@ Subcommands
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
+``quadsim airframes``            the airframe presets with sources, and their controllability after a rotor loss
 ``quadsim steps``                PID and position-hold step responses on the MuJoCo plant
 ``quadsim bench NAME``           speed benchmarks of the engine (one JSON line each)
 ``quadsim info``                 versions of quadsim and its key dependencies, the GL back-end, whether rendering works
@@ -181,6 +182,13 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 def _cmd_model(args: argparse.Namespace) -> int:
+    if args.airframe:
+        from quadsim.physics.airframe import Airframe
+        from quadsim.physics.airframe_model import write_airframe_model
+
+        airframe = Airframe.load(args.airframe)
+        print(f"wrote {write_airframe_model(airframe, args.out, motor_lag=args.motor_lag)}")
+        return 0
     from quadsim.physics.model import build_spec
 
     spec = build_spec(QuadParams.preset(args.preset))
@@ -188,6 +196,16 @@ def _cmd_model(args: argparse.Namespace) -> int:
     with open(args.out, "w") as fh:
         fh.write(spec.to_xml())
     print(f"wrote {args.out}")
+    return 0
+
+
+def _cmd_airframes(args: argparse.Namespace) -> int:
+    from quadsim.physics.airframe import presets_table
+    from quadsim.physics.controllability import airframes_table
+
+    print(presets_table())
+    print()
+    print(airframes_table())
     return 0
 
 
@@ -296,10 +314,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     p.set_defaults(func=_cmd_params)
 
-    p = sub.add_parser("model", help="write the MJCF filled from a preset")
+    p = sub.add_parser("model", help="write the MJCF filled from a preset or an airframe")
     p.add_argument("--out", required=True, help="output .xml path")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    p.add_argument("--airframe", help="an airframe preset (quadsim airframes) or .toml file, instead of --preset")
+    p.add_argument(
+        "--motor-lag", choices=("exact", "up", "down", "none"), default="exact",
+        help="with --airframe: the rotor actuators' thrust lag (airframes whose tau_up != tau_down need up, down or "
+        "none)",
+    )  # fmt: skip
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("airframes", help="airframe presets with their sources, and controllability after a rotor loss")
+    p.set_defaults(func=_cmd_airframes)
 
     p = sub.add_parser("steps", help="PID step responses on the MuJoCo plant (Markdown table)")
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper")

@@ -84,3 +84,21 @@ def test_validate_sweep_dt_writes_the_table_and_the_cheapest_setting(tmp_path, c
     assert cheapest_step(table) is table[1] and cheapest_step([table[2]]) is None
     assert main(["validate", "--sweep-dt", "--out", str(tmp_path), "--cases", "1", "--quiet"]) == 0
     assert "Cheapest setting within 1e-05 m and 1e-05 rad: RK4 at" in (tmp_path / "sweep_dt.md").read_text()
+
+
+def test_airframes_prints_the_presets_and_the_controllability_table(capsys):
+    assert main(["airframes"]) == 0
+    out = capsys.readouterr().out
+    assert "| `crazyflie2x` |" in out and "| `firefly` |" in out
+    rows = {tuple(line.split()[:3]): line.split()[3:] for line in out.splitlines() if line.startswith("firefly")}
+    assert rows[("firefly", "PNPNPN", "1")][1] == "no" and rows[("firefly_ppnnpn", "PPNNPN", "1")][1] == "yes"
+
+
+def test_model_for_an_airframe_has_a_rotor_actuator_per_rotor(tmp_path, capsys):
+    path = tmp_path / "firefly.xml"
+    assert main(["model", "--airframe", "firefly", "--motor-lag", "up", "--out", str(path)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(path))
+    names = [model.actuator(i).name for i in range(model.nu)]
+    assert sum(name.startswith("rotor") for name in names) == 6, names
+    assert main(["model", "--airframe", "firefly", "--out", str(path)]) == 2  # two time constants: choose one
+    assert "motor_lag" in capsys.readouterr().err
