@@ -63,10 +63,14 @@ def run(spec, args: argparse.Namespace, spec_text: str | None):
     """Run ``spec`` with the options of :func:`run_parser`; prints the summary line; returns the CampaignResult."""
     from quadsim.campaigns.runner import run_campaign
 
-    result = run_campaign(
-        spec, args.out, spec_text=spec_text, backend=args.backend, workers=args.workers, nthread=args.nthread,
-        address=args.address, resume=args.resume, progress=not args.quiet,
-    )  # fmt: skip
+    try:
+        result = run_campaign(
+            spec, args.out, spec_text=spec_text, backend=args.backend, workers=args.workers, nthread=args.nthread,
+            address=args.address, resume=args.resume, progress=not args.quiet,
+        )  # fmt: skip
+    except KeyboardInterrupt:  # its workers (or its local Ray instance) are ended already: say how to go on
+        print(f"interrupted: the finished chunks are in {args.out}; finish with --resume", file=sys.stderr)
+        raise SystemExit(130) from None
     outcomes = result.table.column("outcome").to_pylist()
     summary = {
         "campaign": spec.name, "runs": len(outcomes), "flown_runs": result.flown_runs,

@@ -1,19 +1,24 @@
 """The Ray backend of campaigns: each chunk a Ray task, on a local Ray instance or on a cluster.
 
-Install with ``pip install quadsim[ray]``. With no ``address`` :func:`execute` starts a local instance with
-``num_cpus`` CPUs and shuts it down at the end; with one (``ray start --head`` prints it, ``auto`` finds a running
-local one) it joins that cluster, whose nodes need quadsim installed (and any user controller module importable).
-A task flies a whole chunk (:func:`quadsim.campaigns.chunks.run_chunk`) with the spec shared once through the
-object store; its rows come back to the driver, which writes them. Every run's seed is its own, so the table is
-the local backend's, row for row.
+Install with ``pip install quadsim[ray]``. With no ``address`` (and no ``RAY_ADDRESS`` in the environment)
+:func:`execute` starts a local instance with ``num_cpus`` CPUs, in a helper process of its own session
+(:class:`~quadsim.campaigns.lifetime.LocalRayHead`), and shuts it down at the end; the instance ends with this
+process however it ends: a SIGKILLed driver leaves no Ray process behind. With an address (``ray start --head``
+prints one, ``auto`` finds a running local one) it joins that cluster, which it never stops; its nodes need quadsim
+installed (and any user controller module importable). Ray already initialised in this process (``ray.init`` by the
+caller) is used as it is. A task flies a whole chunk (:func:`quadsim.campaigns.chunks.run_chunk`) with the spec
+shared once through the object store; its rows come back to the driver, which writes them. Every run's seed is its
+own, so the table is the local backend's, row for row.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator, Sequence
 from typing import Any
 
 from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
+from quadsim.campaigns.lifetime import LocalRayHead
 from quadsim.campaigns.spec import CampaignSpec
 
 __all__ = ["execute"]
@@ -41,12 +46,18 @@ def execute(
 ) -> Iterator[tuple[Chunk, list[dict[str, Any]]]]:
     """Yield (chunk, rows) for each of the ``pending`` chunks as their Ray tasks finish."""
     ray = _import_ray()
-    started = False
+    started, head = False, None
     if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS") or None
         if address is None:
-            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
-        else:
+            head = LocalRayHead(num_cpus=num_cpus)
+            address = head.address
+        try:
             ray.init(address=address, log_to_driver=False, configure_logging=False)
+        except BaseException:
+            if head is not None:
+                head.close()
+            raise
         started = True
     try:
         task = ray.remote(num_cpus=1)(_chunk_task)
@@ -59,3 +70,5 @@ def execute(
     finally:
         if started:
             ray.shutdown()
+        if head is not None:
+            head.close()

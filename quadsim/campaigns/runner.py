@@ -19,12 +19,18 @@ Backends:
             (``quadsim bench campaign`` measures both).
 ``ray``     each chunk a Ray task (:mod:`quadsim.campaigns.ray_backend`): a local Ray instance, or a cluster's
             (``address``).
+
+Nothing a campaign started outlives it: the workers end with the driver however it ends, SIGKILL included
+(:func:`~quadsim.campaigns.lifetime.die_with_parent`), and on Ctrl-C or an error the chunks in flight are dropped
+and the workers killed at once (the finished chunks stay for ``resume``); a local Ray instance ends with the driver
+too (:class:`~quadsim.campaigns.lifetime.LocalRayHead`), a cluster's is left as it was.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -36,6 +42,7 @@ import pyarrow as pa
 
 from quadsim.campaigns import ray_backend, results
 from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
+from quadsim.campaigns.lifetime import die_with_parent
 from quadsim.campaigns.spec import CampaignSpec
 
 __all__ = ["BACKENDS", "CampaignResult", "Chunk", "chunks_of", "run_campaign", "run_chunk"]
@@ -59,7 +66,9 @@ class CampaignResult:
 _WORKER: tuple[CampaignSpec, list[Chunk]] | None = None  # a local worker's spec and chunks
 
 
-def _init_worker(spec: CampaignSpec) -> None:
+def _init_worker(spec: CampaignSpec, driver: int) -> None:
+    die_with_parent(driver)  # first: a worker never outlives its driver, even a SIGKILLed one
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's to handle: it ends the workers
     global _WORKER
     _WORKER = (spec, chunks_of(spec))
 
@@ -76,11 +85,31 @@ def _local(
         for chunk in pending:
             yield chunk, run_chunk(spec, chunk.runs, nthread)
         return
+    # fork: ProcessPoolExecutor forks every worker in the thread of the first submit (this generator's, which
+    # waits for them to the end), the thread whose end fires their parent-death signal (lifetime.die_with_parent);
+    # no max_tasks_per_child, which would fork replacements from the pool's own thread
     context = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(spec,)) as pool:
+    pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(spec, os.getpid()))
+    try:
         futures = {pool.submit(_worker_chunk, chunk.index, nthread): chunk for chunk in pending}
         for future in as_completed(futures):
             yield futures[future], future.result()
+    except BaseException:  # Ctrl-C, an error, or the caller stopped (GeneratorExit): drop the chunks in flight
+        _kill_pool(pool)
+        raise
+    pool.shutdown()
+
+
+def _kill_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel the pool's pending chunks and SIGKILL its workers, without waiting for the chunks they fly."""
+    kill = getattr(pool, "kill_workers", None)  # Python 3.14; before it, the pool's processes by their private name
+    if kill is not None:
+        kill()
+        return
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.kill()
 
 
 def _default_workers() -> int:
@@ -112,8 +141,8 @@ def run_campaign(
     nthread
         Physics threads per chunk (default: the cores divided among the workers).
     address
-        Ray: the cluster to join (``ray start --head`` prints it; ``auto`` finds a local one); None starts a
-        local instance.
+        Ray: the cluster to join (``ray start --head`` prints it; ``auto`` finds a local one), never stopped by
+        quadsim; None: ``RAY_ADDRESS`` if set, else a local instance that ends with this process.
     resume
         Keep the finished chunks of an earlier run of the same spec, by the same quadsim version, in ``out`` and
         fly the rest. Without it, a folder that already holds a campaign is an error (nothing is overwritten).
@@ -159,6 +188,7 @@ def run_campaign(
 
         bar = tqdm(total=len(spec.runs), initial=sum(len(expected[i]) for i in done), unit="run", desc=spec.name)
     simulated = 0.0
+    stream = None
     try:
         if backend == "ray":
             stream = ray_backend.execute(spec, pending, address=address, num_cpus=workers, nthread=nthread)
@@ -170,6 +200,8 @@ def run_campaign(
             if bar is not None:
                 bar.update(len(rows))
     finally:
+        if stream is not None:  # now, not when collected: a stopped stream ends its workers or its Ray instance
+            stream.close()
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start
