@@ -36,19 +36,79 @@ def test_registered_ids_pass_both_checkers(env_id):
     env = gym.make(f"quadsim:{env_id}")
     check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=True)
-    for key, value in ENV_IDS[env_id].items():  # the id's defaults reach the task
-        task = env.unwrapped.task
-        seen = {"action": task.action_mode.name, "task": task.task_name, "observation": task.observation}
-        if key in seen and not (key == "observation" and value == "paper"):
-            assert seen[key] == value
+
+
+#: The README's table of registered ids ("Beyond one axis"), written out: action mode and size, observation and
+#: size, task, default faults, observer / FTC, agent step (s) and episode (s, and so agent steps).
+README_IDS = {
+    "QuadFault-v0": {
+        "action": "axis", "action_shape": (1,), "axis": "psi", "observation": "measurement", "obs_shape": (3,),
+        "task": "setpoint", "faults": None, "observer": True, "ftc": True, "agent_dt": 0.1, "episode_s": 100.0,
+    },
+    "QuadFaultHover-v0": {
+        "action": "thrust_rates", "action_shape": (4,), "observation": "state", "obs_shape": (22,), "task": "hover",
+        "target_range": 0.5, "faults": None, "observer": True, "ftc": True, "agent_dt": 0.02, "episode_s": 5.0,
+    },
+    "QuadFaultRotors-v0": {
+        "action": "rotors", "action_shape": (4,), "observation": "state", "obs_shape": (26,), "fault_estimates": True,
+        "task": "fault_recovery", "faults": "one rotor, 0-40 %, 1-3 s", "observer": True, "ftc": False,
+        "agent_dt": 0.01, "episode_s": 5.0,
+    },
+    "QuadFaultTrack-v0": {
+        "action": "thrust_rates", "action_shape": (4,), "observation": "state", "obs_shape": (22,),
+        "task": "trajectory", "trajectory": "figure8", "target_range": 0.5, "period": 20.0, "faults": None,
+        "observer": True, "ftc": True, "agent_dt": 0.02, "episode_s": 20.0,
+    },
+}  # fmt: skip
+
+
+def test_every_registered_id_is_in_the_readme_table():
+    assert set(ENV_IDS) == set(README_IDS)
+    assert all(env_id in gym.registry for env_id in README_IDS)
+
+
+@pytest.mark.parametrize("env_id", sorted(README_IDS))
+def test_registered_ids_have_the_readme_defaults(env_id):
+    """What ``gym.make(id)`` builds, against the README's table (not against ENV_IDS, which registers them)."""
+    want = README_IDS[env_id]
+    env = gym.make(f"quadsim:{env_id}").unwrapped
+    task, config = env.task, env.loop.configs[0]
+    assert env.action_space.shape == want["action_shape"] and task.action_mode.name == want["action"]
+    assert env.observation_space.shape == want["obs_shape"] and task.observation == want["observation"]
+    assert ("fault_estimates" in task.layout.names) == want.get("fault_estimates", False)
+    assert task.task_name == want["task"]
+    assert (config.observer, config.ftc) == (want["observer"], want["ftc"])
+    assert env.agent_dt == want["agent_dt"]
+    assert env.episode_steps == round(want["episode_s"] / want["agent_dt"])
+    if "axis" in want:
+        assert env.axis == want["axis"]
+    for key in ("target_range", "trajectory"):
+        if key in want:
+            assert getattr(task.targets, key) == want[key]
+    if "period" in want:
+        assert 2 * np.pi / task.targets.w == pytest.approx(want["period"])
+    if want["faults"] is None:
+        assert task.fault_source is None
+    else:  # one rotor losing 0-40 % of its effectiveness at 1-3 s
+        assert task.fault_source == RotorFaultDistribution(
+            rotors=("rotor1", "rotor2", "rotor3", "rotor4"), probability=1.0, max_faults=1, effectiveness=(0.6, 1.0),
+            onset=(1.0, 3.0),
+        )  # fmt: skip
+
+
+#: Rotor faults drawn per episode that act inside the short episodes below (0.15 to 1.5 s), and their healthy twin:
+#: the same draws (the same generator calls) at effectiveness 1, so that everything else about the flight is equal.
+EARLY_ROTOR_FAULT = RotorFaultDistribution(effectiveness=(0.6, 0.8), onset=(0.0, 0.05))
+HEALTHY_TWIN = RotorFaultDistribution(effectiveness=(1.0, 1.0), onset=(0.0, 0.05))
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
 def test_vector_env_k_equals_the_single_env(env_id):
     """Env k of the id's native vector env flies as a single env reset with seed s + k (random actions, through
-    episode ends)."""
+    episode ends), with a rotor fault drawn per episode that acts inside every episode: the single env's flight
+    differs from its healthy twin's (the same draws at effectiveness 1), so the fault is part of what is compared."""
     n, k, steps = 3, 2, 40
-    kwargs = {"episode_steps": 15}
+    kwargs = {"episode_steps": 15, "faults": EARLY_ROTOR_FAULT}
     venv = gym.make_vec(f"quadsim:{env_id}", num_envs=n, vectorization_mode="vector_entry_point",
                         autoreset_mode="SameStep", **kwargs)  # fmt: skip
     single = gym.make(f"quadsim:{env_id}", **kwargs).unwrapped
@@ -57,14 +117,24 @@ def test_vector_env_k_equals_the_single_env(env_id):
     obs_v, _ = venv.reset(seed=10)
     obs_s, _ = single.reset(seed=10 + k)
     np.testing.assert_array_equal(obs_v[k], obs_s)
+    twin = gym.make(f"quadsim:{env_id}", **kwargs | {"faults": HEALTHY_TWIN}).unwrapped
+    twin.reset(seed=10 + k)
+    twin_flying, fault_changed_the_flight = True, False
     for t in range(steps):
         obs_v, rew_v, term_v, trunc_v, info_v = venv.step(actions[t])
         obs_s, rew_s, term_s, trunc_s, _info_s = single.step(actions[t, k])
         assert (rew_v[k], term_v[k], trunc_v[k]) == (rew_s, term_s, trunc_s)
+        if twin_flying:  # the first episode, flown again without the fault
+            obs_h, _, term_h, trunc_h, _ = twin.step(actions[t, k])
+            fault_changed_the_flight |= not np.array_equal(obs_s, obs_h)
+            twin_flying = not (term_h or trunc_h or term_s or trunc_s)
         if term_s or trunc_s:
             np.testing.assert_array_equal(info_v["final_obs"][k], obs_s)
+            (fault,) = single.loop.schedules[0].faults
+            assert fault.onset < 15 * single.agent_dt and fault.effectiveness <= 0.8  # acted within the episode
             obs_s, _ = single.reset()
         np.testing.assert_array_equal(obs_v[k], obs_s)
+    assert fault_changed_the_flight, "the rotor fault did not change the flight within the compared window"
     venv.close()
 
 
@@ -155,6 +225,36 @@ def test_sensors_observation_is_what_the_controllers_see():
     assert obs[cols["output_error"]].shape == (6,)
 
 
+@pytest.mark.parametrize(
+    ("observation", "part"),
+    [
+        ("sensors", "outputs"),
+        pytest.param("paper", "axis", marks=pytest.mark.xfail(strict=True, reason=(
+            "AxisTask._observation returns no clipped flags for the paper observation: _observe clips y and e to "
+            "their bound without reporting it"))),
+    ],
+)  # fmt: skip
+def test_observation_clipped_reports_a_value_past_its_bound(observation, part):
+    """A z sensor biased by 60 m from 0.05 s on puts the measured height past its 50-m bound: the observation holds
+    the bound, stays in its space, and ``info["observation_clipped"]`` is set from then on, not before."""
+    bias = FaultSchedule((FaultSpec(target="z", kind="bias_gain", onset=0.05, beta=60.0),))
+    if observation == "sensors":
+        env = QuadFaultEnv(action="virtual_accel", task="hover", observation="sensors", agent_dt=0.02, faults=bias,
+                           observer=False, ftc=False)  # fmt: skip
+        a = np.zeros(4, dtype=np.float32)
+    else:
+        env = QuadFaultEnv(axis="z", agent_dt=0.02, faults=bias, observer=False, ftc=False)
+        a = np.zeros(1, dtype=np.float32)
+    env.reset(seed=0)
+    flags = []
+    for _ in range(5):
+        obs, _, terminated, _, info = env.step(a)
+        assert env.observation_space.contains(obs) and not terminated
+        flags.append(info["observation_clipped"])
+    assert obs[env.task.layout.slices[part]][0] == 50.0  # the measured z, 61 m, held at its bound
+    assert flags == [False, False, True, True, True]  # steps end at 0.02, 0.04 s (before the onset), 0.06 s, ...
+
+
 def test_trajectory_targets():
     home = np.array([[0.0, 0.0, 1.0], [1.0, 2.0, 1.0]])
     fig8 = TaskTargets("trajectory", home, target_range=0.5, period=20.0, trajectory="figure8")
@@ -191,20 +291,66 @@ def test_position_reward_terms_and_success():
 
 
 def test_fault_recovery_draws_rotor_faults_per_episode():
+    """fault_recovery off the axis mode draws one rotor fault per episode (README: one rotor losing 0-40 % of its
+    effectiveness at 1-3 s): over 60 seeds every draw is one loss of effectiveness of one rotor in those ranges, the
+    draws fill them (each rotor, losses near 0 and 40 %, onsets near 1 and 3 s), and they are seeded: the same seed
+    draws the same fault, an unseeded reset the next one of the stream."""
     env = QuadFaultEnv(action="rotors", task="fault_recovery", observation="state", agent_dt=0.01, episode_steps=20)
-    names = set()
-    for seed in range(4):
+
+    def draw(seed=None):
         env.reset(seed=seed)
-        schedule = env.loop.schedules[0]
-        (spec,) = schedule.faults
-        assert spec.target.value.startswith("rotor") and 0.6 <= spec.effectiveness <= 1.0
-        assert 1.0 <= spec.onset <= 3.0
-        names.add(spec.target.value)
-    assert len(names) > 1
+        (spec,) = env.loop.schedules[0].faults
+        return spec
+
+    draws = [draw(seed) for seed in range(60)]
+    for spec in draws:
+        assert spec.kind.value == "loss_of_effectiveness" and spec.end is None
+        assert 0.6 <= spec.effectiveness <= 1.0 and 1.0 <= spec.onset <= 3.0
+    assert {spec.target.value for spec in draws} == {"rotor1", "rotor2", "rotor3", "rotor4"}
+    effectiveness = [spec.effectiveness for spec in draws]
+    onsets = [spec.onset for spec in draws]
+    assert min(effectiveness) < 0.65 and max(effectiveness) > 0.95
+    assert min(onsets) < 1.2 and max(onsets) > 2.8
+    assert len(set(effectiveness)) == len(draws)  # a draw per episode, not one per env
+    assert draw(7) == draws[7] and draw(3) == draws[3]  # seeded
+    draw(7)
+    second, third = draw(), draw()
+    assert second != draws[7] and third != second  # each reset draws anew
+    draw(7)
+    assert draw() == second  # the unseeded resets continue the seeded stream
     with pytest.raises(ValueError, match="effectiveness"):
         RotorFaultDistribution(effectiveness=(0.5, 1.5))
     with pytest.raises(ValueError, match="rotors"):
         RotorFaultDistribution(rotors=("rotor5",))
+
+
+@pytest.mark.parametrize("action", WHOLE)
+@pytest.mark.parametrize(("channel", "beta"), [("T", -0.5), ("tau_phi", 0.002)])
+def test_ftc_compensates_actuator_faults_in_whole_vehicle_modes(action, channel, beta):
+    """The action modes' table: FTC's input side acts in every whole-vehicle mode. Holding a = 0 (hover, no feedback
+    from the agent) under a bias on the thrust (-0.5 N) or the roll torque (2 mN m) from 0.5 s: with FTC the
+    observer's estimate is subtracted from u and the vehicle stays within 0.2 m of its start; without, the thrust bias
+    drops it to the floor and the torque bias rolls it away (at least 5 times farther). The observer estimates the
+    fault in both."""
+    fault = FaultSchedule((FaultSpec(target=channel, kind="bias_gain", onset=0.5, beta=beta),))
+    drift, terminations = {}, {}
+    for ftc in (True, False):
+        env = QuadFaultEnv(action=action, task="hover", observation="state", agent_dt=0.02, episode_steps=150,
+                           target_range=1e-6, faults=fault, ftc=ftc)  # fmt: skip
+        env.reset(seed=0)
+        start = env.loop.plant.position[0].copy()
+        worst = 0.0
+        for _ in range(150):
+            _obs, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+            worst = max(worst, float(np.linalg.norm(env.loop.plant.position[0] - start)))
+            if terminated or truncated:
+                break
+        drift[ftc], terminations[ftc] = worst, info["termination"]
+        assert info["f_hat"][channel] == pytest.approx(beta, rel=1e-3)  # the observer acts with or without FTC
+    assert terminations[True] is None and drift[True] < 0.2
+    assert drift[False] > 5 * drift[True]
+    if channel == "T":
+        assert terminations[False].startswith("crash")
 
 
 def test_svec_env_reports_success():
