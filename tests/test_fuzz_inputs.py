@@ -343,18 +343,60 @@ def test_campaign_spec_builds_or_names_the_key(document: dict, named: bool) -> N
 @example(fields={"alpha": 1e308}, target="T")  # was accepted: alpha u = inf reached the env's info
 @example(fields={"kind": "stuck", "value": -1e300}, target="rotor1")  # was accepted
 def test_fault_spec_builds_or_names_the_field(fields: dict, target: Any) -> None:
+    """A FaultSpec is built with every parameter finite and in its range (:data:`FAULT_RANGES`), or raises
+    ValueError naming the field; a number out of range is refused with the range it must lie in."""
     try:
         spec = FaultSpec(target=target, **fields)
     except ValueError as exc:
         names = re.findall(r"FaultSpec\.(\w+)", str(exc))
         assert names and names[0] in {"target", "kind", *fields}, exc
         assert ALLOWED.search(str(exc)) or "lie in" in str(exc) or "real number" in str(exc), exc
+        out_of_range = re.match(r"FaultSpec\.(\w+) must lie in (.+), got ", str(exc))
+        if out_of_range:
+            assert out_of_range.group(2) == FAULT_RANGES[out_of_range.group(1)], exc
         return
-    for name in ("onset", "period", "delay"):  # times: finite, not bounded
-        assert math.isfinite(getattr(spec, name))
-    for name in ("alpha", "beta", "rate", "sigma", "duty", "effectiveness"):
-        assert math.isfinite(getattr(spec, name)) and abs(getattr(spec, name)) <= 1e6
+    for name, (lo, hi) in FAULT_BOUNDS.items():
+        value = getattr(spec, name)
+        if name == "value" and value is None:  # hold the nominal value
+            continue
+        assert math.isfinite(value) and lo <= value <= hi, (name, value)
+    assert spec.period > 0 and spec.duty > 0
     assert isinstance(spec.is_active(spec.onset), bool)
+
+
+#: The range of each numeric FaultSpec field, as its error message gives it, and as numbers.
+FAULT_RANGES = {
+    "onset": "[0, inf]", "alpha": "[0, 1000]", "beta": "[-1e+06, 1e+06]", "value": "[-1e+06, 1e+06]",
+    "rate": "[-1e+06, 1e+06]", "sigma": "[0, 1e+06]", "period": "(0, inf]", "duty": "(0, 1]",
+    "effectiveness": "[0, 1]", "delay": "[0, 60]",
+}  # fmt: skip
+FAULT_BOUNDS = {
+    "onset": (0.0, math.inf), "alpha": (0.0, 1e3), "beta": (-1e6, 1e6), "value": (-1e6, 1e6), "rate": (-1e6, 1e6),
+    "sigma": (0.0, 1e6), "period": (0.0, math.inf), "duty": (0.0, 1.0), "effectiveness": (0.0, 1.0),
+    "delay": (0.0, 60.0),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("target", "kind", "field", "value"),
+    [
+        ("rotor1", "stuck", "value", -1e300),  # the fuzzer's counterexample: was accepted
+        ("T", "stuck", "value", 1.5e6),
+        ("T", "bias_gain", "alpha", 1e308),
+        ("T", "bias_gain", "alpha", -0.1),
+        ("T", "bias_gain", "beta", -2e6),
+        ("T", "drift", "rate", 1e7),
+        ("phi", "noise", "sigma", -1e-3),
+        ("T", "intermittent", "period", 0.0),
+        ("T", "intermittent", "duty", 1.5),
+        ("rotor2", "loss_of_effectiveness", "effectiveness", 1.01),
+        ("z", "delay", "delay", 61.0),
+        ("T", "bias_gain", "onset", -1.0),
+    ],
+)
+def test_fault_spec_out_of_range_names_the_field_and_its_range(target, kind, field, value):
+    with pytest.raises(ValueError, match=rf"^FaultSpec\.{field} must lie in {re.escape(FAULT_RANGES[field])}, got "):
+        FaultSpec(target=target, kind=kind, **{field: value})
 
 
 @settings(max_examples=examples(150))
@@ -435,7 +477,22 @@ ENV_KWARGS = {
     "sensors": st.one_of(st.just(("z", "phi", "theta", "psi", "x", "y")), py_junk),
     "observer_model": st.one_of(st.sampled_from(["paper", "full"]), py_junk),
 }
-ENV_KEYWORDS = re.compile(r"QuadFaultEnv|SimulationConfig|wind|unknown fault preset|FaultSpec")
+#: The keyword a cross-field error names when only its partner was passed: ftc=True (the default) needs observer.
+PARTNERS = {"ftc": {"observer"}, "control_dt": {"agent_dt", "physics_dt"}, "physics_dt": {"control_dt"}}
+
+
+def named_keyword(message: str) -> str | None:
+    """The keyword an env error names first: ``QuadFaultEnv: NAME ...``, ``QuadFaultEnv: NAME.key: ...`` (a wind
+    table) or ``SimulationConfig.NAME ...`` (a keyword passed on to the loop's config)."""
+    match = re.match(r"(?:QuadFaultEnv: |SimulationConfig\.)(\w+)", message)
+    return match.group(1) if match else None
+
+
+def assert_names_the_keyword(message: str, kwargs: dict) -> None:
+    """The message names a keyword that was passed (or the partner of a cross-field check) and what is allowed."""
+    name = named_keyword(message)
+    assert name is not None and (name in kwargs or PARTNERS.get(name, set()) & set(kwargs)), (message, sorted(kwargs))
+    assert ALLOWED.search(message) or "one of" in message, message
 
 
 def finite_everywhere(value: Any) -> bool:
@@ -466,7 +523,11 @@ def test_env_keywords_build_or_name_the_keyword(kwargs: dict, actions: list[floa
     try:
         env = QuadFaultEnv(**kwargs)
     except ValueError as exc:
-        assert ENV_KEYWORDS.search(str(exc)), exc
+        if str(exc).startswith("unknown fault preset") and isinstance(kwargs.get("faults"), str):
+            # preset()'s message, which names the presets but not the keyword (test_env_faults_error_names_faults)
+            assert "allowed" in str(exc), exc
+        else:
+            assert_names_the_keyword(str(exc), kwargs)
         event("rejected")
         return
     event("valid env")
@@ -479,6 +540,50 @@ def test_env_keywords_build_or_name_the_keyword(kwargs: dict, actions: list[floa
         if terminated or truncated:
             break
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"tolerance": 0.0}, "QuadFaultEnv: tolerance must be a finite number > 0, got 0.0"),
+        ({"tolerance": "0.01"}, "QuadFaultEnv: tolerance must be a finite number > 0, got '0.01'"),
+        ({"integral_limit": 1e39}, "QuadFaultEnv: integral_limit must be <= 1e+09, got 1e+39"),
+        ({"integral_limit": None}, "QuadFaultEnv: integral_limit must be a finite number > 0, got None"),
+        ({"episode_steps": 0}, "QuadFaultEnv: episode_steps must be an integer >= 1, got 0"),
+        ({"episode_steps": True}, "QuadFaultEnv: episode_steps must be an integer >= 1, got True"),
+        ({"agent_dt": -0.1}, "QuadFaultEnv: agent_dt must be a finite number > 0 s, got -0.1"),
+        ({"agent_dt": 0.015}, "QuadFaultEnv: agent_dt (0.015) must be a positive multiple of control_dt (0.01), at "
+                              "most 10000 times it"),
+        ({"control_dt": float("nan")}, "QuadFaultEnv: control_dt must be a finite number > 0 s, got nan"),
+        ({"physics_dt": 1e-12}, "QuadFaultEnv: physics_dt must be >= control_dt / 10000 = 1e-06 s, got 1e-12"),
+        ({"target_range": 30.0}, "QuadFaultEnv: target_range must be a number in (0, 25] m, got 30.0"),
+        ({"period": 0.0}, "QuadFaultEnv: period must be a finite number > 0 s, got 0.0"),
+        ({"success_band": -1.0}, "QuadFaultEnv: success_band must be a finite number > 0 or None, got -1.0"),
+        ({"setpoint_range": (2.0, 1.0)}, "QuadFaultEnv: setpoint_range must be finite (low, high) with low <= high"),
+        ({"sensor_noise_std": 5}, "QuadFaultEnv: sensor_noise_std must be 4 numbers >= 0 (m, rad) on [z, phi, "
+                                  "theta, psi], got 5"),
+        ({"sensor_noise_std": (0, 0, -1, 0)}, "SimulationConfig.sensor_noise_std must be 4 numbers >= 0"),
+        ({"axis": "x"}, "QuadFaultEnv: axis must be one of ('z', 'phi', 'theta', 'psi'), got 'x'"),
+        ({"reward": "sparse"}, "QuadFaultEnv: reward must be one of ('paper', 'dense')"),
+        ({"observer_model": "huge"}, "SimulationConfig.observer_model must be one of ['paper', 'full']"),
+        ({"observer": False}, "SimulationConfig.ftc needs observer=True"),
+        ({"params": "paper"}, "QuadFaultEnv: params must be a QuadParams or None, got str"),
+        ({"wind": {"kind": "breeze"}}, "QuadFaultEnv: wind.kind: unknown kind 'breeze'; allowed: "),
+        ({"faults": 5}, "QuadFaultEnv: faults must be None, a preset name, a FaultSchedule"),
+    ],
+)  # fmt: skip
+def test_env_keyword_errors_name_the_keyword_and_its_range(kwargs: dict, message: str) -> None:
+    """Each keyword's error names the keyword and the range (or the choices) the code allows."""
+    with pytest.raises(ValueError) as exc:
+        QuadFaultEnv(**kwargs)
+    assert str(exc.value).startswith(message), exc.value
+    assert_names_the_keyword(str(exc.value), kwargs)
+
+
+@pytest.mark.xfail(strict=True, reason="parse_faults passes preset()'s error on, which does not name the keyword")
+def test_env_faults_error_names_faults() -> None:
+    with pytest.raises(ValueError, match=r"^QuadFaultEnv: faults"):
+        QuadFaultEnv(faults="paper-9")
 
 
 @pytest.fixture(scope="module")
