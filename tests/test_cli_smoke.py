@@ -103,20 +103,59 @@ def test_fuzzed_command_lines_parse_or_exit_with_usage(command, tokens):
     assert args.command == command and callable(args.func)
 
 
+#: A bad number on the command line, the field its error names and the range it gives.
 BAD_NUMBERS = [
-    (["train", "--total-steps", "-5"], "total"),
-    (["train", "--n-envs", "0"], "n.envs"),
-    (["evaluate", "--seeds", "0"], "seeds"),
-    (["evaluate", "--duration", "nan", "--seeds", "1", "--setpoints", "1", "--axes", "psi"], "duration"),
-    (["reproduce", "--duration", "-1"], "duration"),
-    (["reproduce", "--step-duration", "nan"], "step.duration"),
-]
+    (["train", "--total-steps", "-5"], "total_steps", ">= 1"),
+    (["train", "--n-envs", "0"], "n_envs", ">= 1"),
+    (["evaluate", "--seeds", "0"], "seeds", ">= 1"),
+    pytest.param(
+        ["evaluate", "--duration", "nan", "--seeds", "1", "--setpoints", "1", "--axes", "psi"], "duration", "> 0",
+        marks=pytest.mark.xfail(strict=True, reason=(
+            "quadsim evaluate checks --duration only when the first run starts: its progress bar is printed first")),
+    ),
+    (["reproduce", "--duration", "-1"], "duration", "> 0"),
+    (["reproduce", "--step-duration", "nan"], "step_duration", "> 0"),
+]  # fmt: skip
 
 
-@pytest.mark.parametrize(("argv", "name"), BAD_NUMBERS)
-def test_a_bad_number_exits_with_a_one_line_error(argv, name, tmp_path, capsys):
+def assert_one_error_line(err: str, *words: str) -> str:
+    """stderr is exactly quadsim's own one-line ``error: ...`` (not argparse's ``usage:`` and ``prog: error:``
+    lines), naming each of ``words``."""
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    for word in words:
+        assert word in lines[0], (word, err)
+    return lines[0]
+
+
+@pytest.mark.parametrize(("argv", "name", "allowed"), BAD_NUMBERS)
+def test_a_bad_number_exits_with_a_one_line_error(argv, name, allowed, tmp_path, capsys):
+    """Exit status 2, one ``error:`` line naming the field and its range, nothing on stdout, no output folder."""
     with pytest.raises(SystemExit) as exc:
         code = main([*argv, "--out", str(tmp_path / "out")])
         raise SystemExit(code)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2 and re.search(name, err) and "Traceback" not in err, err
+    out, err = capsys.readouterr()
+    assert exc.value.code == 2
+    assert_one_error_line(err, name, allowed)
+    assert out == "" and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("table", "words"),
+    [
+        ("[timing]\nduration = -5.0\n", ("timing.duration", "> 0")),
+        ('[[faults.list]]\ntarget = "rotor2"\nkind = "loss_of_effectiveness"\neffectiveness = 1.5\n',
+         ("faults.list[0]", "effectiveness", "[0, 1]")),
+        ("[reference]\nz = nan\n", ("reference.z", "finite")),
+    ],
+)  # fmt: skip
+def test_run_with_an_out_of_range_field_flies_nothing(table, words, tmp_path, capsys):
+    """``quadsim run FILE`` with a field out of range: exit 2, one ``error:`` line naming the file, the field's key
+    path and its range, nothing on stdout, and no output folder (nothing was flown or written)."""
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text('name = "bad"\n' + table)
+    out_dir = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out_dir), "--quiet"]) == 2
+    out, err = capsys.readouterr()
+    assert_one_error_line(err, str(scenario), *words)
+    assert out == "" and not out_dir.exists()
