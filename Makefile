@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: demo validate test test-explore bench lint clean
+.PHONY: demo validate test test-explore mutate bench lint clean
 
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +27,12 @@ test: $(BIN)/.installed
 # new counterexamples on purpose; --hypothesis-show-statistics prints the worst case each `target` found.
 test-explore: $(BIN)/.installed
 	QUADSIM_HYPOTHESIS_PROFILE=explore $(BIN)/python -m pytest -m hypothesis --hypothesis-show-statistics
+
+# Mutation testing of the modules whose numbers are published (tests/mutate.py; hours of CPU, not in CI's run):
+# every surviving mutant is listed, and out/mutate/survivors.json holds them.
+mutate: $(BIN)/.installed
+	$(BIN)/python -m pip install --quiet -e ".[mutate]"
+	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/python tests/mutate.py --out $(OUT)/mutate
 
 bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics
