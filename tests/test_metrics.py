@@ -48,8 +48,61 @@ def test_recovery_time_peak_and_never_left() -> None:
     assert metrics.recovery_time(ro, 1.0, band) == pytest.approx(0.8)
     assert metrics.recovery_time(ro, 2.0, band) == 0.0  # never left it after 2 s
     assert metrics.peak_deviation(ro, 1.0)[1] == pytest.approx(0.2)
+    assert metrics.recovery_time(ro, 1.0, band, hold=3.2) == pytest.approx(0.8)  # in the band 3.2 s from 1.8 s
+    assert math.isnan(metrics.recovery_time(ro, 1.0, band, hold=3.3))
     error[-1, 3] = 1.0  # outside at the end: not recovered
     assert math.isnan(metrics.recovery_time(rollout(error), 1.0, band))
+
+
+def test_a_heading_one_turn_off_is_at_its_set_point() -> None:
+    """Angle errors are wrapped to [-pi, pi): a vehicle that has turned a whole turn scores no error."""
+    k = 1000
+    error = np.zeros((k, 4))
+    error[:, 3] = 2 * np.pi  # psi one turn off its set-point: at the set heading
+    ro = rollout(error)
+    band = np.array([0.1, 0.05, 0.05, 0.05])
+    np.testing.assert_allclose(metrics.tracking_rmse(ro), 0.0, atol=1e-12)
+    np.testing.assert_allclose(metrics.peak_deviation(ro), 0.0, atol=1e-12)
+    assert metrics.recovery_time(ro, 0.0, band) == 0.0
+    # pi + 0.1 off is 0.1 short of a turn: an error of pi - 0.1 the other way, never more than pi
+    error[:, 3] = np.pi + 0.1
+    assert metrics.peak_deviation(rollout(error))[3] == pytest.approx(np.pi - 0.1)
+    assert metrics.tracking_rmse(rollout(error))[3] == pytest.approx(np.pi - 0.1)
+    np.testing.assert_allclose(metrics.tracking_error(rollout(error))[:, 3], -(np.pi - 0.1))
+    # z is a length, not wrapped
+    error[:, 0] = 7.0
+    assert metrics.peak_deviation(rollout(error))[0] == pytest.approx(7.0)
+
+
+def test_recovery_needs_the_band_held_to_the_end_for_the_hold_time() -> None:
+    band = np.array([0.1, 0.05, 0.05, 0.05])
+    error = np.zeros((2000, 4))  # 20 s at 10 ms
+    error[500:, 1] = 0.06  # phi 0.06 rad off from t = 5 s, outside the 0.05 band ...
+    error[-1, 1] = 0.0  # ... but for the last sample
+    assert math.isnan(metrics.recovery_time(rollout(error), 5.0, band))  # not 14.99 s
+    error[1900:, 1] = 0.0  # back in the band for the last 1.00 s: recovered at 19 s
+    assert metrics.recovery_time(rollout(error), 5.0, band) == pytest.approx(14.0)
+    error[1900, 1] = 0.06  # in the band for the last 0.99 s only
+    assert math.isnan(metrics.recovery_time(rollout(error), 5.0, band))
+    assert metrics.recovery_time(rollout(error), 5.0, band, hold=0.5) == pytest.approx(14.01)
+    # never out of the band after t0: 0, if the window is at least the hold time
+    assert metrics.recovery_time(rollout(np.zeros((2000, 4))), 5.0, band) == 0.0
+    assert math.isnan(metrics.recovery_time(rollout(np.zeros((2000, 4))), 19.5, band))
+    with pytest.raises(ValueError, match="hold must be a time >= 0 s"):
+        metrics.recovery_time(rollout(error), 5.0, band, hold=-1.0)
+
+
+def test_detection_sees_a_zero_mean_estimate_by_its_mean_absolute_value() -> None:
+    """The statistic is the trailing mean of |f_hat|: an estimate alternating +-0.05 is 0.05 on average in absolute
+    value, above a 0.03 threshold, though its mean is 0."""
+    k = 400
+    f = np.zeros(k)
+    f[100:] = 0.05 * (-1.0) ** np.arange(k - 100)  # from t = 1 s
+    ro = rollout(np.zeros((k, 4)), f)
+    delay = metrics.detection_delay(ro, 0.5, [0], np.array([0.03]), window=0.2)
+    # the mean of |f_hat| over the 20 periods in (t - 0.2, t] first exceeds 0.03 with 13 of them nonzero
+    assert delay == pytest.approx(1.12 - 0.5)
+    assert math.isnan(metrics.detection_delay(ro, 0.5, [0], np.array([0.06]), window=0.2))
 
 
 def test_detection_delay_uses_the_trailing_mean() -> None:

@@ -2,6 +2,10 @@
 per-run metrics of fault campaigns (outcome, peak deviation, recovery time, detection delay).
 
 All functions take a :class:`~quadsim.simulation.Rollout` and the fault schedule that produced it.
+
+The tracking error is e = y_true - r per output [z (m), phi, theta, psi (rad)], the angles' wrapped to [-pi, pi)
+(:func:`tracking_error`): a vehicle that has turned a whole turn is at its set heading, as the envs see it
+(``AxisTask``), not 2 pi off.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ import numpy as np
 
 from quadsim.agents.pid import AXES
 from quadsim.faults import FaultSchedule
+from quadsim.physics.rotations import wrap_angle
 
 __all__ = [
     "convergence_times",
@@ -19,20 +24,31 @@ __all__ = [
     "peak_deviation",
     "recovery_time",
     "summarize",
+    "tracking_error",
     "tracking_rmse",
 ]
 
 #: Time after the last onset before "after the faults" is measured (s).
 SETTLE = 5.0
+#: Time (s) a flight must stay in the recovery band, to its end, to count as recovered (:func:`recovery_time`).
+RECOVERY_HOLD = 1.0
+
+
+def tracking_error(rollout, window: np.ndarray | slice = slice(None)) -> np.ndarray:
+    """(K, 4) tracking error of the rows ``window``: e = y_true - r per output [z (m), phi, theta, psi (rad)], the
+    angles' wrapped to [-pi, pi) (e = wrap(y - r)), so that a heading one turn from its set-point is no error."""
+    error = np.asarray(rollout.y_true[window, :4] - rollout.reference[window], dtype=np.float64)
+    error[:, 1:] = wrap_angle(error[:, 1:])
+    return error
 
 
 def tracking_rmse(rollout, t0: float = 0.0, t1: float = np.inf) -> np.ndarray:
-    """RMS of y_true - reference over t0 <= t < t1 per output [z (m), phi, theta, psi (rad)]; NaN if empty."""
+    """RMS of the tracking error (:func:`tracking_error`, angles wrapped) over t0 <= t < t1 per output
+    [z (m), phi, theta, psi (rad)]; NaN if empty."""
     window = (rollout.t >= t0) & (rollout.t < t1)
     if not window.any():
         return np.full(4, np.nan)
-    error = rollout.y_true[window, :4] - rollout.reference[window]
-    return np.sqrt(np.mean(error**2, axis=0))
+    return np.sqrt(np.mean(tracking_error(rollout, window) ** 2, axis=0))
 
 
 def convergence_times(
@@ -115,39 +131,58 @@ def outcome(terminated: str | None) -> str:
 
 
 def peak_deviation(rollout, t0: float = 0.0) -> np.ndarray:
-    """max |y_true - reference| over t >= t0 per output [z (m), phi, theta, psi (rad)]; NaN if empty."""
+    """max |e| over t >= t0 per output [z (m), phi, theta, psi (rad)], e the tracking error (:func:`tracking_error`,
+    angles wrapped, so at most pi); NaN if empty."""
     window = rollout.t >= t0
     if not window.any():
         return np.full(4, np.nan)
-    return np.max(np.abs(rollout.y_true[window, :4] - rollout.reference[window]), axis=0)
+    return np.max(np.abs(tracking_error(rollout, window)), axis=0)
 
 
-def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...]) -> float:
+def recovery_time(rollout, t0: float, band: np.ndarray | tuple[float, ...], *, hold: float = RECOVERY_HOLD) -> float:
     """Time (s) from t0 until every output is back within ``band`` of its set-point [z (m), angles (rad)] and stays
-    there to the end of the rollout: 0 if it never left, NaN if it is outside at the end (not recovered)."""
+    there to the end of the rollout, for at least ``hold`` (s); NaN if it does not (not recovered).
+
+    With t_r the first instant after which |e_i(t)| <= band_i for every output i up to the end of the rollout
+    T = t_K (e the tracking error, :func:`tracking_error`, angles wrapped), the recovery time is t_r - t0 if
+    T - t_r >= ``hold`` (0 if the flight never left the band after t0), else NaN: a flight whose last second (by
+    default) is not all in the band has not recovered, so that a flight that touches the band at its end does not
+    count. T counts the last sample's period: K samples at dt from t0 span K dt.
+    """
+    if not hold >= 0:
+        raise ValueError(f"recovery_time: hold must be a time >= 0 s, got {hold!r}")
     window = rollout.t >= t0
     if not window.any():
         return float("nan")
-    outside = np.flatnonzero(np.any(np.abs(rollout.y_true[window, :4] - rollout.reference[window]) > band, axis=1))
-    if outside.size == 0:
-        return 0.0
-    if outside[-1] == window.sum() - 1:
-        return float("nan")
     t = rollout.t[window]
-    return float(t[outside[-1] + 1] - t0)
+    dt = float(rollout.t[1] - rollout.t[0]) if rollout.t.size > 1 else 0.0
+    outside = np.flatnonzero(np.any(np.abs(tracking_error(rollout, window)) > band, axis=1))
+    first_in = outside[-1] + 1 if outside.size else 0  # the first sample of the final stretch in the band
+    stretch = t.size - first_in  # its samples, to the end of the rollout
+    if stretch == 0 or stretch * dt < hold * (1 - 1e-9):
+        return float("nan")
+    return 0.0 if first_in == 0 else float(t[first_in] - t0)
 
 
 def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarray, window: float = 0.0) -> float:
-    """Time (s) from t0 until the estimate of any of f_hat's ``columns`` first leaves its threshold band,
-    |mean of f_hat over the trailing ``window`` (s)| > threshold (channel units); NaN if it never does.
+    r"""Time (s) from t0 until the estimate of any of f_hat's ``columns`` first leaves its threshold band: the first
+    t >= t0 where the mean of |f_hat| over the trailing ``window`` (s) exceeds the threshold (channel units),
 
-    The trailing mean (over the periods in (t - window, t]; none before the first full window of the rollout) keeps
-    sensor noise on the estimate from raising false alarms; ``window`` = 0 tests each period's estimate alone.
+    .. math:: J(t) = \frac{1}{W} \sum_{t - \mathrm{window} < t_k \le t} |\hat f(t_k)| > J_{th},
+
+    W the periods in the window; NaN if it never does.
+
+    The statistic is the windowed mean absolute value of the estimate (a residual evaluation function of the
+    L1 kind, as a windowed RMS is of the L2 kind): it sees a bias (J -> |b|) and a zero-mean fault that makes the
+    estimate noisy (J -> E|f_hat|) alike, where the absolute value of the trailing mean would average a zero-mean
+    estimate away. The window (periods in (t - window, t]; none before the first full window of the rollout)
+    smooths the estimate's noise, so the thresholds sit above what a healthy flight shows; ``window`` = 0 tests each
+    period's |f_hat| alone.
     """
     window_mask = rollout.t >= t0
     if not window_mask.any() or not columns:
         return float("nan")
-    f = rollout.f_hat[:, columns]
+    f = np.abs(rollout.f_hat[:, columns])
     dt = float(rollout.t[1] - rollout.t[0]) if rollout.t.size > 1 else 1.0
     width = max(1, round(window / dt))
     if width > 1:
@@ -156,7 +191,7 @@ def detection_delay(rollout, t0: float, columns: list[int], thresholds: np.ndarr
         starts = np.maximum(ends - width, 0)
         f = (total[ends] - total[starts]) / width
         f[: width - 1] = 0.0  # no full window yet: no detection
-    out = np.any(np.abs(f[window_mask]) > thresholds, axis=1)
+    out = np.any(f[window_mask] > thresholds, axis=1)
     first = np.flatnonzero(out)
     return float(rollout.t[window_mask][first[0]] - t0) if first.size else float("nan")
 
