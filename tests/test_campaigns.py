@@ -3,6 +3,8 @@ Ray), the report and the benchmark."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import signal
 import subprocess
@@ -10,19 +12,23 @@ import sys
 import time
 import tomllib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from quadsim.campaigns import load_campaign, load_results, parse_campaign, run_campaign
-from quadsim.campaigns.benchmark import benchmark_text, leaderboard, quick_variant
+from quadsim.campaigns.benchmark import BENCHMARK, benchmark_text, leaderboard, quick_variant
 from quadsim.campaigns.benchmark import main as benchmark_main
 from quadsim.campaigns.command import main as campaign_main
-from quadsim.campaigns.report import score_table, write_report
+from quadsim.campaigns.report import SCORE_COLUMNS, score_table, survival_figure, write_report
 from quadsim.campaigns.results import CampaignFileError
-from quadsim.campaigns.runner import chunks_of
+from quadsim.campaigns.runner import chunks_of, run_chunk
+from quadsim.campaigns.scoring import score
 from quadsim.faults import FaultKind
+from quadsim.simulation.loop import constant_reference, simulate_batch
 
 SMALL = """
 name = "small"
@@ -103,6 +109,7 @@ def small(**changes) -> dict:
         ({"chunk_size": 0}, "chunk_size"),
         ({"sampling": {"method": "sobol"}}, "sampling.method"),
         ({"metrics": {"detection": {"rotor1": 0.1}}}, "metrics.detection.rotor1"),
+        ({"metrics": {"recovery_hold": -1.0}}, "metrics.recovery_hold: must lie in [0, 60]"),
     ],
 )
 def test_bad_spec_names_the_key_path(change: dict, path: str) -> None:
@@ -129,6 +136,20 @@ def test_expansion_counts_order_and_stable_ids() -> None:
     assert first["fault_effectiveness"] == pytest.approx(0.8) and first["fault_magnitude"] == 0.2
     changed = parse_campaign(small(flight={"duration": 5.0}))
     assert changed.digest != spec.digest
+    scored = parse_campaign(small(metrics={"recovery_hold": 0.5}))  # other scoring, the same flights
+    assert scored.digest != spec.digest and [r.run_id for r in scored.runs] == [r.run_id for r in spec.runs]
+
+
+def test_a_run_id_is_pinned() -> None:
+    """The run id hashes the run's parameters: a change to what is hashed, or how, would rename every run (and orphan
+    every campaign folder's chunks), so one id's exact value is fixed here."""
+    spec = parse_campaign(small())
+    run = spec.runs[2]
+    assert (run.controller, run.family, dict(run.fault)["target"], dict(run.fault)["magnitude"]) == (
+        "pid", "rotor-loss", "rotor1", 0.2,
+    )  # fmt: skip
+    assert run.run_id == "d485cad6a8b18fd0"
+    assert load_campaign(BENCHMARK).runs[0].run_id == "92bd31e5770725a5"  # pid, healthy, seed 0
 
 
 def test_sampled_axes_are_seeded_latin_hypercube_within_range() -> None:
@@ -161,6 +182,31 @@ def test_every_fault_kind_can_be_a_campaign_block() -> None:
     blocks = [{"kind": k.value, "target": targets.get(k.value, "tau_phi"), "onset": 1.0} for k in FaultKind]
     spec = parse_campaign(small(faults=blocks, controllers=["pid"], axes={"seed": [0]}))
     assert {r.parameters()["fault_kind"] for r in spec.runs} == {k.value for k in FaultKind}
+
+
+def test_score_uses_the_metric_settings_and_wrapped_angles() -> None:
+    """A hand-made 4-s rollout of a thrust-bias run (onset 1 s): phi 0.2 rad off until 3.5 s, psi one turn off
+    its set-point the whole time."""
+    data = small(metrics={"recovery_hold": 0.4})
+    spec = parse_campaign(data)
+    run = next(r for r in spec.runs if r.family == "thrust-bias" and r.controller == "pid")
+    k = 400
+    t = np.arange(k) * 0.01
+    reference = np.tile([1.0, 0.0, 0.0, 0.5], (k, 1))
+    y = reference.copy()
+    y[:, 3] += 2 * np.pi
+    y[t < 3.5, 1] = 0.2
+    rollout = SimpleNamespace(
+        t=t, reference=reference, y_true=y, terminated=None, channels=("T", "tau_phi", "tau_theta", "tau_psi"),
+        f_hat=np.zeros((k, 4)), f_true=np.zeros((k, 4)), saturation=np.zeros((k, 4)),
+    )  # fmt: skip
+    row = score(spec, run, rollout)
+    assert row["outcome"] == "survived" and row["flown_s"] == pytest.approx(4.0)
+    assert row["recovery_time_s"] == pytest.approx(2.5)  # in the band from 3.5 s, for the last 0.5 s >= 0.4 s
+    assert row["peak_psi"] == pytest.approx(0.0, abs=1e-9) and row["rmse_after_psi"] == pytest.approx(0.0, abs=1e-9)
+    assert row["peak_phi"] == pytest.approx(0.2)
+    assert row["rmse_after_attitude"] == pytest.approx(0.2 * math.sqrt(2.5 / 3.0))
+    assert math.isnan(score(parse_campaign(small()), run, rollout)["recovery_time_s"])  # default hold: 1 s
 
 
 # ---------------------------------------------------------------------- running
@@ -293,11 +339,102 @@ def test_report_writes_markdown_and_figures(small_result) -> None:
     assert "| rotor-loss | pid+ftc |" in text and "survival_vs_magnitude.png" in text
     for name in ("survival_vs_magnitude.png", "rmse_distribution.png", "heatmap_fault_magnitude_seed.png"):
         assert (out / name).stat().st_size > 1000
-    rows = {(r["fault_family"], r["controller"]): r for r in score_table(result.table)}
+    table = score_table(result.table)
+    rows = {(r["fault_family"], r["controller"]): r for r in table}
     assert rows[("rotor-loss", "pid")]["survival_rate"] == 0.5  # magnitude 0.2 survives, 0.95 does not
     assert math.isnan(rows[("rotor-loss", "pid")]["median_detection_delay_s"])  # no observer
+    # scores.json: the score table, one object per row, NaN as null
+    scores = json.loads((out / "scores.json").read_text())
+    families = ["none", "rotor-loss", "thrust-bias", "all"]
+    assert [(r["fault_family"], r["controller"]) for r in scores] == [
+        (f, c) for f in families for c in ("pid", "pid+ftc")
+    ]
+    for got, want in zip(scores, table, strict=True):
+        assert list(got) == ["fault_family", "controller", *SCORE_COLUMNS]
+        assert got == {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in want.items()}
+    assert scores[2]["survival_rate"] == 0.5 and scores[2]["runs"] == 8
+    assert scores[1]["false_alarm_rate"] == 0.0 and scores[0]["false_alarm_rate"] is None  # pid: no observer
     with pytest.raises(ValueError, match="heat-map axis 'colour'"):
         write_report(out, heatmap=("colour", "seed"))
+
+
+def test_healthy_flights_stay_out_of_the_post_fault_scores(small_result) -> None:
+    """A healthy flight has no onset (its "after" window is the whole flight): it counts in the survival rate and
+    the false alarms, not in the post-fault medians."""
+    _, result = small_result
+    rows = {(r["fault_family"], r["controller"]): r for r in score_table(result.table)}
+    table = result.table.to_pylist()
+    for controller in ("pid", "pid+ftc"):
+        healthy, everything = rows[("none", controller)], rows[("all", controller)]
+        assert healthy["runs"] == 2 and healthy["survival_rate"] == 1.0
+        for column in ("median_rmse_after_attitude", "median_rmse_after_z", "median_recovery_time_s", "recovered_rate"):
+            assert math.isnan(healthy[column]), column
+        faulty = [r for r in table if r["controller"] == controller and r["fault_kind"] != "none"]
+        survivors = [r["rmse_after_attitude"] for r in faulty if r["outcome"] == "survived"]
+        assert everything["median_rmse_after_attitude"] == pytest.approx(np.median(survivors))
+        mine = [r for r in table if r["controller"] == controller]
+        assert everything["runs"] == 12
+        assert everything["survival_rate"] == pytest.approx(np.mean([r["outcome"] == "survived" for r in mine]))
+
+
+def test_survival_figure_draws_every_family() -> None:
+    """One panel per family, none empty: families with magnitudes against them, the stuck, rotor-off and healthy
+    ones against their channels."""
+    faults = [
+        {"name": "healthy", "kind": "none"},
+        {"name": "rotor-loss", "kind": "loss_of_effectiveness", "target": ["rotor1", "rotor2"],
+         "magnitude": [0.2, 0.5, 0.9], "onset": 1.0},
+        {"name": "stuck", "kind": "stuck", "target": ["T", "tau_phi", "tau_psi"], "onset": 1.0},
+        {"name": "off", "kind": "rotor_off", "target": ["rotor1", "rotor3"], "onset": 1.0},
+    ]  # fmt: skip
+    spec = parse_campaign(small(faults=faults))
+    rows = []
+    for run in spec.runs:  # a made-up outcome per run: survived unless rotor 3 or magnitude 0.9 or tau_psi
+        row = run.parameters()
+        lost = row["fault_target"] in ("rotor3", "tau_psi") or row["fault_magnitude"] == 0.9
+        row["outcome"] = "crash" if lost and row["controller"] == "pid" else "survived"
+        rows.append(row)
+    figure = survival_figure(pa.Table.from_pylist(rows))
+    panels = {ax.get_title(): ax for ax in figure.axes}
+    assert list(panels) == ["healthy", "rotor-loss", "stuck", "off"]
+    for title, ax in panels.items():
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == ["pid", "pid+ftc"], title
+        for line in lines:
+            y = np.asarray(line.get_ydata(), dtype=float)
+            assert y.size and np.all((0 <= y) & (y <= 1)), title
+    labels = {t: [x.get_text() for x in ax.get_xticklabels()] for t, ax in panels.items()}
+    assert labels["stuck"] == ["T", "tau_phi", "tau_psi"] and labels["off"] == ["rotor1", "rotor3"]
+    assert labels["healthy"] == ["none"]
+    pid = {t: ax.get_lines()[0] for t, ax in panels.items()}
+    np.testing.assert_array_equal(pid["stuck"].get_ydata(), [1.0, 1.0, 0.0])
+    np.testing.assert_array_equal(pid["healthy"].get_ydata(), [1.0])
+    np.testing.assert_array_equal(pid["rotor-loss"].get_xdata(), [0.2, 0.5, 0.9])
+    np.testing.assert_array_equal(pid["rotor-loss"].get_ydata(), [1.0, 1.0, 0.0])
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)
+
+
+def board_table(scores: dict[str, tuple[list[str], float]]) -> pa.Table:
+    """A result table with, per controller, faulty runs of these outcomes and one post-fault attitude RMSE."""
+    rows = []
+    for controller, (outcomes, rmse) in scores.items():
+        for outcome in outcomes:
+            rows.append({"controller": controller, "fault_family": "f", "fault_kind": "bias_gain", "observer": False,
+                         "outcome": outcome, "rmse_after_attitude": rmse, "rmse_after_z": 0.01,
+                         "recovery_time_s": 0.0, "detection_delay_s": math.nan})  # fmt: skip
+    return pa.Table.from_pylist(rows)
+
+
+def test_leaderboard_ranks_ties_as_ties() -> None:
+    """Standard competition ranking: equal scores share a rank and the next rank skips (1, 2, 2, 4)."""
+    table = board_table({
+        "a": (["survived", "crash"], 0.02), "b": (["survived", "survived"], 0.03), "c": (["survived", "crash"], 0.02),
+        "d": (["survived", "crash"], 0.01), "e": (["crash", "crash"], math.nan), "f": (["crash", "crash"], math.nan),
+    })  # fmt: skip
+    board = leaderboard(table)
+    assert [(r["rank"], r["controller"]) for r in board] == [(1, "b"), (2, "d"), (3, "a"), (3, "c"), (5, "e"), (5, "f")]
 
 
 def test_campaign_command_errors_name_the_key(tmp_path, capsys) -> None:
@@ -309,7 +446,8 @@ def test_campaign_command_errors_name_the_key(tmp_path, capsys) -> None:
 
 
 def test_shipped_benchmark_covers_the_taxonomy() -> None:
-    spec = load_campaign("quadsim-ftc-v1")
+    spec = load_campaign(BENCHMARK)
+    assert (BENCHMARK, spec.name, spec.version) == ("quadsim-ftc-v1.1", "quadsim-ftc-v1.1", "1.1")
     kinds = {r.parameters()["fault_kind"] for r in spec.runs}
     assert kinds == {"none", *(k.value for k in FaultKind)}
     controllers = [c.name for c in spec.controllers]
@@ -322,24 +460,119 @@ def test_shipped_benchmark_covers_the_taxonomy() -> None:
         if block["kind"] != "none":
             assert block["onset"] == [5.0, 10.0]
     quick = parse_campaign(quick_variant(tomllib.loads(benchmark_text())))
-    assert quick.name == "quadsim-ftc-v1-quick" and len(quick.runs) < len(spec.runs) / 5
+    assert quick.name == "quadsim-ftc-v1.1-quick" and len(quick.runs) < len(spec.runs) / 5
 
 
-def test_quick_benchmark_and_leaderboard(tmp_path) -> None:
+def test_v1_1_flies_the_flights_of_v1_with_the_corrected_scoring() -> None:
+    """Version 1.1 re-scores version 1: the same runs (ids, order, configs), other metric settings; v1 stays
+    loadable by name."""
+    v1, v11 = load_campaign("quadsim-ftc-v1"), load_campaign("quadsim-ftc-v1.1")
+    assert v1.name == "quadsim-ftc-v1" and len(v1.runs) == len(v11.runs) == 4395
+    assert v1.runs == v11.runs
+    same = {"name": "", "version": "", "description": "", "metrics": None, "digest": ""}
+    assert dataclasses.replace(v1, **same) == dataclasses.replace(v11, **same)
+    assert v11.metrics.recovery_hold == 1.0 and dict(v11.metrics.detection)["tau_psi"] == 0.1
+    assert v1.digest != v11.digest
+    documents = [tomllib.loads(benchmark_text(name)) for name in ("quadsim-ftc-v1", "quadsim-ftc-v1.1")]
+    assert {k for k in documents[0].keys() | documents[1].keys() if documents[0].get(k) != documents[1].get(k)} == {
+        "name", "version", "description", "metrics",
+    }  # fmt: skip
+
+
+TINY = """
+name = "tiny-benchmark"
+version = "0"
+controllers = ["pid", "pid+observer", "pid+ftc"]
+chunk_size = 8
+
+[flight]
+duration = 3.0
+reference = { z = 1.0, psi = 0.5 }
+
+[axes]
+seed = [0, 1]
+
+[[faults]]
+name = "healthy"
+kind = "none"
+
+[[faults]]
+name = "thrust-bias"
+kind = "bias_gain"
+target = "T"
+magnitude = [2.0, -6.0, 4.0]
+onset = [1.0, 2.0]
+
+[[faults]]
+name = "rotor-loss"
+kind = "loss_of_effectiveness"
+target = ["rotor1", "rotor2"]
+magnitude = [0.2, 0.95, 0.5]
+onset = 1.0
+"""
+
+
+def test_benchmark_command_writes_the_leaderboard(tmp_path) -> None:
+    """``quadsim benchmark --benchmark FILE --quick``: the quick subset of a tiny benchmark, its leaderboard (ties
+    share a rank) in the given Markdown file between the markers, and the campaign folder's files."""
+    spec_file = tmp_path / "tiny.toml"
+    spec_file.write_text(TINY)
     doc = tmp_path / "BENCHMARK.md"
     doc.write_text("# Benchmark\n\nintro\n\n<!-- leaderboard:start -->\nold\n<!-- leaderboard:end -->\n\nend\n")
-    code = benchmark_main(["--quick", "--out", str(tmp_path / "b"), "--quiet", "--leaderboard", str(doc)])
-    assert code == 0
-    table = load_results(tmp_path / "b")
+    out = tmp_path / "b"
+    argv = ["--benchmark", str(spec_file), "--quick", "--out", str(out), "--quiet", "--leaderboard", str(doc)]
+    assert benchmark_main(argv) == 0
+    table = load_results(out)
+    # the quick subset: seed 0, onset 1 s, the middle magnitude (-6 N; 0.95 lost) of every family
+    rows = table.to_pylist()
+    assert len(rows) == 3 * 4 and {r["seed"] for r in rows} == {0}
+    assert {(r["fault_family"], r["fault_magnitude"]) for r in rows if r["fault_kind"] != "none"} == {
+        ("thrust-bias", -6.0), ("rotor-loss", 0.95),
+    }  # fmt: skip
     text = doc.read_text()
     assert text.startswith("# Benchmark\n\nintro\n") and text.endswith("end\n") and "old" not in text
-    assert "quadsim benchmark --quick" in text and "| 1 |" in text
+    assert "`tiny-benchmark-quick` (version 0" in text and f"quadsim benchmark --benchmark {spec_file}" in text
     board = leaderboard(table)
-    assert [r["rank"] for r in board] == [1, 2, 3, 4, 5]
-    rates = [r["survival_rate"] for r in board]
-    assert rates == sorted(rates, reverse=True)
-    assert (tmp_path / "b" / "leaderboard.md").is_file() and (tmp_path / "b" / "report.md").is_file()
+    assert [r["runs"] for r in board] == [3, 3, 3]  # the faulty runs only
+    for r in board:  # competition ranking over (survival rate, median attitude RMSE)
+        key = (-r["survival_rate"], r["median_rmse_after_attitude"])
+        assert r["rank"] == 1 + sum((-o["survival_rate"], o["median_rmse_after_attitude"]) < key for o in board)
+    assert [r["rank"] for r in board] == sorted(r["rank"] for r in board)
+    # the observer without the compensation does not change the flight: pid and pid+observer tie
+    ranks = {r["controller"]: r["rank"] for r in board}
+    assert ranks["pid"] == ranks["pid+observer"]
+    assert f"| {ranks['pid']} | pid |" in text and f"| {ranks['pid']} | pid+observer |" in text
+    assert (out / "leaderboard.md").read_text().startswith("# Leaderboard of tiny-benchmark-quick")
+    for name in ("report.md", "scores.json", "survival_vs_magnitude.png", "results.csv"):
+        assert (out / name).is_file(), name
     assert set(table.column("outcome").to_pylist()) <= {"survived", "crash", "flip", "fly_away", "non_finite"}
+    assert benchmark_main(["--benchmark", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "m")]) == 2
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=AssertionError,
+    reason="issue 23 item 5: the loop's fly-away test is a box (per axis) around the start, not the 50 m distance "
+    "that flight.fly_away, BENCHMARK.md and the termination reason name (quadsim/simulation/loop.py, _terminate)",
+)
+def test_fly_away_is_the_distance_from_the_start() -> None:
+    """flight.fly_away is a distance from the start: a vehicle blown diagonally is stopped when it is that far, not
+    when one of its coordinates is."""
+    data = small(
+        controllers=["pid"], faults=[{"kind": "none"}], flight={"duration": 3.0, "fly_away": 3.0},
+        axes={"seed": [0], "wind.speed": 7.0, "wind.direction": 45.0},
+    )  # fmt: skip
+    spec = parse_campaign(data)
+    [row] = run_chunk(spec, spec.runs)
+    assert row["outcome"] == "fly_away"
+    config = dataclasses.replace(spec.config(spec.runs[0]), fly_away=None)
+    controller = spec.controller("pid").build(spec.params, spec.control_dt, 1)
+    [free] = simulate_batch(
+        [config], constant_reference(*spec.reference), controller=controller, record=("t", "position")
+    )
+    distance = np.linalg.norm(free.position - free.position[0], axis=1)
+    beyond = free.t[np.argmax(distance > 3.0)]  # 1.3 s; one coordinate is beyond 3 m at 1.6 s
+    assert abs(row["flown_s"] - beyond) <= 0.03
 
 
 def test_a_policy_controller_flies_with_the_observation_it_was_trained_with():

@@ -1,19 +1,22 @@
 """``quadsim benchmark``: the fixed, versioned fault-tolerance benchmark (BENCHMARK.md), and its leaderboard.
 
-The benchmark is a campaign shipped in the package, ``quadsim/assets/campaigns/quadsim-ftc-v1.toml``: its faults,
-axes, metrics and baseline controllers are fixed by its version. ``--quick`` flies a subset of it, the same file
-reduced by :func:`quick_variant` (one seed, the first onset, the middle magnitude of every family; every family,
-channel and controller), named ``quadsim-ftc-v1-quick``.
+The benchmark is a campaign shipped in the package, ``quadsim/assets/campaigns/quadsim-ftc-v1.1.toml``
+(:data:`BENCHMARK`): its faults, axes, metrics and baseline controllers are fixed by its version. ``--benchmark``
+flies another version (``quadsim-ftc-v1``: the same flights, which its published numbers scored with the scoring
+that v1.1 corrects, BENCHMARK.md) or a campaign file of the same layout. ``--quick`` flies a subset of it, the same
+file reduced by :func:`quick_variant` (one seed, the first onset, the middle magnitude of every family; every
+family, channel and controller), named ``quadsim-ftc-v1.1-quick``.
 
 ::
 
-    quadsim benchmark --out DIR [--quick] [--controller [NAME=]package.module:factory ...] [--no-baselines]
-                      [--leaderboard BENCHMARK.md] [the options of quadsim campaign: --resume, --backend, ...]
+    quadsim benchmark --out DIR [--quick] [--benchmark NAME|FILE.toml] [--controller [NAME=]package.module:factory
+                      ...] [--no-baselines] [--leaderboard BENCHMARK.md] [the options of quadsim campaign: --resume,
+                      --backend, ...]
 
 It writes the campaign folder (results, report, figures; :mod:`quadsim.campaigns.report`) and ``leaderboard.md``
-(one row per controller over every faulty run, ranked by survival rate, then median post-fault attitude RMSE), and
-with ``--leaderboard FILE`` puts that table, the command and the version that made it between the markers
-``<!-- leaderboard:start -->`` and ``<!-- leaderboard:end -->`` of FILE.
+(one row per controller over every faulty run, ranked by survival rate, then median post-fault attitude RMSE; equal
+scores share a rank, :func:`leaderboard`), and with ``--leaderboard FILE`` puts that table, the command and the
+version that made it between the markers ``<!-- leaderboard:start -->`` and ``<!-- leaderboard:end -->`` of FILE.
 """
 
 from __future__ import annotations
@@ -27,9 +30,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BENCHMARK", "leaderboard", "main", "quick_variant"]
+__all__ = ["BENCHMARK", "benchmark_text", "leaderboard", "main", "quick_variant"]
 
-BENCHMARK = "quadsim-ftc-v1"
+#: The benchmark ``quadsim benchmark`` flies by default: its current version.
+BENCHMARK = "quadsim-ftc-v1.1"
 START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 _LEADERBOARD_COLUMNS = (
     "rank", "controller", "runs", "survival_rate", "median_rmse_after_attitude", "median_rmse_after_z",
@@ -37,9 +41,22 @@ _LEADERBOARD_COLUMNS = (
 )  # fmt: skip
 
 
-def benchmark_text() -> str:
-    """The text of the shipped benchmark file."""
-    return resources.files("quadsim.assets").joinpath("campaigns", f"{BENCHMARK}.toml").read_text()
+def benchmark_text(source: str | Path = BENCHMARK) -> str:
+    """The text of a benchmark: a shipped campaign by name (default :data:`BENCHMARK`), or a campaign file.
+
+    Raises FileNotFoundError (naming the shipped campaigns) for neither.
+    """
+    from quadsim.campaigns.spec import available_campaigns
+
+    shipped = available_campaigns()
+    if Path(source).suffix != ".toml" and str(source) in shipped:  # a shipped name may hold a dot: v1.1
+        return resources.files("quadsim.assets").joinpath("campaigns", f"{source}.toml").read_text()
+    path = Path(source)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no benchmark {source!r}: not a campaign file, nor a shipped one ({', '.join(shipped)})"
+        )
+    return path.read_text()
 
 
 def quick_variant(data: dict[str, Any]) -> dict[str, Any]:
@@ -62,7 +79,11 @@ def quick_variant(data: dict[str, Any]) -> dict[str, Any]:
 
 def leaderboard(table) -> list[dict[str, Any]]:
     """One row per controller over the faulty runs, ranked by survival rate (higher first), then by median
-    post-fault attitude RMSE (lower first)."""
+    post-fault attitude RMSE (lower first; none is last).
+
+    Equal scores (both keys equal) share a rank, and the next rank skips as many (standard competition ranking:
+    1, 2, 2, 4); rows of equal rank keep the order of the controllers in the spec.
+    """
     import pyarrow.compute as pc
 
     from quadsim.campaigns.report import score_table
@@ -75,7 +96,8 @@ def leaderboard(table) -> list[dict[str, Any]]:
         return (-r["survival_rate"], rmse if not math.isnan(rmse) else math.inf)
 
     rows.sort(key=key)
-    return [{"rank": i + 1, **r} for i, r in enumerate(rows)]
+    keys = [key(r) for r in rows]
+    return [{"rank": keys.index(k) + 1, **r} for k, r in zip(keys, rows, strict=True)]
 
 
 def _update_doc(path: Path, block: str) -> None:
@@ -100,13 +122,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = run_parser("quadsim benchmark")
     p.add_argument("--quick", action="store_true", help="the quick subset (one seed, one onset, one magnitude)")
     p.add_argument(
+        "--benchmark", default=BENCHMARK, metavar="NAME|FILE",
+        help=f"the benchmark: a shipped version (default {BENCHMARK}; quadsim-ftc-v1) or a campaign .toml file",
+    )  # fmt: skip
+    p.add_argument(
         "--controller", action="append", default=[], metavar="[NAME=]MODULE:FACTORY",
         help="score your own controller (repeatable); a campaign controller entry, e.g. mypkg.ctrl:make+ftc",
     )  # fmt: skip
     p.add_argument("--no-baselines", action="store_true", help="fly only the --controller entries")
     p.add_argument("--leaderboard", type=Path, help="also write the leaderboard into this Markdown file (markers)")
     args = p.parse_args(argv)
-    data = tomllib.loads(benchmark_text())
+    try:
+        data = tomllib.loads(benchmark_text(args.benchmark))
+    except (FileNotFoundError, tomllib.TOMLDecodeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    base_dir = Path(args.benchmark).parent if Path(args.benchmark).is_file() else None
     if args.quick:
         data = quick_variant(data)
     extra = []
@@ -122,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     data["controllers"] = ([] if args.no_baselines else list(data["controllers"])) + extra
     try:
-        spec = parse_campaign(data)
+        spec = parse_campaign(data, base_dir=base_dir)
         result = run(spec, args, None)
         write_report(args.out)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:

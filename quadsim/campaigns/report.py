@@ -4,10 +4,14 @@
 
 - ``report.md``: the campaign (name, version, digest, runs), outcomes per controller, the score table per fault
   family and controller (:func:`score_table`), the runs that raised, and the figures;
-- ``survival_vs_magnitude.png``: survival rate against fault magnitude (in bins of equal width where a family has
-  more than 12 distinct magnitudes), one panel per fault family, one line per controller;
-- ``rmse_distribution.png``: post-fault attitude RMSE of the surviving runs, per family, one panel per controller;
-- ``scores.json``: the score table;
+- ``survival_vs_magnitude.png`` (:func:`survival_figure`): survival rate against fault magnitude (in bins of equal
+  width where a family has more than 12 distinct magnitudes), one panel per fault family, one line per controller;
+  a family without two magnitudes (a stuck or rotor-off family, the healthy flights) against its channel instead;
+- ``rmse_distribution.png``: post-fault attitude RMSE of the surviving faulty runs, per family, one panel per
+  controller;
+- ``scores.json``: the score table (:func:`score_table`): a list of its rows, one object per (fault family,
+  controller) and per controller over all runs (``"fault_family": "all"``), with the keys ``fault_family``,
+  ``controller`` and :data:`SCORE_COLUMNS`; NaN (no run to take a median of) is null;
 - ``heatmap_{X}_{Y}.png``: survival rate over two columns of the table of the user's choice, one panel per
   controller.
 """
@@ -25,7 +29,7 @@ import pyarrow as pa
 
 from quadsim.campaigns.results import load_results, read_manifest
 
-__all__ = ["SCORE_COLUMNS", "markdown_table", "score_table", "write_report"]
+__all__ = ["SCORE_COLUMNS", "markdown_table", "score_table", "survival_figure", "write_report"]
 
 #: The score table's columns (:func:`score_table`).
 SCORE_COLUMNS = (
@@ -49,19 +53,21 @@ def _median(values: np.ndarray) -> float:
 
 def _scores(cols: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, float]:
     survived = mask & (cols["outcome"] == "survived")
+    has_fault = cols["fault_kind"] != "none"
+    after = survived & has_fault  # post-fault columns: the surviving faulty runs (a healthy run has no fault)
     recovery = cols["recovery_time_s"].astype(float)
     detection = cols["detection_delay_s"].astype(float)
     n, s = int(mask.sum()), int(survived.sum())
     observed = mask & cols["observer"].astype(bool)
-    faulty = observed & (cols["fault_kind"] != "none")
-    healthy = observed & (cols["fault_kind"] == "none")
+    faulty = observed & has_fault
+    healthy = observed & ~has_fault
     return {
         "runs": n,
         "survival_rate": s / n if n else math.nan,
-        "median_rmse_after_attitude": _median(cols["rmse_after_attitude"][survived]),
-        "median_rmse_after_z": _median(cols["rmse_after_z"][survived]),
-        "median_recovery_time_s": _median(recovery[survived]),
-        "recovered_rate": float(np.isfinite(recovery[survived]).mean()) if s else math.nan,
+        "median_rmse_after_attitude": _median(cols["rmse_after_attitude"][after]),
+        "median_rmse_after_z": _median(cols["rmse_after_z"][after]),
+        "median_recovery_time_s": _median(recovery[after]),
+        "recovered_rate": float(np.isfinite(recovery[after]).mean()) if after.any() else math.nan,
         "median_detection_delay_s": _median(detection[faulty]),
         "detected_rate": float(np.isfinite(detection[faulty]).mean()) if faulty.any() else math.nan,
         "false_alarm_rate": float(np.isfinite(detection[healthy]).mean()) if healthy.any() else math.nan,
@@ -71,10 +77,13 @@ def _scores(cols: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, float]:
 def score_table(table: pa.Table, by: str = "fault_family") -> list[dict[str, Any]]:
     """Scores per (``by`` value, controller) and per controller over all runs (``by`` = "all"):
 
-    survival rate; median post-fault attitude RMSE (rad) and z RMSE (m) of the surviving runs; median recovery time
-    (s) of the surviving runs that recovered and the share that did; median detection delay (s) of the faulty runs
-    whose fault was detected and the share detected, and the share of healthy runs with a detection (false alarms;
-    runs without an observer: NaN).
+    ``runs`` and the survival rate count every run of the group, healthy ones (fault kind ``none``) included. The
+    post-fault columns count its faulty runs only: median post-fault attitude RMSE (rad) and z RMSE (m) of the
+    surviving faulty runs; median recovery time (s) of those that recovered and the share that did; median
+    detection delay (s) of the faulty runs whose fault was detected and the share detected. A healthy flight has no
+    onset (its "after" window is the whole flight, the yaw step at t = 0 included), so it enters only the survival
+    rate and the share of healthy runs with a detection (false alarms). NaN where a column has no run (a group of
+    healthy runs; runs without an observer for the detection columns).
     """
     cols = _columns(table)
     rows = []
@@ -106,10 +115,18 @@ def markdown_table(rows: Sequence[dict[str, Any]], columns: Sequence[str] | None
     return "\n".join(lines)
 
 
-def _survival_figure(cols: dict[str, np.ndarray], path: Path) -> None:
+def survival_figure(table: pa.Table):
+    """The survival figure of a result table (a :class:`matplotlib.figure.Figure`; ``survival_vs_magnitude.png``):
+    one panel per fault family, in table order, one line per controller of its survival rate (0 to 1).
+
+    A family with two or more magnitudes is drawn against the magnitude (in :data:`_MAX_LEVELS` bins of equal width
+    where it has more); one without (a fault held at its onset value, a rotor off, the healthy flights) against its
+    channels, one point each (the healthy flights: one point, labelled ``none``).
+    """
     import matplotlib.pyplot as plt
 
-    families = [f for f in dict.fromkeys(cols["fault_family"].tolist()) if f != "none"]
+    cols = _columns(table)
+    families = list(dict.fromkeys(cols["fault_family"].tolist()))
     controllers = list(dict.fromkeys(cols["controller"].tolist()))
     n = max(1, len(families))
     ncol = min(4, n)
@@ -118,10 +135,14 @@ def _survival_figure(cols: dict[str, np.ndarray], path: Path) -> None:
     magnitude = cols["fault_magnitude"].astype(float)
     survived = cols["outcome"] == "survived"
     for ax, family in zip(axes.flat, families, strict=False):
+        mine = cols["fault_family"] == family
+        levels = np.unique(magnitude[mine][np.isfinite(magnitude[mine])])
+        channels = list(dict.fromkeys(cols["fault_target"][mine].tolist()))
         for controller in controllers:
-            mask = (cols["fault_family"] == family) & (cols["controller"] == controller)
-            levels = np.unique(magnitude[mask][np.isfinite(magnitude[mask])])
-            if levels.size > _MAX_LEVELS:  # sampled magnitudes: survival per bin of equal width
+            mask = mine & (cols["controller"] == controller)
+            if levels.size < 2:  # by channel
+                pairs = [(i, survived[mask & (cols["fault_target"] == c)]) for i, c in enumerate(channels)]
+            elif levels.size > _MAX_LEVELS:  # sampled magnitudes: survival per bin of equal width
                 edges = np.linspace(levels[0], levels[-1], _MAX_LEVELS + 1)
                 which = np.clip(np.digitize(magnitude, edges) - 1, 0, _MAX_LEVELS - 1)
                 centres = 0.5 * (edges[1:] + edges[:-1])
@@ -130,23 +151,28 @@ def _survival_figure(cols: dict[str, np.ndarray], path: Path) -> None:
                 pairs = [(m, survived[mask & (magnitude == m)]) for m in levels]
             pairs = [(m, s.mean()) for m, s in pairs if s.size]
             ax.plot([m for m, _ in pairs], [r for _, r in pairs], marker="o", label=controller)
+        if levels.size < 2:
+            ax.set_xticks(range(len(channels)), [c or "none" for c in channels])
+            ax.set_xlim(-0.5, len(channels) - 0.5)
+            ax.set_xlabel("channel", fontsize=8)
+        else:
+            ax.set_xlabel("magnitude", fontsize=8)
         ax.set_title(family, fontsize=9)
         ax.set_ylim(-0.05, 1.05)
-        ax.set_xlabel("magnitude", fontsize=8)
         ax.set_ylabel("survival rate", fontsize=8)
         ax.tick_params(labelsize=7)
     for ax in list(axes.flat)[len(families) :]:
-        ax.axis("off")
-    axes.flat[0].legend(fontsize=7)
+        fig.delaxes(ax)
+    fig.axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def _rmse_figure(cols: dict[str, np.ndarray], path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    families = list(dict.fromkeys(cols["fault_family"].tolist()))
+    faulty = cols["fault_kind"] != "none"  # a healthy flight has no post-fault window
+    families = list(dict.fromkeys(cols["fault_family"][faulty].tolist()))
     controllers = list(dict.fromkeys(cols["controller"].tolist()))
     rmse = cols["rmse_after_attitude"].astype(float)
     survived = cols["outcome"] == "survived"
@@ -159,7 +185,7 @@ def _rmse_figure(cols: dict[str, np.ndarray], path: Path) -> None:
             data.append(np.maximum(values[np.isfinite(values)], 1e-9))
         ax.boxplot([d if d.size else [np.nan] for d in data], tick_labels=families)
         ax.set_yscale("log")
-        ax.set_title(f"{controller}: post-fault attitude RMSE of the surviving runs (rad)", fontsize=9)
+        ax.set_title(f"{controller}: post-fault attitude RMSE of the surviving faulty runs (rad)", fontsize=9)
         ax.tick_params(axis="x", labelrotation=60, labelsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -220,7 +246,11 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         if name not in table.column_names:
             raise ValueError(f"report: heat-map axis {name!r} is not a column; allowed: {table.column_names}")
     cols = _columns(table)
-    _survival_figure(cols, out / "survival_vs_magnitude.png")
+    import matplotlib.pyplot as plt
+
+    figure = survival_figure(table)
+    figure.savefig(out / "survival_vs_magnitude.png", dpi=110)
+    plt.close(figure)
     _rmse_figure(cols, out / "rmse_distribution.png")
     heat = f"heatmap_{heatmap[0]}_{heatmap[1]}.png"
     _heatmap_figure(cols, *heatmap, out / heat)

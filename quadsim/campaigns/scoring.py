@@ -1,20 +1,24 @@
 """One row of a campaign's result table per run: its parameters, its outcome and its metrics.
 
 Columns after the run's parameters (:meth:`quadsim.campaigns.spec.Run.parameters`); t0 is the fault's onset (0 for a
-healthy flight), windows end with the flight:
+healthy flight, whose "after" columns are its whole flight: the score table leaves them out of its post-fault
+aggregates, :func:`quadsim.campaigns.report.score_table`), windows end with the flight; e = y_true - r is the
+tracking error, its angles wrapped to [-pi, pi) (:func:`quadsim.simulation.metrics.tracking_error`):
 
 ``outcome``               survived, crash, flip, fly_away, non_finite, or error (the run raised: see ``error``)
 ``error``                 the exception of a run that raised ("" otherwise)
 ``flown_s``               simulated time flown (s)
-``rmse_before_{axis}``    RMS of y_true - r over [0, t0), per output (m, rad); NaN for t0 = 0
-``rmse_after_{axis}``     RMS of y_true - r over [t0, end), per output
+``rmse_before_{axis}``    RMS of e over [0, t0), per output (m, rad); NaN for t0 = 0
+``rmse_after_{axis}``     RMS of e over [t0, end), per output
 ``rmse_after_attitude``   sqrt(rmse_after_phi^2 + rmse_after_theta^2 + rmse_after_psi^2) (rad)
-``peak_{axis}``           max |y_true - r| over [t0, end) (m, rad)
-``recovery_time_s``       from t0 until every output is back in the recovery band and stays (0: never left it;
-                          NaN: outside at the end, or the run did not survive)
-``detection_delay_s``     from t0 until the trailing mean of |f_hat| of the faulty channel (any estimated channel for
-                          a fault the observer does not estimate, e.g. a rotor's) first exceeds its threshold; NaN:
-                          never, or no observer. On a healthy flight it is the time of a false alarm
+``peak_{axis}``           max |e| over [t0, end) (m, rad; at most pi on an angle)
+``recovery_time_s``       from t0 until every output is back in the recovery band and stays there to the end, for at
+                          least ``[metrics] recovery_hold`` (1 s by default) (0: never left it; NaN: not recovered,
+                          or the run did not survive)
+``detection_delay_s``     from t0 until the trailing mean of |f_hat| (over ``[metrics] detection_window``) of the
+                          faulty channel (any estimated channel for a fault the observer does not estimate, e.g. a
+                          rotor's) first exceeds its threshold; NaN: never, or no observer. On a healthy flight it
+                          is the time of a false alarm
 ``estimation_rmse``       RMS of f_hat - f_true of the faulty channel over [t0 + settle, fault end); NaN where the
                           observer does not estimate that channel
 ``saturated_periods``     control periods with a rotor thrust clipped at its limits
@@ -68,7 +72,11 @@ def score(spec: CampaignSpec, run: Run, rollout) -> dict[str, Any]:
         row[f"peak_{axis}"] = float(peak[j])
     row["rmse_after_attitude"] = float(np.sqrt(np.sum(after[1:] ** 2)))
     survived = row["outcome"] == "survived"
-    row["recovery_time_s"] = metrics.recovery_time(rollout, t0, np.array(spec.metrics.band)) if survived else math.nan
+    row["recovery_time_s"] = (
+        metrics.recovery_time(rollout, t0, np.array(spec.metrics.band), hold=spec.metrics.recovery_hold)
+        if survived
+        else math.nan
+    )
     channels = list(rollout.channels) if run.observer else []
     target = fault.get("target")
     thresholds = dict(spec.metrics.detection)

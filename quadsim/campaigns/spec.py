@@ -22,8 +22,9 @@ Layout (unknown keys are errors, which name their key path)::
 
     [metrics]
     band = { z = 0.1, phi = 0.05, theta = 0.05, psi = 0.05 }   # recovery band (m, rad)
-    detection = { T = 0.4, tau_phi = 0.03, ... }               # detection thresholds on |f_hat| (channel units)
-    detection_window = 0.2           # s: the estimate's trailing mean is compared with the thresholds
+    recovery_hold = 1.0              # s: back in the band and staying there to the end, for at least this long
+    detection = { T = 0.4, tau_phi = 0.03, ... }               # detection thresholds (channel units) on ...
+    detection_window = 0.2           # s: ... the trailing mean of |f_hat| over this window
     settle = 2.0                     # s after the onset before the fault-estimation error is measured
 
     [axes]                           # crossed with everything below
@@ -59,8 +60,10 @@ import hashlib
 import itertools
 import json
 import math
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -119,8 +122,8 @@ _SCHEMA: dict[str, Any] = {
     },
     "sampling": {"method": str, "seed": int},
     "metrics": {
-        "band": {"z": float, "phi": float, "theta": float, "psi": float}, "detection": dict,
-        "detection_window": float, "settle": float,
+        "band": {"z": float, "phi": float, "theta": float, "psi": float}, "recovery_hold": float,
+        "detection": dict, "detection_window": float, "settle": float,
     },
     "axes": {**dict.fromkeys(AXES, _VALUE), "samples": int},
     "faults": list,
@@ -134,11 +137,12 @@ _METHODS = ("latin_hypercube", "uniform")
 #: ``samples = 100000000`` is an error, not an expansion that fills the memory.
 MAX_RUNS = 1_000_000
 #: Default detection thresholds on the trailing 0.2-s mean of |f_hat| (N, N m, m, rad). Above what a healthy flight
-#: of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of about 2: 0.20 N on T (the
-#: turbulence's vertical drag, which the observer rightly sees as a thrust disturbance), 0.006 / 0.008 / 0.016 N m
-#: on the torques (sensor noise through the observer).
+#: of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of about 2: at most 0.24 N on
+#: T (the turbulence's vertical drag, which the observer rightly sees as a thrust disturbance), 0.015 / 0.015 /
+#: 0.046 N m on tau_phi / tau_theta / tau_psi (sensor noise through the observer: psi's is the largest, 0.008 rad),
+#: over the 12 healthy flights of quadsim-ftc-v1 with an observer (3 seeds x 4 controllers).
 DEFAULT_DETECTION = {
-    "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.03, "z": 0.05, "phi": 0.02, "theta": 0.02,
+    "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.1, "z": 0.05, "phi": 0.02, "theta": 0.02,
     "psi": 0.02,
 }  # fmt: skip
 DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
@@ -146,11 +150,13 @@ DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
 
 @dataclass(frozen=True)
 class MetricSettings:
-    """How runs are scored (:mod:`quadsim.campaigns.scoring`): recovery band per output [z (m), angles (rad)],
-    detection thresholds on |f_hat| per fault channel and the trailing window (s) the estimate is averaged over
-    first, and the settling allowance (s) before the fault-estimation error is measured."""
+    """How runs are scored (:mod:`quadsim.campaigns.scoring`): the recovery band per output [z (m), angles (rad)] and
+    the time (s) a flight must stay in it, to its end, to count as recovered; the detection thresholds per fault
+    channel (channel units) on the trailing mean of |f_hat| over ``detection_window`` (s); and the settling
+    allowance (s) before the fault-estimation error is measured."""
 
     band: tuple[float, float, float, float] = tuple(DEFAULT_BAND.values())
+    recovery_hold: float = 1.0
     detection: tuple[tuple[str, float], ...] = tuple(DEFAULT_DETECTION.items())
     detection_window: float = 0.2
     settle: float = 2.0
@@ -426,6 +432,7 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     metrics_table = data.get("metrics", {})
     band_table = metrics_table.get("band", {})
     band = tuple(_number(f"metrics.band.{k}", band_table.get(k, v), 1e-9) for k, v in DEFAULT_BAND.items())
+    recovery_hold = _number("metrics.recovery_hold", metrics_table.get("recovery_hold", 1.0), 0.0, 60.0)
     detection_table = metrics_table.get("detection", {})
     for key in detection_table:
         if key not in DEFAULT_DETECTION:
@@ -488,7 +495,9 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     chunk_size = int(data.get("chunk_size", 64))
     if not 1 <= chunk_size <= 4096:
         raise ValueError(f"chunk_size: must lie in [1, 4096], got {chunk_size}")
-    metrics = MetricSettings(band=band, detection=detection, detection_window=detection_window, settle=settle)
+    metrics = MetricSettings(
+        band=band, recovery_hold=recovery_hold, detection=detection, detection_window=detection_window, settle=settle
+    )
     canonical = json.dumps(
         {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers],
          "runs": [r.run_id for r in runs], "metrics": metrics.__dict__},
@@ -513,6 +522,9 @@ def _canonical(value: Any) -> Any:
 
 def load_campaign(source: str | Path) -> CampaignSpec:
     """A campaign from a TOML file, or a shipped one by name (:func:`available_campaigns`)."""
+    if Path(source).suffix != ".toml" and str(source) in available_campaigns():  # a name may hold a dot: v1.1
+        text = resources.files("quadsim.assets").joinpath("campaigns", f"{source}.toml").read_text()
+        return parse_campaign(tomllib.loads(text))
     return load_document(source, "campaigns", "campaign", lambda data, _name, base: parse_campaign(data, base_dir=base))
 
 
