@@ -126,7 +126,10 @@ def parse_faults(faults: FaultsArg) -> FaultSchedule | FaultDistribution | None:
     if faults is None or isinstance(faults, FaultSchedule | FaultDistribution | RotorFaultDistribution):
         return faults
     if isinstance(faults, str):
-        return preset(faults)
+        try:
+            return preset(faults)
+        except ValueError as exc:  # an unknown preset: say which keyword named it
+            raise ValueError(f"QuadFaultEnv: faults={faults!r}: {exc}") from None
     if isinstance(faults, Sequence) and all(isinstance(f, FaultSpec) for f in faults):
         return FaultSchedule(tuple(faults))
     raise ValueError(
@@ -468,12 +471,14 @@ class AxisTask:
         e = self.setpoint[rows] - y_axis
         return wrap_angle(e) if self.angle else e
 
-    def _observe(self, y_axis: np.ndarray, e: np.ndarray, rows=slice(None)) -> np.ndarray:
-        """[y, e, integral] clipped to the observation space (a sensor fault or noise can put y beyond its bound)."""
+    def _observe(self, y_axis: np.ndarray, e: np.ndarray, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """[y, e, integral] clipped to the observation space (a sensor fault or noise can put y beyond its bound),
+        and the flags of the rows whose y or e was clipped (the integral's own limit is ``integral_clipped``)."""
         y_obs = wrap_angle(y_axis) if self.angle else y_axis
         bound = OBSERVATION_BOUND[self.axis]
+        clipped = (np.abs(y_obs) > bound) | (np.abs(e) > bound)
         obs = np.stack([np.clip(y_obs, -bound, bound), np.clip(e, -bound, bound), self.integral[rows]], axis=-1)
-        return obs.astype(np.float32)
+        return obs.astype(np.float32), clipped
 
     def reference(self) -> np.ndarray:
         """(N, 4) set-points [z, phi, theta, psi]: hover at 1 m, the episode's set-point on the agent's axis; on a
@@ -503,13 +508,19 @@ class AxisTask:
         return self.target_state() if needed else None
 
     def _observation(
-        self, core: np.ndarray | None, y_control: np.ndarray, target: tuple[np.ndarray, ...] | None
+        self,
+        core: np.ndarray | None,
+        y_control: np.ndarray,
+        target: tuple[np.ndarray, ...] | None,
+        core_clipped: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(N, D) observation of every env and (N,) flags of the clipped ones, from the paper's part ``core``
-        (N, 3; None in the state and sensors modes), the (N, width) outputs the controllers see and the
-        :meth:`target_state` of the period (None in the paper's modes, which do not read it)."""
-        if self.layout.names == ["axis"]:  # the paper's observation: clipped and reported in _observe
-            return core, np.zeros(self.n, dtype=bool)
+        (N, 3; None in the state and sensors modes) with its flags ``core_clipped`` (:meth:`_observe`), the
+        (N, width) outputs the controllers see and the :meth:`target_state` of the period (None in the paper's
+        modes, which do not read it)."""
+        no_flags = np.zeros(self.n, dtype=bool)
+        if self.layout.names == ["axis"]:  # the paper's observation: clipped in _observe
+            return core, no_flags if core_clipped is None else core_clipped
         loop, values = self.loop, {}
         if core is not None:
             values["axis"] = core
@@ -531,7 +542,8 @@ class AxisTask:
             values["fault_estimates"] = loop.f_hat[:, :4]
         if "last_action" in self.layout.slices:
             values["last_action"] = self.last_action
-        return self.layout.assemble(values)
+        obs, clipped = self.layout.assemble(values)
+        return obs, clipped if core_clipped is None else clipped | core_clipped
 
     # ------------------------------------------------------------------ episodes
     def reset(self, ids: Sequence[int], options: Sequence[dict[str, Any] | None]) -> tuple[np.ndarray, list[dict]]:
@@ -570,7 +582,7 @@ class AxisTask:
                 self.estimator.reset(ids, y_axis)
                 y_axis = self.estimator.correct(y_axis, ids)
             core = np.zeros((self.n, 3), dtype=np.float32)
-            core[ids] = self._observe(y_axis, self._error(y_axis, ids), ids)
+            core[ids] = self._observe(y_axis, self._error(y_axis, ids), ids)[0]
         obs = self._observation(core, y_control, self._target())[0][ids]
         self.last_obs[ids] = obs
         infos = [{"setpoint": float(self.setpoint[i]), "faults": self.fault_names[i]} for i in ids.tolist()]
@@ -685,12 +697,11 @@ class AxisTask:
         finite = np.isfinite(e) & np.isfinite(y_obs)
         raw_integral = np.where(finite, self.integral + e * self.agent_dt, self.integral)
         self.integral = np.clip(raw_integral, -self.integral_limit, self.integral_limit)
-        core = None
+        core = core_clipped = None
         if self.observation in ("measurement", "estimate"):
-            bound = float(self.layout.bound[1])
-            core = self._observe(y_obs, np.clip(e, -bound, bound))
+            core, core_clipped = self._observe(y_obs, e)
         target = self._target()  # the observation's and the reward's, once per step
-        new_obs, obs_clipped = self._observation(core, y_all, target)
+        new_obs, obs_clipped = self._observation(core, y_all, target, core_clipped)
         if core is None or len(self.layout.names) > 1:
             finite &= np.isfinite(new_obs).all(axis=1)
         obs = np.where(finite[:, None], new_obs, self.last_obs)

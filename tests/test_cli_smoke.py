@@ -108,11 +108,7 @@ BAD_NUMBERS = [
     (["train", "--total-steps", "-5"], "total_steps", ">= 1"),
     (["train", "--n-envs", "0"], "n_envs", ">= 1"),
     (["evaluate", "--seeds", "0"], "seeds", ">= 1"),
-    pytest.param(
-        ["evaluate", "--duration", "nan", "--seeds", "1", "--setpoints", "1", "--axes", "psi"], "duration", "> 0",
-        marks=pytest.mark.xfail(strict=True, reason=(
-            "quadsim evaluate checks --duration only when the first run starts: its progress bar is printed first")),
-    ),
+    (["evaluate", "--duration", "nan", "--seeds", "1", "--setpoints", "1", "--axes", "psi"], "duration", "> 0"),
     (["reproduce", "--duration", "-1"], "duration", "> 0"),
     (["reproduce", "--step-duration", "nan"], "step_duration", "> 0"),
 ]  # fmt: skip

@@ -229,9 +229,7 @@ def test_sensors_observation_is_what_the_controllers_see():
     ("observation", "part"),
     [
         ("sensors", "outputs"),
-        pytest.param("paper", "axis", marks=pytest.mark.xfail(strict=True, reason=(
-            "AxisTask._observation returns no clipped flags for the paper observation: _observe clips y and e to "
-            "their bound without reporting it"))),
+        ("paper", "axis"),
     ],
 )  # fmt: skip
 def test_observation_clipped_reports_a_value_past_its_bound(observation, part):

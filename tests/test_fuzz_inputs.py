@@ -523,11 +523,7 @@ def test_env_keywords_build_or_name_the_keyword(kwargs: dict, actions: list[floa
     try:
         env = QuadFaultEnv(**kwargs)
     except ValueError as exc:
-        if str(exc).startswith("unknown fault preset") and isinstance(kwargs.get("faults"), str):
-            # preset()'s message, which names the presets but not the keyword (test_env_faults_error_names_faults)
-            assert "allowed" in str(exc), exc
-        else:
-            assert_names_the_keyword(str(exc), kwargs)
+        assert_names_the_keyword(str(exc), kwargs)
         event("rejected")
         return
     event("valid env")
@@ -580,9 +576,8 @@ def test_env_keyword_errors_name_the_keyword_and_its_range(kwargs: dict, message
     assert_names_the_keyword(str(exc.value), kwargs)
 
 
-@pytest.mark.xfail(strict=True, reason="parse_faults passes preset()'s error on, which does not name the keyword")
 def test_env_faults_error_names_faults() -> None:
-    with pytest.raises(ValueError, match=r"^QuadFaultEnv: faults"):
+    with pytest.raises(ValueError, match=r"^QuadFaultEnv: faults='paper-9': .*paper-1"):  # and the known presets
         QuadFaultEnv(faults="paper-9")
 
 

@@ -218,7 +218,9 @@ def test_dense_reward_is_minus_abs_error_minus_action_cost() -> None:
     for a in (0.5, -1.0, 2.0):  # 2.0 is clipped to 1 before it is costed
         _, reward, _, _, info = env.step(np.array([a], dtype=np.float32))
         clipped = float(np.clip(a, -1, 1))
-        assert info["reward_terms"] == pytest.approx({"tracking": -abs(info["error"]), "action": -0.01 * clipped**2})
+        assert info["reward_terms"] == pytest.approx(
+            {"tracking": -abs(info["error"]), "action": -0.01 * clipped**2, "termination": 0.0}
+        )
         assert reward == pytest.approx(-abs(info["error"]) - 0.01 * clipped**2)
         assert info["action_clipped"] == (a != clipped)
 

@@ -66,6 +66,16 @@ class EvalSettings:
     steady_window: float = 5.0
     control_dt: float = 0.01
 
+    def __post_init__(self) -> None:
+        for name in ("duration", "tolerance", "settle_limit", "steady_window", "control_dt"):
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (math.isfinite(value) and value > 0)
+            ):
+                raise ValueError(f"EvalSettings.{name} must be a finite number > 0, got {value!r}")
+
 
 def default_policy_path() -> Path:
     """The shipped yaw policy, ``quadsim/assets/policies/psi_ddpg.zip``."""
