@@ -12,7 +12,7 @@ Layout (unknown keys are errors, which name their key path)::
     duration = 20.0                  # s
     control_dt = 0.01                # s
     physics_dt = 0.01                # s
-    fly_away = 50.0                  # m from the start, or 0 for no limit
+    fly_away = 50.0                  # m from the start along any world axis (a box: the loop's test), 0: no limit
     preset = "paper"                 # the nominal vehicle (QuadParams.preset), overrides = { ... }
     reference = { z = 1.0, psi = 0.0 }
 
