@@ -11,7 +11,7 @@ OUT ?= out
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev,ray,video]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,ray,video,export]"
 	touch $@
 
 demo: $(BIN)/.installed

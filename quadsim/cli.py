@@ -16,6 +16,8 @@ Subcommands
 ``quadsim airframes``            the airframe presets with sources, and their controllability after a rotor loss
 ``quadsim steps``                PID and position-hold step responses on the MuJoCo plant
 ``quadsim bench NAME``           speed benchmarks of the engine (one JSON line each)
+``quadsim export POLICY.zip --onnx OUT.onnx``  a policy's deterministic action as ONNX (its layout in the metadata)
+``quadsim export-gains --out DIR``  PID, eq (27), PI observer and mixer of a vehicle as JSON and a C header
 ``quadsim info``                 versions of quadsim and its key dependencies, the GL back-end, whether rendering works
 """
 
@@ -44,6 +46,8 @@ DELEGATED = {
     "evaluate": "quadsim.experiments.evaluation",
     "campaign": "quadsim.campaigns.command",
     "benchmark": "quadsim.campaigns.benchmark",
+    "export": "quadsim.experiments.export",
+    "export-gains": "quadsim.experiments.export:gains_main",
 }
 
 
@@ -379,7 +383,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if argv and argv[0] in DELEGATED:
             logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
-            return importlib.import_module(DELEGATED[argv[0]]).main(argv[1:]) or 0
+            module, _, function = DELEGATED[argv[0]].partition(":")
+            return getattr(importlib.import_module(module), function or "main")(argv[1:]) or 0
         args = build_parser().parse_args(argv)
         logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
         return args.func(args)
