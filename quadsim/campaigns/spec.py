@@ -60,10 +60,8 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -522,9 +520,6 @@ def _canonical(value: Any) -> Any:
 
 def load_campaign(source: str | Path) -> CampaignSpec:
     """A campaign from a TOML file, or a shipped one by name (:func:`available_campaigns`)."""
-    if Path(source).suffix != ".toml" and str(source) in available_campaigns():  # a name may hold a dot: v1.1
-        text = resources.files("quadsim.assets").joinpath("campaigns", f"{source}.toml").read_text()
-        return parse_campaign(tomllib.loads(text))
     return load_document(source, "campaigns", "campaign", lambda data, _name, base: parse_campaign(data, base_dir=base))
 
 

@@ -63,7 +63,7 @@ def load_document(source: str | Path, folder: str, what: str, parse: Callable[[d
     """
     path = Path(source)
     names = shipped_documents(folder)
-    if not path.suffix and str(source) in names:
+    if path.suffix != ".toml" and str(source) in names:  # a shipped name may hold a dot (quadsim-ftc-v1.1)
         text = resources.files("quadsim.assets").joinpath(folder, f"{source}.toml").read_text()
         return parse(tomllib.loads(text), str(source), None)
     if not path.is_file():
