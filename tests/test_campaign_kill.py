@@ -12,11 +12,12 @@ import tomllib
 import uuid
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from quadsim.campaigns import parse_campaign, run_campaign
 from quadsim.campaigns.lifetime import LocalRayHead, die_with_parent
+
+from table_checks import same_table
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="walks /proc (Linux)")
 
@@ -43,20 +44,6 @@ onset = 1.0
 """
 N_CHUNKS = 6  # 2 controllers x 2 fault cases x 3 seeds, 2 runs a chunk
 GONE_WITHIN_S = 10.0
-
-
-def same_table(a, b) -> bool:
-    """Tables equal column by column, bit for bit (NaN equal to NaN)."""
-    if a.schema != b.schema or a.num_rows != b.num_rows:
-        return False
-    for name in a.column_names:
-        x, y = a.column(name).to_numpy(zero_copy_only=False), b.column(name).to_numpy(zero_copy_only=False)
-        if x.dtype.kind == "f":
-            if not np.array_equal(x, y, equal_nan=True):
-                return False
-        elif x.tolist() != y.tolist():
-            return False
-    return True
 
 
 def _stat(pid: int) -> tuple[str, int, int] | None:

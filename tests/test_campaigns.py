@@ -30,6 +30,8 @@ from quadsim.campaigns.scoring import score
 from quadsim.faults import FaultKind
 from quadsim.simulation.loop import constant_reference, simulate_batch
 
+from table_checks import same_table
+
 SMALL = """
 name = "small"
 controllers = ["pid", "pid+ftc"]
@@ -58,20 +60,6 @@ target = "T"
 magnitude = 2.0
 onset = 1.0
 """
-
-
-def same_table(a, b) -> bool:
-    """Tables equal column by column, bit for bit (NaN equal to NaN, which pyarrow's equals does not allow)."""
-    if a.schema != b.schema or a.num_rows != b.num_rows:
-        return False
-    for name in a.column_names:
-        x, y = a.column(name).to_numpy(zero_copy_only=False), b.column(name).to_numpy(zero_copy_only=False)
-        if x.dtype.kind == "f":
-            if not np.array_equal(x, y, equal_nan=True):
-                return False
-        elif x.tolist() != y.tolist():
-            return False
-    return True
 
 
 def small(**changes) -> dict:
