@@ -36,7 +36,7 @@ TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
     "scoring": ("quadsim/campaigns/scoring.py", ("tests/test_campaigns.py", "tests/test_metrics.py")),
     "tasks": ("envs/tasks.py", ("tests/test_task_reward.py", "tests/test_env_modes.py")),
     "bank": ("quadsim/faults/bank.py", ("tests/test_faults.py",)),
-    "ftc": ("agents/ftc.py", ("tests/test_ftc.py",)),
+    "ftc": ("agents/ftc.py", ("tests/test_ftc.py", "tests/test_ftc_contract.py")),
 }
 EXCLUDED_OPERATORS = (
     r"core/ReplaceBinaryOperator_.*_(BitOr|BitAnd|BitXor|RShift|LShift|FloorDiv|Mod|Pow)$",
