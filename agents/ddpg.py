@@ -224,22 +224,59 @@ def check_policy_archive(path: str | os.PathLike) -> None:
         raise PolicyLoadError(f"policy file {path} is corrupt ({type(exc).__name__}: {exc}); expected {what}") from exc
 
 
+#: Entries of an SB3 archive's ``data`` that prediction does not use, and what :func:`load_policy` puts in their
+#: place when the archive holds them pickled (SB3's ``custom_objects``): schedules and lambdas, the exploration
+#: noise, the buffers' classes and the training loop's state. SB3 then never unpickles them.
+PREDICTION_ONLY_OBJECTS: dict[str, Any] = {
+    "learning_rate": 0.0, "actor_learning_rate": 0.0, "critic_learning_rate": 0.0,
+    "lr_schedule": FloatSchedule(0.0), "actor_lr_schedule": FloatSchedule(0.0),
+    "critic_lr_schedule": FloatSchedule(0.0), "clip_range": FloatSchedule(0.0), "clip_range_vf": None,
+    "action_noise": None, "replay_buffer_class": None, "rollout_buffer_class": None, "train_freq": 1,
+    "_last_obs": None, "_last_original_obs": None, "_last_episode_starts": None, "ep_info_buffer": None,
+    "ep_success_buffer": None,
+}  # fmt: skip
+
+
+def _pickled_entries(path: Path) -> set[str]:
+    """The keys of an SB3 archive's ``data`` stored pickled (cloudpickle, base64, under ``:serialized:``)."""
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+    return {k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v}
+
+
 def load_policy(path: str | os.PathLike, *, algo: str | None = None) -> Any:
     """Load a saved SB3 model (``.zip``) for prediction on the CPU.
+
+    Loading runs code of the file's author: SB3 stores what JSON cannot hold (the policy class, the spaces, the
+    schedules, ...) pickled with cloudpickle in the archive's ``data``, and unpickling runs what the pickle names.
+    This loads with SB3's own safest options: the pickled entries prediction does not use are replaced unread
+    (``custom_objects``, :data:`PREDICTION_ONLY_OBJECTS`), no system information is printed, and the weights are
+    read by SB3 with ``torch.load(weights_only=True)``. The policy class, the observation and action spaces and
+    ``policy_kwargs`` (where pickled) are still unpickled: load only files you trust (BENCHMARK.md, "Submissions
+    are code"). A file listed in a digest list beside it (the shipped policies:
+    :func:`quadsim.assets.check_policy_digest`) must match its listed SHA-256 before anything is read.
 
     Raises
     ------
     PolicyLoadError
-        If the file is missing, is not a whole SB3 archive (:func:`check_policy_archive`), cannot be loaded, or its
-        spaces are not those of ``QuadFault-v0`` (observation of shape (3,), action of shape (1,)). The message
-        names the path.
+        If the file is missing, is not the file its digest list names, is not a whole SB3 archive
+        (:func:`check_policy_archive`), cannot be loaded, or its spaces are not those of ``QuadFault-v0``
+        (observation of shape (3,), action of shape (1,)). The message names the path.
     """
+    from quadsim.assets import PolicyDigestError, check_policy_digest
+
     path = Path(path)
+    if path.is_file():
+        try:
+            check_policy_digest(path)
+        except PolicyDigestError as exc:
+            raise PolicyLoadError(str(exc)) from None
     check_policy_archive(path)
     try:
         name = algo or _algorithm_of(path)
         cls = ALGORITHMS[name]
-        model = cls.load(path, device="cpu")
+        replaced = {k: v for k, v in PREDICTION_ONLY_OBJECTS.items() if k in _pickled_entries(path)}
+        model = cls.load(path, device="cpu", custom_objects=replaced, print_system_info=False)
     except PolicyLoadError as exc:
         raise PolicyLoadError(f"cannot load policy {path}: {exc}") from exc
     except Exception as exc:  # zipfile, pickle, torch and JSON errors all mean the same to the user

@@ -21,6 +21,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib
+import importlib.util
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,6 +64,21 @@ class ControllerSpec:
             out["policy"] = hashlib.sha256(Path(self.policy).read_bytes()).hexdigest()
         return out
 
+    def scored_file(self) -> tuple[str, str] | None:
+        """The file whose content is scored and its SHA-256 (hex digest): the policy ``.zip``, or the source file of
+        a factory's module (the module's own file, not what it imports); None for the PID and for a module with no
+        file. A module not imported yet is found by ``importlib.util.find_spec``, which does not run it but imports
+        the packages above it (their ``__init__`` runs: a submission is code, BENCHMARK.md)."""
+        if self.policy is not None:
+            path: Path | None = Path(self.policy)
+        elif self.factory is not None:
+            path = _module_file(self.factory.partition(":")[0])
+        else:
+            path = None
+        if path is None:
+            return None
+        return str(path), hashlib.sha256(path.read_bytes()).hexdigest()
+
     def build(self, params: QuadParams, control_dt: float, n: int) -> Controller | None:
         """The controller for ``n`` vehicles designed with ``params`` (None: the loop's default PID)."""
         if self.kind == "pid":
@@ -89,6 +106,19 @@ class ControllerSpec:
         return controller
 
 
+def _module_file(name: str) -> Path | None:
+    """The file of module ``name`` (imported or importable), None if it has none or cannot be found."""
+    module = sys.modules.get(name)
+    origin = getattr(module, "__file__", None)
+    if origin is None:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError, AttributeError):
+            return None
+        origin = spec.origin if spec is not None and spec.has_location else None
+    return Path(origin) if origin and Path(origin).is_file() else None
+
+
 @functools.lru_cache(maxsize=8)
 def _load_model(path: str, algo: str):
     """A policy loaded once per process (its ``predict`` keeps no state: the chunks of a worker share it)."""
@@ -109,8 +139,11 @@ def _shipped(algo: str) -> str:
 def parse_controller(entry: str | Mapping[str, Any], *, base_dir: str | Path | None = None) -> ControllerSpec:
     """A :class:`ControllerSpec` from a campaign entry (module docstring); ValueError names what is wrong.
 
-    A policy file is checked here (:func:`quadsim.agents.ddpg.check_policy_archive`): a truncated or foreign
-    ``.zip`` raises :class:`~quadsim.agents.ddpg.PolicyLoadError` (a ValueError) naming it, before any run flies.
+    A policy file is checked here, before any run flies: against the digest list beside it where there is one
+    (the shipped policies; :func:`quadsim.assets.check_policy_digest`: a file that is not the listed one raises
+    :class:`~quadsim.assets.PolicyDigestError`), and as an archive
+    (:func:`quadsim.agents.ddpg.check_policy_archive`: a truncated or foreign ``.zip`` raises
+    :class:`~quadsim.agents.ddpg.PolicyLoadError`); both are ValueErrors naming the file.
     """
     if isinstance(entry, Mapping):
         check_keys(entry, _TABLE, "", what="controller")
@@ -154,7 +187,9 @@ def parse_controller(entry: str | Mapping[str, Any], *, base_dir: str | Path | N
             if not Path(path).is_file():
                 raise ValueError(f"no policy file {path}")
         from quadsim.agents.ddpg import check_policy_archive
+        from quadsim.assets import check_policy_digest
 
+        check_policy_digest(path)  # a shipped policy that is not the shipped file fails here, naming it
         check_policy_archive(path)  # a truncated or foreign .zip fails here, naming the file, not in every run
         return ControllerSpec(kind="policy", algo=head, policy=path, axis=axis, **common)
     return ControllerSpec(kind="factory", factory=base, axis=axis, **common)

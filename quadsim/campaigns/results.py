@@ -2,7 +2,8 @@
 
 Layout of a campaign folder::
 
-    campaign.json            name, version, digest of the spec, run count, chunk size, quadsim version
+    campaign.json            name, version, digest of the spec, run count, chunk size, quadsim version, and per
+                             controller the file scored and its SHA-256 (:func:`controller_files`)
     spec.toml                a copy of the campaign file as given (absent for a shipped campaign given by name)
     chunks/chunk-00012.parquet   the rows of chunk 12, written atomically (temp file + rename) when it finishes
     results.parquet          every run's row, in run order (pyarrow), once every chunk has finished
@@ -31,6 +32,7 @@ __all__ = [
     "CampaignFileError",
     "chunk_path",
     "columns_of",
+    "controller_files",
     "finished_chunks",
     "load_results",
     "read_manifest",
@@ -86,11 +88,24 @@ def write_manifest(out: Path, spec: CampaignSpec, spec_text: str | None) -> None
     (out / "chunks").mkdir(exist_ok=True)
     manifest = {
         "name": spec.name, "version": spec.version, "digest": spec.digest, "runs": len(spec.runs),
-        "chunk_size": spec.chunk_size, "quadsim": version("quadsim"),
+        "chunk_size": spec.chunk_size, "quadsim": version("quadsim"), "controllers": controller_files(spec),
     }  # fmt: skip
     _atomic(out / "campaign.json", lambda p: p.write_text(json.dumps(manifest, indent=2)))
     if spec_text is not None:
         _atomic(out / "spec.toml", lambda p: p.write_text(spec_text))
+
+
+def controller_files(spec: CampaignSpec) -> dict[str, dict[str, str] | None]:
+    """Per controller of ``spec``, the file scored and its SHA-256, ``{"file": path, "sha256": hex digest}``: the
+    policy ``.zip``, or the factory module's source file
+    (:meth:`~quadsim.campaigns.controllers.ControllerSpec.scored_file`); None for the PID or a module without a file.
+    The spec's digest covers a policy's content; a module's is recorded here only (its change does not stop a
+    ``--resume``)."""
+    out = {}
+    for controller in spec.controllers:
+        scored = controller.scored_file()
+        out[controller.name] = None if scored is None else {"file": scored[0], "sha256": scored[1]}
+    return out
 
 
 def read_manifest(out: Path) -> dict[str, Any]:
