@@ -15,8 +15,11 @@ family, channel and controller), named ``quadsim-ftc-v1.1-quick``.
 
 It writes the campaign folder (results, report, figures; :mod:`quadsim.campaigns.report`) and ``leaderboard.md``
 (one row per controller over every faulty run, ranked by survival rate, then median post-fault attitude RMSE; equal
-scores share a rank, :func:`leaderboard`), and with ``--leaderboard FILE`` puts that table, the command and the
-version that made it between the markers ``<!-- leaderboard:start -->`` and ``<!-- leaderboard:end -->`` of FILE.
+scores share a rank, and a second rank, ``rank_ci``, shared by controllers whose difference lies within the noise of
+the seeds; the SHA-256 of each file scored; :func:`leaderboard`; then what separates the controllers per fault
+family, :func:`~quadsim.campaigns.report.separation_table`), and with ``--leaderboard FILE`` puts those tables, the
+command and the version that made them between the markers ``<!-- leaderboard:start -->`` and
+``<!-- leaderboard:end -->`` of FILE.
 """
 
 from __future__ import annotations
@@ -25,20 +28,21 @@ import math
 import shlex
 import sys
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-__all__ = ["BENCHMARK", "benchmark_text", "leaderboard", "main", "quick_variant"]
+__all__ = ["BENCHMARK", "benchmark_text", "leaderboard", "leaderboard_text", "main", "quick_variant"]
 
 #: The benchmark ``quadsim benchmark`` flies by default: its current version.
 BENCHMARK = "quadsim-ftc-v1.1"
 START, END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 _LEADERBOARD_COLUMNS = (
-    "rank", "controller", "runs", "survival_rate", "median_rmse_after_attitude", "median_rmse_after_z",
-    "median_recovery_time_s", "median_detection_delay_s",
+    "rank", "controller", "runs", "survival_rate", "survival_ci", "median_rmse_after_attitude", "rmse_ci",
+    "rank_ci", "median_rmse_after_z", "median_recovery_time_s", "median_detection_delay_s", "sha256",
 )  # fmt: skip
+_SHA256_SHOWN = 16  # hex digits of a scored file's SHA-256 in the Markdown table (campaign.json has them all)
 
 
 def benchmark_text(source: str | Path = BENCHMARK) -> str:
@@ -77,19 +81,25 @@ def quick_variant(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
-def leaderboard(table) -> list[dict[str, Any]]:
+def leaderboard(table, *, files: Mapping[str, dict[str, str] | None] | None = None) -> list[dict[str, Any]]:
     """One row per controller over the faulty runs, ranked by survival rate (higher first), then by median
     post-fault attitude RMSE (lower first; none is last).
 
-    Equal scores (both keys equal) share a rank, and the next rank skips as many (standard competition ranking:
-    1, 2, 2, 4); rows of equal rank keep the order of the controllers in the spec.
+    ``rank``: equal scores (both keys equal) share a rank, and the next rank skips as many (standard competition
+    ranking: 1, 2, 2, 4); rows of equal rank keep the order of the controllers in the spec. ``rank_ci``: 1 + the
+    number of controllers that beat this one beyond the seeds' noise (a bootstrap over the seeds:
+    :func:`~quadsim.campaigns.report.controller_intervals`), so that controllers whose difference lies within the
+    noise share a rank; ``survival_ci`` and ``rmse_ci`` the intervals behind it, ``beaten_by`` the controllers that
+    beat it (None and [] with one seed). ``sha256``: the SHA-256 of the file scored (the policy ``.zip``, the
+    factory module's source) from ``files`` (:func:`~quadsim.campaigns.results.controller_files`), None without.
     """
     import pyarrow.compute as pc
 
-    from quadsim.campaigns.report import score_table
+    from quadsim.campaigns.report import controller_intervals, score_table
 
     faulty = table.filter(pc.not_equal(table.column("fault_kind"), "none"))
     rows = [r for r in score_table(faulty) if r["fault_family"] == "all"]
+    intervals = controller_intervals(faulty)
 
     def key(r: dict[str, Any]) -> tuple[float, float]:
         rmse = r["median_rmse_after_attitude"]
@@ -97,7 +107,34 @@ def leaderboard(table) -> list[dict[str, Any]]:
 
     rows.sort(key=key)
     keys = [key(r) for r in rows]
-    return [{"rank": keys.index(k) + 1, **r} for k, r in zip(keys, rows, strict=True)]
+    files = files or {}
+    out = []
+    for k, r in zip(keys, rows, strict=True):
+        scored = files.get(r["controller"])
+        out.append({
+            "rank": keys.index(k) + 1, **r, **intervals[r["controller"]],
+            "sha256": scored["sha256"] if scored else None,
+        })  # fmt: skip
+    return out
+
+
+def leaderboard_text(rows: Sequence[dict[str, Any]], separation: Sequence[dict[str, Any]]) -> str:
+    """The leaderboard's Markdown: the table of :func:`leaderboard` (a file's SHA-256 cut to its first 16 hex
+    digits), how to read ``rank_ci``, and the per-family table of
+    :func:`~quadsim.campaigns.report.separation_table`."""
+    from quadsim.campaigns.report import BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED, CI_LEVEL, markdown_table, separation_text
+
+    shown = [{**r, "sha256": r["sha256"][:_SHA256_SHOWN] if r["sha256"] else None} for r in rows]
+    how = (
+        f"`rank` orders by survival rate, then median post-fault attitude RMSE (equal scores share it); `rank_ci` is "
+        f"1 + the number of controllers that beat this one beyond the seeds' noise: the {CI_LEVEL:.0%} percentile "
+        f"bootstrap interval over the seeds ({BOOTSTRAP_RESAMPLES} resamples, generator seed {BOOTSTRAP_SEED}, "
+        "paired by seed) of their survival difference lies above 0, or it contains 0 and that of their median RMSE "
+        "difference lies below 0; controllers nobody beats share rank 1. `survival_ci`, `rmse_ci`: the intervals of "
+        "each controller's own score. `sha256`: the file scored (a policy .zip, a factory's module), first 16 hex "
+        "digits (campaign.json has them whole)."
+    )
+    return "\n\n".join([markdown_table(shown, _LEADERBOARD_COLUMNS), how, separation_text(separation)])
 
 
 def _update_doc(path: Path, block: str) -> None:
@@ -115,7 +152,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from importlib.metadata import version
 
     from quadsim.campaigns.command import run, run_parser
-    from quadsim.campaigns.report import markdown_table, write_report
+    from quadsim.campaigns.report import separation_table, write_report
+    from quadsim.campaigns.results import controller_files
     from quadsim.campaigns.spec import parse_campaign
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -159,14 +197,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    rows = leaderboard(result.table)
+    rows = leaderboard(result.table, files=controller_files(spec))
     command = "quadsim benchmark " + " ".join(shlex.quote(a) for a in argv)
     block = "\n".join(
         [
             f"`{spec.name}` (version {spec.version}, spec digest `{spec.digest[:16]}`), quadsim {version('quadsim')}: "
             f"{len(result.table)} runs, made by `{command}`.",
             "",
-            markdown_table(rows, _LEADERBOARD_COLUMNS),
+            leaderboard_text(rows, separation_table(result.table)),
         ]
     )
     out = Path(args.out)

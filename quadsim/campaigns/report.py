@@ -12,6 +12,9 @@
 - ``scores.json``: the score table (:func:`score_table`): a list of its rows, one object per (fault family,
   controller) and per controller over all runs (``"fault_family": "all"``), with the keys ``fault_family``,
   ``controller`` and :data:`SCORE_COLUMNS`; NaN (no run to take a median of) is null;
+- ``separation.json``: what separates the controllers (:func:`separation_table`): per fault family (and over all
+  faulty runs, ``"all"``) the best controller, its survival margin over the second with the margin's bootstrap
+  confidence interval over the seeds, whether that is a tie, and the survival spread across controllers;
 - ``heatmap_{X}_{Y}.png``: survival rate over two columns of the table of the user's choice, one panel per
   controller.
 """
@@ -29,7 +32,19 @@ import pyarrow as pa
 
 from quadsim.campaigns.results import load_results, read_manifest
 
-__all__ = ["SCORE_COLUMNS", "markdown_table", "score_table", "survival_figure", "write_report"]
+__all__ = [
+    "BOOTSTRAP_RESAMPLES",
+    "BOOTSTRAP_SEED",
+    "CI_LEVEL",
+    "SCORE_COLUMNS",
+    "SEPARATION_COLUMNS",
+    "controller_intervals",
+    "markdown_table",
+    "score_table",
+    "separation_table",
+    "survival_figure",
+    "write_report",
+]
 
 #: The score table's columns (:func:`score_table`).
 SCORE_COLUMNS = (
@@ -99,11 +114,229 @@ def score_table(table: pa.Table, by: str = "fault_family") -> list[dict[str, Any
     return rows
 
 
+# ---------------------------------------------------------------------- what separates the controllers
+#: Bootstrap resamples of the seeds behind every interval of :func:`separation_table` and
+#: :func:`controller_intervals`.
+BOOTSTRAP_RESAMPLES = 2000
+#: Seed of the bootstrap's generator (``numpy.random.default_rng``): the same table gives the same intervals.
+BOOTSTRAP_SEED = 0
+#: Level of the percentile intervals.
+CI_LEVEL = 0.95
+#: The columns of :func:`separation_table` after the group's.
+SEPARATION_COLUMNS = (
+    "runs", "seeds", "best", "best_survival", "second", "second_survival", "margin", "margin_ci", "tie", "leaders",
+    "spread",
+)  # fmt: skip
+
+
+class _SeedBootstrap:
+    """Resamples of a table's seeds, drawn with replacement: row b of :attr:`weights` counts how often each seed is
+    drawn in resample b (a run counts as often as its seed).
+
+    Each seed is one draw of the turbulence, the sensor noise and the noise faults; the fault cases (family,
+    channel, magnitude, onset) are the benchmark's fixed design and are not resampled. Every statistic of one table
+    uses the same resamples, so the runs of two controllers with the same seed stay paired.
+    """
+
+    def __init__(self, seeds: np.ndarray, *, resamples: int, seed: int) -> None:
+        if not isinstance(resamples, int) or resamples < 1:
+            raise ValueError(f"resamples: must be an integer >= 1, got {resamples!r}")
+        self.levels = sorted(set(seeds.tolist()), key=_order)
+        position = {s: i for i, s in enumerate(self.levels)}
+        self.index = np.array([position[s] for s in seeds.tolist()], dtype=int)
+        n = len(self.levels)
+        draws = np.random.default_rng(seed).integers(0, max(n, 1), size=(resamples, n))
+        self.weights = (draws[:, :, None] == np.arange(n)).sum(axis=1)  # (resamples, seeds)
+
+    @property
+    def n(self) -> int:
+        return len(self.levels)
+
+    def rate(self, mask: np.ndarray, hit: np.ndarray) -> np.ndarray:
+        """The share of ``hit`` among the runs of ``mask`` in every resample (NaN where a resample holds none)."""
+        runs = self.weights @ np.bincount(self.index[mask], minlength=self.n)
+        hits = self.weights @ np.bincount(self.index[mask & hit], minlength=self.n)
+        return np.where(runs > 0, hits / np.maximum(runs, 1), np.nan)
+
+    def median(self, values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The median of the finite ``values`` of ``mask`` in every resample (NaN where a resample holds none).
+
+        The median of the resampled runs, each repeated as often as its seed is drawn: with the values sorted and
+        C_j the cumulative count up to value j, the value at position p (0-based) of the repeated list is the first
+        j with C_j > p; the median is the mean of positions floor((N - 1) / 2) and floor(N / 2), N = C_last.
+        """
+        values = np.asarray(values, dtype=float)
+        mask = mask & np.isfinite(values)
+        order = np.argsort(values[mask], kind="stable")
+        v = values[mask][order]
+        if v.size == 0:
+            return np.full(len(self.weights), np.nan)
+        cum = np.cumsum(self.weights[:, self.index[mask][order]], axis=1)
+        total = cum[:, -1]
+        lo = np.minimum((cum <= ((total - 1) // 2)[:, None]).sum(axis=1), v.size - 1)
+        hi = np.minimum((cum <= (total // 2)[:, None]).sum(axis=1), v.size - 1)
+        return np.where(total > 0, 0.5 * (v[lo] + v[hi]), np.nan)
+
+
+def _bootstrap_of(cols: dict[str, np.ndarray], resamples: int, seed: int) -> _SeedBootstrap:
+    seeds = cols["seed"] if "seed" in cols else np.zeros(len(cols["controller"]), dtype=object)
+    return _SeedBootstrap(seeds, resamples=resamples, seed=seed)
+
+
+def _draws(
+    cols: dict[str, np.ndarray], mask: np.ndarray, boot: _SeedBootstrap
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per controller of ``mask``: its survival rate and its median post-fault attitude RMSE (of the surviving
+    faulty runs) in every resample."""
+    survived = cols["outcome"] == "survived"
+    after = survived & (cols["fault_kind"] != "none")
+    rmse = cols["rmse_after_attitude"].astype(float)
+    out = {}
+    for controller in dict.fromkeys(cols["controller"][mask].tolist()):
+        mine = mask & (cols["controller"] == controller)
+        out[controller] = (boot.rate(mine, survived), boot.median(rmse, mine & after))
+    return out
+
+
+def _interval(samples: np.ndarray, boot: _SeedBootstrap, level: float) -> tuple[float, float] | None:
+    """The percentile interval of bootstrap samples at ``level``; None with fewer than two seeds (no spread to
+    resample) or where a resample has no value."""
+    if boot.n < 2 or not np.isfinite(samples).all():
+        return None
+    lo, hi = np.quantile(samples, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def _beats(
+    a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray], boot: _SeedBootstrap, level: float
+) -> bool:
+    """Whether the controller of draws ``a`` beats that of ``b`` beyond the seeds' noise: the interval of the
+    survival difference lies above 0, or it holds 0 and the interval of the median RMSE difference lies below 0
+    (the leaderboard's two keys, in its order)."""
+    survival = _interval(a[0] - b[0], boot, level)
+    if survival is None or survival[1] < 0:
+        return False
+    if survival[0] > 0:
+        return True
+    rmse = _interval(a[1] - b[1], boot, level)
+    return rmse is not None and rmse[1] < 0
+
+
+def _tied(margin: float, ci: tuple[float, float] | None) -> bool | None:
+    """A survival margin within the noise: 0, or an interval that holds 0; None without an interval."""
+    if margin == 0:
+        return True
+    return None if ci is None else bool(ci[0] <= 0 <= ci[1])
+
+
+def _check_level(level: float) -> None:
+    if not 0 < level < 1:
+        raise ValueError(f"level: must lie in (0, 1), got {level!r}")
+
+
+def controller_intervals(
+    table: pa.Table, *, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED, level: float = CI_LEVEL
+) -> dict[str, dict[str, Any]]:
+    """Per controller of ``table``, the bootstrap intervals over its seeds and the rank they allow.
+
+    Returns, per controller: ``survival_ci`` and ``rmse_ci``, the ``level`` percentile intervals of its survival
+    rate and of its median post-fault attitude RMSE (rad) over ``resamples`` resamples of the seeds
+    (:class:`_SeedBootstrap`, generator seed ``seed``); ``beaten_by``, the controllers that beat it beyond the
+    noise (the interval of the paired difference of survival rates, s_other - s_this, lies above 0, or it holds 0
+    and that of the median RMSEs lies below 0); ``rank_ci`` = 1 + their number. Controllers that nobody beats
+    share rank 1: a difference within the seeds' noise is a tie. With fewer than two seeds there is nothing to
+    resample: the intervals and ``rank_ci`` are None.
+    """
+    _check_level(level)
+    if table.num_rows == 0:
+        return {}
+    cols = _columns(table)
+    boot = _bootstrap_of(cols, resamples, seed)
+    draws = _draws(cols, np.ones(table.num_rows, dtype=bool), boot)
+    out = {}
+    for controller, (survival, rmse) in draws.items():
+        if boot.n < 2:
+            out[controller] = {"survival_ci": None, "rmse_ci": None, "rank_ci": None, "beaten_by": []}
+            continue
+        beaten_by = [o for o in draws if o != controller and _beats(draws[o], draws[controller], boot, level)]
+        out[controller] = {
+            "survival_ci": _interval(survival, boot, level), "rmse_ci": _interval(rmse, boot, level),
+            "rank_ci": 1 + len(beaten_by), "beaten_by": beaten_by,
+        }  # fmt: skip
+    return out
+
+
+def separation_table(
+    table: pa.Table,
+    by: str = "fault_family",
+    *,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+    level: float = CI_LEVEL,
+) -> list[dict[str, Any]]:
+    """What separates the controllers, per ``by`` value and over all faulty runs (``by`` = "all").
+
+    Per group: ``runs`` (of the best controller) and ``seeds``; the ``best`` controller by survival rate (then
+    lower median post-fault attitude RMSE; then the spec's order) and the ``second``, their survival rates, the
+    ``margin`` s_best - s_second and ``margin_ci``, its ``level`` percentile bootstrap interval over the seeds
+    (paired: a resample draws the same seeds for both; :class:`_SeedBootstrap`); ``tie``: True where the margin is
+    0 or its interval holds 0 (the margin is within the seeds' noise), None where there is no interval (one
+    seed) or no second controller; ``leaders``, how many controllers tie with the best in that sense (the best
+    included: 1 where the best stands alone, the number of controllers where nothing separates them); ``spread``,
+    the highest minus the lowest survival rate of the group.
+    """
+    _check_level(level)
+    if table.num_rows == 0:
+        return []
+    cols = _columns(table)
+    boot = _bootstrap_of(cols, resamples, seed)
+    survived = cols["outcome"] == "survived"
+    after = survived & (cols["fault_kind"] != "none")
+    rmse = cols["rmse_after_attitude"].astype(float)
+    groups = [(g, cols[by] == g) for g in dict.fromkeys(cols[by].tolist())]
+    groups.append(("all", cols["fault_kind"] != "none"))
+    rows = []
+    for group, mask in groups:
+        if not mask.any():
+            continue
+        draws = _draws(cols, mask, boot)
+        points = {}
+        for controller in draws:
+            mine = mask & (cols["controller"] == controller)
+            points[controller] = (float(survived[mine].mean()), _median(rmse[mine & after]), int(mine.sum()))
+        ordered = sorted(
+            points, key=lambda c: (-points[c][0], points[c][1] if math.isfinite(points[c][1]) else math.inf)
+        )
+        best, second = ordered[0], (ordered[1] if len(ordered) > 1 else None)
+        margin = points[best][0] - points[second][0] if second is not None else math.nan
+        ci = _interval(draws[best][0] - draws[second][0], boot, level) if second is not None else None
+        tie = None if second is None else _tied(points[best][0] - points[second][0], ci)
+        leaders = [
+            c
+            for c in ordered[1:]
+            if _tied(points[best][0] - points[c][0], _interval(draws[best][0] - draws[c][0], boot, level))
+        ]
+        rates = [p[0] for p in points.values()]
+        rows.append({
+            by: group, "runs": points[best][2], "seeds": len(set(cols["seed"][mask].tolist())) if "seed" in cols else 1,
+            "best": best, "best_survival": points[best][0], "second": second,
+            "second_survival": points[second][0] if second is not None else math.nan, "margin": margin,
+            "margin_ci": ci, "tie": tie, "leaders": 1 + len(leaders), "spread": max(rates) - min(rates),
+        })  # fmt: skip
+    return rows
+
+
 def _fmt(value: Any) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
         if math.isnan(value):
             return "-"
         return f"{value:.3g}"
+    if isinstance(value, tuple):  # an interval
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
     return str(value)
 
 
@@ -246,6 +479,7 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         if name not in table.column_names:
             raise ValueError(f"report: heat-map axis {name!r} is not a column; allowed: {table.column_names}")
     cols = _columns(table)
+    separation = separation_table(table)
     import matplotlib.pyplot as plt
 
     figure = survival_figure(table)
@@ -279,6 +513,10 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         "",
         markdown_table(score_table(table), ["fault_family", "controller", *SCORE_COLUMNS]),
         "",
+        "## What separates the controllers",
+        "",
+        separation_text(separation),
+        "",
         "## Figures",
         "",
         "![survival rate against magnitude](survival_vs_magnitude.png)",
@@ -296,4 +534,35 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in r.items()} for r in score_table(table)
     ]
     (out / "scores.json").write_text(json.dumps(scores, indent=2))
+    (out / "separation.json").write_text(json.dumps([_json_row(r) for r in separation], indent=2))
     return path
+
+
+def _json_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A row for JSON: NaN as null, an interval as a list."""
+    return {
+        k: None if isinstance(v, float) and math.isnan(v) else list(v) if isinstance(v, tuple) else v
+        for k, v in row.items()
+    }
+
+
+def separation_text(rows: Sequence[dict[str, Any]], by: str = "fault_family") -> str:
+    """:func:`separation_table` as Markdown: how its intervals are made, then the table."""
+    seeds = max((r["seeds"] for r in rows), default=0)
+    how = (
+        f"Per fault family (and over all faulty runs, `all`): the best controller by survival rate (then median "
+        f"post-fault attitude RMSE), its survival margin over the second, the {CI_LEVEL:.0%} percentile bootstrap "
+        f"interval of that margin over the seeds ({BOOTSTRAP_RESAMPLES} resamples of the {seeds} seeds drawn with "
+        f"replacement, generator seed {BOOTSTRAP_SEED}; paired: a resample draws the same seeds for both), `tie` "
+        "where the interval contains 0 (or the margin is 0), `leaders`: how many controllers tie with the best so "
+        "(the best included), and the spread of the survival rates across the controllers. A margin's interval "
+        "lies within the range of its per-seed values (a resample's margin is a weighted mean of them)."
+    )
+    if seeds < 2:
+        how += " With one seed there is nothing to resample: no interval, and no tie but an equal score."
+    elif seeds <= 3:  # P(every resample of one seed) = n^-n >= 2.5 %: the interval is the whole range
+        how += (
+            f" With {seeds} seeds it is that range: a margin of the same sign on every seed is no tie, which a "
+            f"margin of pure noise is with probability {2.0 ** (1 - seeds):g}; a tie is the firmer verdict."
+        )
+    return how + "\n\n" + markdown_table(rows, [by, *SEPARATION_COLUMNS])
