@@ -8,7 +8,8 @@ prints one, ``auto`` finds a running local one) it joins that cluster, which it 
 installed (and any user controller module importable). Ray already initialised in this process (``ray.init`` by the
 caller) is used as it is. A task flies a whole chunk (:func:`quadsim.campaigns.chunks.run_chunk`) with the spec
 shared once through the object store; its rows come back to the driver, which writes them. Every run's seed is its
-own, so the table is the local backend's, row for row.
+own, so the table is the local backend's, row for row. A chunk whose worker or node dies is flown again
+(:data:`MAX_RETRIES`), so a cluster that loses a node part-way still gives that table (tests/test_ray_cluster.py).
 """
 
 from __future__ import annotations
@@ -21,7 +22,14 @@ from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
 from quadsim.campaigns.lifetime import LocalRayHead
 from quadsim.campaigns.spec import CampaignSpec
 
-__all__ = ["execute"]
+__all__ = ["MAX_RETRIES", "execute"]
+
+#: Times Ray flies a chunk again whose worker or node died under it (a killed node, an out-of-memory kill). An
+#: exception of the chunk is not retried (``retry_exceptions=False``): :func:`~quadsim.campaigns.chunks.run_chunk`
+#: already makes a raising run an error row, and flying it again would raise again. The driver writes each chunk that
+#: comes back; a chunk that failed more often than this fails the campaign, whose finished chunks stay for
+#: ``--resume``.
+MAX_RETRIES = 3
 
 
 def _import_ray():
@@ -60,7 +68,7 @@ def execute(
             raise
         started = True
     try:
-        task = ray.remote(num_cpus=1)(_chunk_task)
+        task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_chunk_task)
         spec_ref = ray.put(spec)
         refs = {task.remote(spec_ref, chunk.index, nthread): chunk for chunk in pending}
         while refs:
