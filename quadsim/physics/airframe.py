@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from quadsim.physics.params import PRESETS as QUAD_PRESETS
-from quadsim.physics.params import QuadParams
+from quadsim.physics.params import QuadParams, RigidBodyParams
 
 __all__ = [
     "AIRFRAME_PRESETS",
@@ -370,6 +370,25 @@ class Airframe:
         """
         return self.rotor_inertia * self.net_rotor_speed(thrusts)
 
+    def rigid_body(self) -> RigidBodyParams:
+        """The airframe's mass, inertia tensor, drag and gravity as :class:`~quadsim.physics.params.RigidBodyParams`:
+        all that eq (27), the PID design, the position hold and the observer's linear model need of it."""
+        J = self.inertia_matrix
+        Ax, Ay, Az = self.linear_drag
+        return RigidBodyParams(
+            name=self.name, m=self.mass, Ixx=J[0, 0], Iyy=J[1, 1], Izz=J[2, 2], Ixy=J[0, 1], Ixz=J[0, 2],
+            Iyz=J[1, 2], Ax=Ax, Ay=Ay, Az=Az, Ar=self.rotational_drag, g=self.g,
+        )  # fmt: skip
+
+    @property
+    def motor_lagged(self) -> bool:
+        """Whether the motors have a first-order lag (tau_up or tau_down > 0)."""
+        return self.tau_up > 0 or self.tau_down > 0
+
+    def without_motor_lag(self) -> Airframe:
+        """The same airframe with ideal motors (tau_up = tau_down = 0, paper eq 7)."""
+        return self if not self.motor_lagged else self.replace(tau_up=0.0, tau_down=0.0)
+
     # ------------------------------------------------------------------ construction
     @classmethod
     def preset(cls, name: str = "paper", **overrides: Any) -> Airframe:
@@ -504,6 +523,8 @@ class Airframe:
         if self.n_rotors != 4:
             return f"it has {self.n_rotors} rotors, the paper's quad 4"
         arm = float(self.positions[0, 0])
+        if arm <= 0:  # rotor 1 is not on +x: compare with the plus layout of its own arm length
+            arm = float(np.linalg.norm(self.positions[0]))
         expected = arm * ROTOR_DIRECTIONS
         for i in range(4):
             if not np.allclose(self.positions[i], expected[i], rtol=1e-12, atol=1e-15):

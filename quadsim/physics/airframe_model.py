@@ -131,7 +131,8 @@ def build_airframe_spec(
     quad.mass = airframe.mass - (FLYWHEEL_MASS if with_flywheel else 0.0)
     if airframe.is_diagonal:
         quad.inertia = np.diag(inertia).tolist()
-    else:
+    else:  # the template's diagonal inertia cleared: MuJoCo takes one of the two
+        quad.inertia = [0.0, 0.0, 0.0]
         quad.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2], inertia[1, 2]]
     if with_flywheel:
         flywheel = spec.body("flywheel")

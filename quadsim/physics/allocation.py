@@ -75,6 +75,10 @@ class AllocationResult:
         The allocated axes (0 = T, 1..3 = tau_x, tau_y, tau_z); the others are not controlled.
     tolerance
         Wrench error (N or N m) below which an allocated axis counts as achieved.
+    unconstrained
+        (..., N) the thrusts of step 1 (module docstring) before any limit: the exact / minimum-norm solution for
+        the healthy rotors, the fixed thrust for failed ones (N). ``unconstrained - thrusts`` is what the limits
+        took, the closed loop's saturation record.
     """
 
     thrusts: np.ndarray
@@ -83,6 +87,7 @@ class AllocationResult:
     saturated: np.ndarray
     axes: tuple[int, ...]
     tolerance: float
+    unconstrained: np.ndarray | None = None
 
     @property
     def error(self) -> np.ndarray:
@@ -193,6 +198,10 @@ class Allocator:
         self.upper = airframe.thrust_max[self.healthy]
         #: Wrench error (N, N m) below which an axis counts as achieved: EXACT_TOLERANCE of m g.
         self.tolerance = EXACT_TOLERANCE * airframe.hover_thrust
+        tol = 1e-12 * max(float(self.upper.max()), 1.0)
+        self._lower_tol, self._upper_tol = self.lower - tol, self.upper + tol
+        #: No failed rotor, every axis, unit weights: the target is the wrench itself (the same numbers, fewer steps).
+        self._plain = not self.failed.any() and self.axes == (0, 1, 2, 3) and bool(np.all(self.weights == 1.0))
 
     # ------------------------------------------------------------------ allocation
     def allocate(self, wrench: np.ndarray) -> AllocationResult:
@@ -201,12 +210,34 @@ class Allocator:
         if u.shape[-1:] != (4,) or not np.all(np.isfinite(u)):
             raise ValueError(f"wrench must be finite [T, tau_x, tau_y, tau_z] rows (..., 4), got shape {u.shape}")
         lead = u.shape[:-1]
-        rows = u.reshape(-1, 4)
-        target = self._target(rows)
+        unconstrained, thrusts = self.thrusts(u.reshape(-1, 4))
+        achieved = thrusts @ self.matrix.T
+        saturated = np.zeros_like(thrusts, dtype=bool)
+        span = np.maximum(self.upper - self.lower, 1.0)
+        f = thrusts[:, self.healthy]
+        saturated[:, self.healthy] = (f <= self.lower + 1e-9 * span) | (f >= self.upper - 1e-9 * span)
+        return AllocationResult(
+            thrusts=thrusts.reshape(*lead, -1),
+            requested=u.copy(),
+            achieved=achieved.reshape(*lead, 4),
+            saturated=saturated.reshape(*lead, -1),
+            axes=self.axes,
+            tolerance=self.tolerance,
+            unconstrained=unconstrained.reshape(*lead, -1),
+        )
+
+    def thrusts(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(unconstrained, thrusts), each (M, N) (N), of finite wrench rows (M, 4): the arrays of :meth:`allocate`
+        without its report, for a caller that checks its wrenches itself (the closed loop, once per period)."""
+        target = rows if self._plain else self._target(rows)
         f = target @ self._P.T  # (M, Nh): the exact / minimum-norm solution
-        tol = 1e-12 * max(float(self.upper.max()), 1.0)
-        out = np.any((f < self.lower - tol) | (f > self.upper + tol), axis=1)
-        if np.any(out):
+        if self._plain:
+            unconstrained = f.copy()
+        else:
+            unconstrained = np.tile(self.stuck, (rows.shape[0], 1))
+            unconstrained[:, self.healthy] = f
+        out = np.any((f < self._lower_tol) | (f > self._upper_tol), axis=1)
+        if np.count_nonzero(out):
             if self.method == "lsq":
                 f[out] = self._lsq(target[out])
             else:
@@ -217,20 +248,11 @@ class Allocator:
                     if miss.size:
                         f[miss] = self._lsq(target[miss])
         f = np.clip(f, self.lower, self.upper)
+        if self._plain:
+            return unconstrained, f
         thrusts = np.tile(self.stuck, (rows.shape[0], 1))
         thrusts[:, self.healthy] = f
-        achieved = thrusts @ self.matrix.T
-        saturated = np.zeros_like(thrusts, dtype=bool)
-        span = np.maximum(self.upper - self.lower, 1.0)
-        saturated[:, self.healthy] = (f <= self.lower + 1e-9 * span) | (f >= self.upper - 1e-9 * span)
-        return AllocationResult(
-            thrusts=thrusts.reshape(*lead, -1),
-            requested=u.copy(),
-            achieved=achieved.reshape(*lead, 4),
-            saturated=saturated.reshape(*lead, -1),
-            axes=self.axes,
-            tolerance=self.tolerance,
-        )
+        return unconstrained, thrusts
 
     def _target(self, rows: np.ndarray) -> np.ndarray:
         """The weighted wrench (M, k) the healthy rotors must make: allocated axes of u less the failed rotors'."""

@@ -143,7 +143,10 @@ def continuous_matrices(params: QuadParams) -> tuple[np.ndarray, np.ndarray, np.
     Parameters
     ----------
     params
-        Vehicle parameters (uses m, Ixx, Iyy, Izz, Az, Ar).
+        Vehicle parameters (uses m, Ixx, Iyy, Izz, Az, Ar): a :class:`~quadsim.physics.params.QuadParams`, or the
+        :class:`~quadsim.physics.params.RigidBodyParams` of any airframe (the input u = [T - m g, tau] acts on the
+        rigid body alone: nothing of the rotors enters). With products of inertia the angular rows are
+        ``B = J^-1`` and ``A = -Ar J^-1`` (J the inertia tensor).
 
     Returns
     -------
@@ -157,6 +160,10 @@ def continuous_matrices(params: QuadParams) -> tuple[np.ndarray, np.ndarray, np.
     A[4:, 4:] = -np.diag(psi * psi_a)  # erratum 1: -diag(Psi_i Psi_A_i), drag opposes motion
     B = np.zeros((8, 4))
     B[4:, :] = np.diag(psi)
+    if getattr(params, "has_products", False):  # J omega_dot = tau - Ar omega with a full tensor J
+        j_inv = np.linalg.inv(params.inertia_matrix)
+        B[5:, 1:] = j_inv
+        A[5:, 5:] = -params.Ar * j_inv
     C = np.hstack([np.eye(4), np.zeros((4, 4))])
     return A, B, C
 
@@ -280,7 +287,9 @@ def mujoco_linearisation(
     Parameters
     ----------
     params
-        Vehicle parameters (default: ``paper`` preset).
+        Vehicle parameters (default: ``paper`` preset), or an :class:`~quadsim.physics.airframe.Airframe` (its
+        MJCF without motor lag; the rotor thrusts mapped to u through the right inverse of its effectiveness matrix,
+        ``B_u = B_f B^+``, which holds for any right inverse since the thrusts act only through the wrench B f).
     physics_dt
         Physics step h (s) of the model that is differentiated.
     eps
@@ -295,14 +304,24 @@ def mujoco_linearisation(
     A, B, C
         Continuous matrices with the layout of :func:`continuous_matrices` or :func:`full_continuous_matrices`.
     """
-    from quadsim.physics.plant import QuadPlant  # local import: the plant pulls in the MJCF builder
+    from quadsim.physics.airframe import Airframe  # local imports: the plants pull in the MJCF builders
+    from quadsim.physics.airframe_model import build_airframe_model
+    from quadsim.physics.plant import QuadPlant
 
     if model not in MODELS:
         raise ValueError(f"model: must be one of {list(MODELS)}, got {model!r}")
     full = model == "full"
     params = params or QuadParams.preset("paper")
-    plant = QuadPlant(params, physics_dt=physics_dt)
-    model, data = plant.model, plant.data
+    if isinstance(params, Airframe):  # N rotors: thrusts -> u through the right inverse B^+ (B B^+ = I)
+        model = build_airframe_model(params, timestep=physics_dt, motor_lag="none")
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, model.key("hover").id)
+        mujoco.mj_forward(model, data)
+        n_rotors, inverse = params.n_rotors, np.linalg.pinv(params.effectiveness())
+    else:
+        plant = QuadPlant(params, physics_dt=physics_dt)
+        model, data = plant.model, plant.data
+        n_rotors, inverse = 4, Mixer(params).inverse
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     root_q = int(model.joint("root").qposadr[0])
     if full and psi0 != 0.0:
@@ -321,14 +340,14 @@ def mujoco_linearisation(
     kin = Ad[q, v] @ np.linalg.inv(Ad[v, v]) / h
     root = int(model.joint("root").dofadr[0])
     keep = [root + i for i in range(6)] if full else [root + 2, root + 3, root + 4, root + 5]
-    rotor_ids = [model.actuator(f"rotor{i}").id for i in range(1, 5)]
+    rotor_ids = [model.actuator(f"rotor{i}").id for i in range(1, n_rotors + 1)]
     k = len(keep)
     A = np.zeros((2 * k, 2 * k))
     A[:k, k:] = kin[np.ix_(keep, keep)]
     A[k:, :k] = a_q[np.ix_(keep, keep)]
     A[k:, k:] = a_v[np.ix_(keep, keep)]
     B = np.zeros((2 * k, 4))
-    B[k:, :] = a_f[np.ix_(keep, rotor_ids)] @ Mixer(params).inverse
+    B[k:, :] = a_f[np.ix_(keep, rotor_ids)] @ inverse
     if not full:
         return A, B, np.hstack([np.eye(4), np.zeros((4, 4))])
     c, s = np.cos(psi0), np.sin(psi0)

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PRESETS", "ParamsStack", "QuadParams", "stack_params"]
+__all__ = ["PRESETS", "ParamsStack", "QuadParams", "RigidBodyParams", "stack_params"]
 
 
 def _p(default: float, unit: str, source: str, *, allow_zero: bool = False) -> Any:
@@ -166,21 +166,109 @@ PRESETS: dict[str, QuadParams] = {
 }
 
 
+@dataclass(frozen=True, kw_only=True)
+class RigidBodyParams:
+    """What the controllers, eq (27), the position hold and the observer's linear model need of any vehicle: its
+    mass, inertia tensor, drag and gravity (SI units), with the field names of :class:`QuadParams`.
+
+    The generalised input u = [T, tau_x, tau_y, tau_z] moves a rigid body the same way whatever makes it, so
+    these designs need nothing of the rotors (the linear model's B matrix is [1/m; J^-1], its damping -A/m and
+    -Ar J^-1; :mod:`quadsim.physics.linear_model`). :meth:`quadsim.physics.airframe.Airframe.rigid_body` gives an
+    airframe's; the rotor-dependent parts (rotor limits, the allocation) stay with the
+    :class:`~quadsim.physics.airframe.Airframe`.
+
+    Parameters
+    ----------
+    name
+        The airframe's name (for messages).
+    m
+        Mass (kg), > 0.
+    Ixx, Iyy, Izz, Ixy, Ixz, Iyz
+        Inertia tensor about the centre of mass in body axes (kg m^2): moments > 0, products (default 0).
+    Ax, Ay, Az
+        World-frame linear drag (kg/s), >= 0.
+    Ar
+        Body-frame rotational drag (N m s/rad), >= 0.
+    g
+        Gravity (m/s^2), > 0.
+    """
+
+    name: str = "rigid body"
+    m: float
+    Ixx: float
+    Iyy: float
+    Izz: float
+    Ixy: float = 0.0
+    Ixz: float = 0.0
+    Iyz: float = 0.0
+    Ax: float = 0.0
+    Ay: float = 0.0
+    Az: float = 0.0
+    Ar: float = 0.0
+    g: float = 9.81
+
+    def __post_init__(self) -> None:
+        rules = {"m": ">", "Ixx": ">", "Iyy": ">", "Izz": ">", "Ax": ">=", "Ay": ">=", "Az": ">=", "Ar": ">=", "g": ">"}
+        for f in dataclasses.fields(self):
+            if f.name == "name":
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+                raise ValueError(f"RigidBodyParams.{f.name} must be a finite real number, got {value!r}")
+            rule = rules.get(f.name)
+            if (rule == ">" and value <= 0) or (rule == ">=" and value < 0):
+                raise ValueError(f"RigidBodyParams.{f.name} must be {rule} 0, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+
+    @property
+    def hover_thrust(self) -> float:
+        """Total thrust that balances gravity, m g (N)."""
+        return self.m * self.g
+
+    @property
+    def inertia(self) -> tuple[float, float, float]:
+        """The moments of inertia (Ixx, Iyy, Izz) (kg m^2): the diagonal of :attr:`inertia_matrix`."""
+        return (self.Ixx, self.Iyy, self.Izz)
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        """(3, 3) inertia tensor J (kg m^2), body axes."""
+        return np.array(
+            [[self.Ixx, self.Ixy, self.Ixz], [self.Ixy, self.Iyy, self.Iyz], [self.Ixz, self.Iyz, self.Izz]]
+        )
+
+    @property
+    def has_products(self) -> bool:
+        """Whether the inertia tensor has products of inertia (is not diagonal in body axes)."""
+        return bool(self.Ixy or self.Ixz or self.Iyz)
+
+    @property
+    def translational_drag(self) -> tuple[float, float, float]:
+        """World-frame drag coefficients (Ax, Ay, Az) (kg/s), eq (25)."""
+        return (self.Ax, self.Ay, self.Az)
+
+
+#: What a :class:`ParamsStack` holds: the plus quad's parameters, or any vehicle's rigid body.
+_STACKABLE = (QuadParams, RigidBodyParams)
+
+
 class ParamsStack:
-    """The parameters of N vehicles side by side: every field and derived property of :class:`QuadParams` as an
-    array with a leading vehicle axis ((N,) for a number, (N, 3) for ``inertia``), computed by QuadParams itself
-    (one source of truth), so code written for one vehicle's ``params.m`` runs unchanged on arrays.
+    """The parameters of N vehicles side by side: every field and derived property of :class:`QuadParams` (or of
+    :class:`RigidBodyParams`, for vehicles described by an airframe) as an array with a leading vehicle axis ((N,)
+    for a number, (N, 3) for ``inertia``), computed by the items themselves (one source of truth), so code written
+    for one vehicle's ``params.m`` runs unchanged on arrays.
 
     Parameters
     ----------
     params
-        One :class:`QuadParams` per vehicle (at least one).
+        One :class:`QuadParams` or :class:`RigidBodyParams` per vehicle (at least one; they may be mixed, and then
+        offer the attributes they share).
     """
 
-    def __init__(self, params: Sequence[QuadParams]) -> None:
+    def __init__(self, params: Sequence[QuadParams | RigidBodyParams]) -> None:
         items = tuple(params)
-        if not items or not all(isinstance(p, QuadParams) for p in items):
-            raise ValueError("ParamsStack needs one or more QuadParams")
+        if not items or not all(isinstance(p, _STACKABLE) for p in items):
+            raise ValueError("ParamsStack needs one or more QuadParams (or RigidBodyParams)")
         self.items = items
         self.uniform = all(p == items[0] for p in items)
 
@@ -188,18 +276,22 @@ class ParamsStack:
         return len(self.items)
 
     def __getattr__(self, name: str) -> np.ndarray:
-        known = name in QuadParams.__dataclass_fields__ or isinstance(getattr(QuadParams, name, None), property)
-        if not known:
-            raise AttributeError(f"ParamsStack has no field or property {name!r} of QuadParams")
+        if name.startswith("_") or name in ("items", "uniform"):
+            raise AttributeError(name)
+        for cls in {type(p) for p in self.items}:
+            known = name in cls.__dataclass_fields__ or isinstance(getattr(cls, name, None), property)
+            if not known or name == "name":
+                raise AttributeError(f"ParamsStack has no field or property {name!r} of {cls.__name__}")
         values = np.array([getattr(p, name) for p in self.items], dtype=float)
         values.flags.writeable = False
         self.__dict__[name] = values  # found by plain attribute lookup from now on
         return values
 
 
-def stack_params(params: QuadParams | Sequence[QuadParams], n: int) -> ParamsStack:
-    """A :class:`ParamsStack` of ``n`` vehicles from one QuadParams (shared) or a sequence of ``n``."""
-    items = (params,) * n if isinstance(params, QuadParams) else tuple(params)
+def stack_params(params: QuadParams | RigidBodyParams | Sequence[QuadParams | RigidBodyParams], n: int) -> ParamsStack:
+    """A :class:`ParamsStack` of ``n`` vehicles from one QuadParams or RigidBodyParams (shared) or a sequence of
+    ``n``."""
+    items = (params,) * n if isinstance(params, _STACKABLE) else tuple(params)
     if len(items) != n:
         raise ValueError(f"params: need one QuadParams or {n} of them (one per vehicle), got {len(items)}")
     return ParamsStack(items)

@@ -7,14 +7,20 @@ an arena or a ``dm_control`` Physics). A subclass gives it live row views of eac
 vehicle's state layout (free joint ``root`` first: world-frame linear velocity, body-frame angular velocity,
 quaternion scalar first; then the ``flywheel`` hinge that carries the gyroscopic term, :mod:`quadsim.physics.model`)
 and checks every command.
+
+The vehicles are the paper's plus quads (:class:`~quadsim.physics.params.QuadParams`, four rotors, the arithmetic
+of :mod:`quadsim.physics.mixer`) or airframes of R rotors each (:class:`~quadsim.physics.airframe.Airframe`, the
+MJCF of :mod:`quadsim.physics.airframe_model`), all of one plant with the same R: the rotor commands are the first R
+actuators, the gyroscopic momentum I_r sum_i spin_i sqrt(f_i / kf_i) of each airframe's own spins and coefficients.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import ROTOR_SPIN
-from quadsim.physics.params import ParamsStack
+from quadsim.physics.params import ParamsStack, stack_params
 from quadsim.physics.rotations import euler_from_quat, quat_from_euler
 
 __all__ = ["VehicleArrays"]
@@ -23,14 +29,29 @@ __all__ = ["VehicleArrays"]
 class VehicleArrays:
     """Vehicle state and commands of an N-vehicle plant, in the paper's frames (module docstring).
 
-    Subclasses set ``qpos`` (N, 7 [+ 1]), ``qvel`` (N, 6 [+ 1]), ``ctrl`` (N, >= 4: the rotor commands first),
-    ``xfrc_applied`` (N, 6: the vehicle body's row), ``act`` (N, 4, or None without motor lag) and ``home``
-    (N, 3: the start positions, m), call :meth:`_init_vehicles`, and implement ``reset``, ``step``, ``failed``
-    and ``_forward``.
+    Subclasses set ``qpos`` (N, 7 [+ 1]), ``qvel`` (N, 6 [+ 1]), ``ctrl`` (N, >= R: the R rotor commands first),
+    ``xfrc_applied`` (N, 6: the vehicle body's row), ``act`` (N, R, or None without motor lag) and ``home``
+    (N, 3: the start positions, m), call :meth:`_init_vehicles` (plus quads) or :meth:`_init_airframes`, and
+    implement ``reset``, ``step``, ``failed`` and ``_forward``.
+
+    Attributes
+    ----------
+    vehicles
+        (N,) what each vehicle is: its :class:`~quadsim.physics.params.QuadParams` or
+        :class:`~quadsim.physics.airframe.Airframe`.
+    params
+        Their :class:`~quadsim.physics.params.ParamsStack`: the QuadParams, or the airframes' rigid bodies
+        (:meth:`~quadsim.physics.airframe.Airframe.rigid_body`: mass, inertia, drag, gravity).
+    n_rotors
+        R, the rotors of each vehicle.
+    thrust_min, thrust_max
+        Rotor thrust limits (N): (N, 1) for plus quads, (N, R) per rotor for airframes.
     """
 
     params: ParamsStack
+    vehicles: tuple
     n: int
+    n_rotors: int
     qpos: np.ndarray
     qvel: np.ndarray
     ctrl: np.ndarray
@@ -40,12 +61,31 @@ class VehicleArrays:
 
     def _init_vehicles(self, params: ParamsStack, *, flywheel: bool) -> None:
         self.params = params
+        self.vehicles = params.items
         self.n = len(params.items)
+        self.n_rotors = 4
         self._flywheel_dof: int | None = 6 if flywheel else None  # column of the flywheel hinge in qvel
         self._lagged = bool(np.any(params.motor_tau > 0))
         self._inv_sqrt_k = 1.0 / np.sqrt(params.k)
+        self._spin_root = None  # plus quads: Omega_Gamma of mixer.ROTOR_SPIN and one k per vehicle
         self.thrust_min = params.thrust_min[:, None]  # (N, 1) N
         self.thrust_max = params.thrust_max[:, None]
+
+    def _init_airframes(self, airframes: tuple[Airframe, ...], *, flywheel: bool) -> None:
+        self.vehicles = airframes
+        self.params = stack_params([a.rigid_body() for a in airframes], len(airframes))
+        self.n = len(airframes)
+        rotors = {a.n_rotors for a in airframes}
+        if len(rotors) != 1:
+            raise ValueError(f"{type(self).__name__}: the vehicles of one plant need the same number of rotors, got "
+                             f"{[a.n_rotors for a in airframes]}")  # fmt: skip
+        self.n_rotors = rotors.pop()
+        self._flywheel_dof = 6 if flywheel else None
+        self._lagged = any(a.motor_lagged for a in airframes)
+        #: (N, R) spin_i / sqrt(kf_i) (s/rad... per sqrt N): Omega_Gamma = sum_i sqrt(f_i) spin_i / sqrt(kf_i)
+        self._spin_root = np.array([a.spins / np.sqrt(a.kf_array) for a in airframes])
+        self.thrust_min = np.array([a.thrust_min for a in airframes])  # (N, R) N
+        self.thrust_max = np.array([a.thrust_max for a in airframes])
 
     # ------------------------------------------------------------------ state (copies, paper frames)
     @property
@@ -75,8 +115,9 @@ class VehicleArrays:
 
     @property
     def thrusts(self) -> np.ndarray:
-        """Rotor thrusts acting now (N), (N, 4): the commands, or the lagged thrusts when ``motor_tau > 0``."""
-        return (self.act[:, :4] if self._lagged else self.ctrl[:, :4]).copy()
+        """Rotor thrusts acting now (N), (N, R): the commands, or the lagged thrusts with a motor lag."""
+        r = self.n_rotors
+        return (self.act[:, :r] if self._lagged else self.ctrl[:, :r]).copy()
 
     # ------------------------------------------------------------------ commands
     def set_state(
@@ -108,22 +149,22 @@ class VehicleArrays:
         self._forward(sel)
 
     def apply_thrusts(self, thrusts: np.ndarray, ids: np.ndarray | None = None, *, checked: bool = False) -> None:
-        """Command the rotor thrusts (N), (N, 4) or (len(ids), 4), already within each vehicle's limits.
+        """Command the rotor thrusts (N), (N, R) or (len(ids), R), already within each vehicle's limits.
 
         Out-of-range or non-finite commands raise ValueError naming the vehicle: MuJoCo would clip them silently.
         ``checked=True`` skips that test, for a caller that has just clipped the thrusts to these limits and stopped
-        the vehicles whose thrusts are NaN (the closed loop): an (N, 4) or (len(ids), 4) float array.
+        the vehicles whose thrusts are NaN (the closed loop): an (N, R) or (len(ids), R) float array.
         """
         sel = slice(None) if ids is None else np.asarray(ids, dtype=int)
         f = np.asarray(thrusts, dtype=float)
         if not checked:
             self._check_thrusts(f, sel)
-        self.ctrl[sel, :4] = f
+        self.ctrl[sel, : self.n_rotors] = f
         self._sync_gyroscopic(f, sel)
 
     def _check_thrusts(self, f: np.ndarray, sel) -> None:
         lo, hi = self.thrust_min[sel], self.thrust_max[sel]
-        shape = self.ctrl[sel, :4].shape
+        shape = self.ctrl[sel, : self.n_rotors].shape
         ok = (f >= lo) & (f <= hi) if f.shape == shape else None  # False for NaN too
         if ok is None or not ok.all():
             where = "" if ok is None else f" (vehicle {np.arange(self.n)[sel][np.argwhere(~ok)[0, 0]]})"
@@ -141,11 +182,15 @@ class VehicleArrays:
         """Give each flywheel the rotors' net angular momentum h = I_r Omega_Gamma (about body z).
 
         The flywheel's absolute spin rate is r + its hinge rate; it must equal
-        Omega_Gamma = sum(spin_i w_i) = sum(spin_i sqrt f_i) / sqrt(k), the spins of :data:`mixer.ROTOR_SPIN`.
+        Omega_Gamma = sum(spin_i w_i) = sum(spin_i sqrt f_i) / sqrt(k), the spins of :data:`mixer.ROTOR_SPIN` (an
+        airframe's: sum_i spin_i sqrt(f_i / kf_i)).
         """
         if self._flywheel_dof is None:
             return
-        omega_gamma = np.einsum("ni,i->n", np.sqrt(thrusts), ROTOR_SPIN) * self._inv_sqrt_k[sel]
+        if self._spin_root is None:
+            omega_gamma = np.einsum("ni,i->n", np.sqrt(thrusts), ROTOR_SPIN) * self._inv_sqrt_k[sel]
+        else:  # an airframe's spins and per-rotor kf (quadsim.physics.airframe.Airframe.net_rotor_speed)
+            omega_gamma = np.einsum("ni,ni->n", np.sqrt(thrusts), self._spin_root[sel])
         self.qvel[sel, self._flywheel_dof] = omega_gamma - self.qvel[sel, 5]
 
     def _forward(self, sel: np.ndarray) -> None:
