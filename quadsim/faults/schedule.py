@@ -10,7 +10,8 @@ Channels (NOTES erratum 9):
   (F_a = columns of B in eq 28). The signal is the physical one (total thrust T, not its deviation from m g): a
   loss of effectiveness alpha scales the thrust the vehicle actually produces.
 * sensor channels ``z, phi, theta, psi`` act on the measured output y (m, rad), F_s = columns of I_p.
-* rotor channels ``rotor1..rotor4`` act on the rotor thrusts (N) *after* the mixer.
+* rotor channels ``rotor1..rotor4`` (``rotor1..rotorN`` on an N-rotor airframe) act on the rotor thrusts (N) *after*
+  the mixer (the allocation).
 
 Kinds (``s`` nominal signal, ``t0`` onset):
 
@@ -128,16 +129,20 @@ class FaultSchedule:
         group
             Which signal ``signal`` is (actuator u, sensor y or rotor thrusts).
         signal
-            Nominal signal, shape (4,).
+            Nominal signal, shape (4,); the rotor thrusts of an N-rotor airframe (N,).
 
         Returns
         -------
         s_f, f
-            Faulty signal and additive fault, both shape (4,).
+            Faulty signal and additive fault, both of the signal's shape.
         """
         group = ChannelGroup(group)
         s = np.asarray(signal, dtype=float)
-        if s.shape != (4,):
+        if group is ChannelGroup.ROTOR:
+            needed = max([4] + [f.target.index + 1 for f in self.faults if f.target.group is group])
+            if s.ndim != 1 or s.shape[0] < needed:
+                raise ValueError(f"rotor signal must have shape (N,), N >= {needed} rotors, got {s.shape}")
+        elif s.shape != (4,):
             raise ValueError(f"{group.value} signal must have shape (4,), got {s.shape}")
         if self._bank is None:
             self._bank = FaultBank([self])

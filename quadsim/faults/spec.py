@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import enum
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MAX_ALPHA", "MAX_MAGNITUDE", "Channel", "ChannelGroup", "FaultKind", "FaultSpec"]
+__all__ = ["MAX_ALPHA", "MAX_MAGNITUDE", "Channel", "ChannelGroup", "FaultKind", "FaultSpec", "rotor_channels"]
 
 _TIME_TOL = 1e-9
 #: Bounds of the fault parameters in channel units: a bias, stuck value or noise of 1e6 N or rad (a drift of 1e6 per
@@ -33,11 +34,18 @@ class ChannelGroup(enum.Enum):
 
 class Channel(enum.Enum):
     """A fault target; ``group`` and ``index`` locate it in u = [T, tau_phi, tau_theta, tau_psi],
-    y = [z, phi, theta, psi, x, y, z_baro, psi_mag] or the rotor thrusts [f1, f2, f3, f4].
+    y = [z, phi, theta, psi, x, y, z_baro, psi_mag] or the rotor thrusts [f1, ..., fN].
 
     The sensors after the paper's four are the optional ones of the full model
     (:mod:`quadsim.physics.linear_model`): a horizontal position fix and a second altitude (barometer) and heading
-    (magnetometer) source, each with its own fault channel."""
+    (magnetometer) source, each with its own fault channel.
+
+    Rotors: the paper's quad has ``rotor1..rotor4`` (the members below). An airframe of N rotors
+    (:class:`~quadsim.physics.airframe.Airframe`) has ``rotor1..rotorN``: ``Channel("rotor5")``,
+    ``Channel.parse("rotor6")`` and :func:`rotor_channels` make the channels past the fourth on first use (one object
+    per name, so ``is`` compares them); they are not listed when the class is iterated, which keeps the paper's
+    sixteen channels. A fault on a rotor the vehicle does not have is refused by
+    :class:`~quadsim.simulation.SimulationConfig`, naming the vehicle's rotors."""
 
     T = "T"
     TAU_PHI = "tau_phi"
@@ -56,6 +64,21 @@ class Channel(enum.Enum):
     ROTOR3 = "rotor3"
     ROTOR4 = "rotor4"
 
+    @classmethod
+    def _missing_(cls, value: object) -> Channel | None:
+        """``rotor5``, ``rotor6``, ...: the rotor channels of an airframe with more than four rotors (class
+        docstring), made once per name."""
+        match = re.fullmatch(r"rotor([1-9][0-9]*)", value) if isinstance(value, str) else None
+        if match is None or int(match.group(1)) > MAX_ROTORS:
+            return None
+        member = object.__new__(cls)
+        member._name_ = value.upper()
+        member._value_ = value
+        member = cls._value2member_map_.setdefault(value, member)
+        _CHANNEL_LOCATION.setdefault(member, (ChannelGroup.ROTOR, int(match.group(1)) - 1))
+        _CHANNEL_AT.setdefault((ChannelGroup.ROTOR, int(match.group(1)) - 1), member)
+        return member
+
     @property
     def group(self) -> ChannelGroup:
         """The signal this channel belongs to."""
@@ -63,7 +86,7 @@ class Channel(enum.Enum):
 
     @property
     def index(self) -> int:
-        """Index of the channel within its signal (0-3; 0-7 for the sensors)."""
+        """Index of the channel within its signal (0-3; 0-7 for the sensors; 0 to N-1 for the rotors)."""
         return _CHANNEL_LOCATION[self][1]
 
     @classmethod
@@ -75,12 +98,28 @@ class Channel(enum.Enum):
             return cls(value)
         except ValueError:
             allowed = [c.value for c in cls]
-            raise ValueError(f"FaultSpec.{field_name}: unknown channel {value!r}; allowed: {allowed}") from None
+            raise ValueError(
+                f"FaultSpec.{field_name}: unknown channel {value!r}; allowed: {allowed} (and rotor5..rotor"
+                f"{MAX_ROTORS} on airframes with more rotors)"
+            ) from None
 
     @classmethod
     def of(cls, group: ChannelGroup, index: int) -> Channel:
         """The channel at ``index`` of ``group``."""
+        if group is ChannelGroup.ROTOR and (group, index) not in _CHANNEL_AT and 0 <= index < MAX_ROTORS:
+            return cls(f"rotor{index + 1}")
         return _CHANNEL_AT[(group, index)]
+
+
+#: The most rotors a rotor channel may name (``rotor1..rotor64``).
+MAX_ROTORS = 64
+
+
+def rotor_channels(n: int) -> tuple[Channel, ...]:
+    """The rotor channels ``rotor1..rotorN`` of a vehicle with ``n`` rotors (1 <= n <= :data:`MAX_ROTORS`)."""
+    if not (isinstance(n, int) and 1 <= n <= MAX_ROTORS):
+        raise ValueError(f"rotor_channels: n must be an integer in [1, {MAX_ROTORS}] (rotors), got {n!r}")
+    return tuple(Channel(f"rotor{i + 1}") for i in range(n))
 
 
 _CHANNEL_LOCATION = {
@@ -202,7 +241,7 @@ class FaultSpec:
         is_rotor = target.group is ChannelGroup.ROTOR
         if kind in _ROTOR_KINDS and not is_rotor:
             raise ValueError(
-                f"FaultSpec.kind {kind.value!r} needs a rotor target (rotor1..rotor4), got target {target.value!r}"
+                f"FaultSpec.kind {kind.value!r} needs a rotor target (rotor1..rotorN), got target {target.value!r}"
             )
         if is_rotor and kind not in _ROTOR_KINDS | {FaultKind.STUCK, FaultKind.DELAY}:
             allowed = sorted(k.value for k in _ROTOR_KINDS | {FaultKind.STUCK, FaultKind.DELAY})
