@@ -33,10 +33,20 @@ import numpy as np
 from scipy.signal import cont2discrete
 
 from quadsim.control.feedback_linearization import channel_damping, generalised_input
-from quadsim.physics.params import QuadParams, stack_params
+from quadsim.physics.airframe import Airframe
+from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.rotations import wrap_angle
 
-__all__ = ["AXES", "DEFAULT_BANDWIDTH", "PID", "AttitudeAltitudePID", "PIDGains", "default_limits", "design_pid"]
+__all__ = [
+    "AXES",
+    "DEFAULT_BANDWIDTH",
+    "PID",
+    "AttitudeAltitudePID",
+    "PIDGains",
+    "airframe_authority",
+    "default_limits",
+    "design_pid",
+]
 
 AXES = ("z", "phi", "theta", "psi")
 #: The angle channels (errors and increments wrap at +-pi).
@@ -86,18 +96,70 @@ def design_pid(damping: float, bandwidth: float, dt: float) -> tuple[float, floa
     return float(k[0]), float(-k[2]), float(k[1])
 
 
-def default_limits(params: QuadParams) -> dict[str, tuple[float, float]]:
+def default_limits(params: QuadParams | Airframe) -> dict[str, tuple[float, float]]:
     """Virtual-acceleration limits per channel: half of what the rotors can add to hover on that channel.
 
-    z: total thrust between 0.2 and 1.8 times hover (v_z in [-0.8 g, 0.8 g]); phi, theta: half the torque of one
-    rotor pair at full differential thrust; psi: half the yaw torque of all four rotors at full differential.
+    Plus quad (:class:`QuadParams`): z: total thrust between 0.2 and 1.8 times hover (v_z in [-0.8 g, 0.8 g]);
+    phi, theta: half the torque of one rotor pair at full differential thrust; psi: half the yaw torque of all four
+    rotors at full differential, each divided by the axis' moment of inertia (rad/s^2).
+
+    Any airframe (:class:`~quadsim.physics.airframe.Airframe`, :func:`airframe_authority`): half the largest torque
+    its rotors make about each axis at hover thrust with the other torques zero, within the rotor limits (from the
+    effectiveness matrix B, not from L and b/k), over the axis' moment of inertia; v_z within [-0.8 g, 0.8 g] and
+    within what the rotors' summed limits allow. For the paper's quad these are the plus-quad numbers above (to
+    round-off: ``tests/test_airframe_loop.py``).
     """
+    if isinstance(params, Airframe):
+        return _airframe_limits(params)
     hover = params.hover_thrust / 4
     spare = min(hover - params.thrust_min, params.thrust_max - hover)
     roll = 0.5 * params.L * 2 * spare / params.Ixx
     pitch = 0.5 * params.L * 2 * spare / params.Iyy
     yaw = 0.5 * params.yaw_per_thrust * 4 * spare / params.Izz
     return {"z": (-0.8 * params.g, 0.8 * params.g), "phi": (-roll, roll), "theta": (-pitch, pitch), "psi": (-yaw, yaw)}
+
+
+@functools.lru_cache(maxsize=64)
+def airframe_authority(airframe: Airframe) -> tuple[float, float, float]:
+    """The largest torque (tau_x, tau_y, tau_z) (N m) the airframe's rotors make about each body axis, alone, at
+    hover thrust: for axis j, ``min(max tau_j, -min tau_j)`` over rotor thrusts f with ``B f = [m g, tau_j e_j]``
+    and ``thrust_min <= f <= thrust_max`` (a linear programme on the effectiveness matrix B, scipy ``linprog``).
+
+    For the plus quad this is today's ``2 L spare`` (roll, pitch) and ``4 (b/k) spare`` (yaw), spare = min(m g / 4
+    - f_min, f_max - m g / 4): the pair (or the four rotors) moved apart by the spare thrust each.
+    """
+    from scipy.optimize import linprog
+
+    B, n = airframe.effectiveness(), airframe.n_rotors
+    bounds = [(lo, hi) for lo, hi in zip(airframe.thrust_min, airframe.thrust_max, strict=True)] + [(None, None)]
+    out = []
+    for j in (1, 2, 3):
+        a_eq = np.zeros((4, n + 1))
+        a_eq[:, :n] = B
+        a_eq[j, n] = -1.0  # B_j f - t = 0: t is the torque about axis j
+        b_eq = airframe.hover_wrench
+        reach = []
+        for sign in (-1.0, 1.0):  # maximise t, then -t
+            cost = np.zeros(n + 1)
+            cost[n] = -sign
+            res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
+            if res.status != 0:
+                raise ValueError(f"airframe {airframe.name!r}: no rotor thrusts hold hover ({res.message})")
+            reach.append(float(sign * res.x[n]))
+        out.append(max(0.0, min(reach)))
+    return tuple(out)
+
+
+def _airframe_limits(airframe: Airframe) -> dict[str, tuple[float, float]]:
+    """:func:`default_limits` of an airframe (its docstring)."""
+    moments = np.diag(airframe.inertia_matrix)
+    roll, pitch, yaw = (
+        float(0.5 * tau / moment) for tau, moment in zip(airframe_authority(airframe), moments, strict=True)
+    )
+    m, g = airframe.mass, airframe.g
+    up = min(0.8 * g, float(airframe.thrust_max.sum()) / m - g)
+    down = max(-0.8 * g, float(airframe.thrust_min.sum()) / m - g)
+    return {"z": (down, up), "phi": (-roll, roll), "theta": (-pitch, pitch), "psi": (-yaw, yaw)}
 
 
 class PID:
@@ -201,7 +263,9 @@ class AttitudeAltitudePID:
     ----------
     params
         Vehicle parameters (mass and inertia for eq 27, damping rates and rotor limits for the design): one
-        :class:`QuadParams`, or one per vehicle.
+        :class:`QuadParams` or :class:`~quadsim.physics.airframe.Airframe`, or one per vehicle (eq 27 and the gains
+        from the airframe's rigid body, :meth:`~quadsim.physics.airframe.Airframe.rigid_body`; the limits from its
+        rotors, :func:`default_limits`).
     dt
         Control period (s).
     bandwidth
@@ -223,14 +287,16 @@ class AttitudeAltitudePID:
         unknown = sorted(set(bw) - set(AXES))
         if unknown:
             raise ValueError(f"bandwidth keys must be among {AXES}, got {unknown}")
-        single = isinstance(params, QuadParams)
+        single = isinstance(params, QuadParams | Airframe)
         if n is None and not single:
             n = len(params)
         self.n = n
-        self.stack = stack_params(params, n or 1)
-        self.params = self.stack if n is not None else params
+        vehicles = (params,) * (n or 1) if single else tuple(params)
+        bodies = [_body(p) for p in vehicles]
+        self.stack = stack_params(bodies, n or 1)
+        self.params = self.stack if n is not None else bodies[0]
         self.dt = dt
-        rows = np.array([_channel_gains(p, dt, tuple(sorted(bw.items()))) for p in self.stack.items])  # (N, 5, 4)
+        rows = np.array([_channel_gains(p, dt, tuple(sorted(bw.items()))) for p in vehicles])  # (N, 5, 4)
         table = rows if n is not None else rows[0]
         kp, ki, kd, lo, hi = np.moveaxis(table, -2, 0)
         gains = PIDGains(kp=kp, ki=ki, kd=kd, output_min=lo, output_max=hi)
@@ -258,12 +324,21 @@ class AttitudeAltitudePID:
         return generalised_input(v, np.asarray(y)[..., 1:4], self.params)
 
 
+def _body(params: QuadParams | Airframe) -> QuadParams | RigidBodyParams:
+    """What eq (27) needs of a vehicle: the QuadParams themselves, or an airframe's rigid body."""
+    if isinstance(params, Airframe):
+        return params.rigid_body()
+    if not isinstance(params, QuadParams):
+        raise ValueError(f"AttitudeAltitudePID: params must be QuadParams or Airframe, got {type(params).__name__}")
+    return params
+
+
 @functools.lru_cache(maxsize=256)
-def _channel_gains(params: QuadParams, dt: float, bandwidth: tuple[tuple[str, float], ...]) -> np.ndarray:
+def _channel_gains(params: QuadParams | Airframe, dt: float, bandwidth: tuple[tuple[str, float], ...]) -> np.ndarray:
     """(5, 4) rows kp, ki, kd, output_min, output_max of the four channels (design once per parameter set)."""
     bw = dict(bandwidth)
     limits = default_limits(params)
-    damping = dict(zip(AXES, channel_damping(params), strict=True))
+    damping = dict(zip(AXES, channel_damping(_body(params)), strict=True))
     table = np.zeros((5, 4))
     for j, axis in enumerate(AXES):
         table[:3, j] = design_pid(damping[axis], bw[axis], dt)

@@ -10,6 +10,15 @@ v = [v_z (m/s^2), v_phi, v_theta, v_psi (rad/s^2)]; eq (27) turns it into the ge
 
 so that, about hover and with the drag of the linear model, each channel behaves as
 ``s_ddot = -(A_s / I_s) s_dot + v_s`` (A_s = Az, Ar; I_s = m, Ixx, Iyy, Izz).
+
+A vehicle whose inertia tensor J has products of inertia (an :class:`~quadsim.physics.airframe.Airframe` may) couples
+the axes at first order through J: :func:`coupled_torques` gives its torques from Euler's equation,
+
+    tau = J v_eta + omega x (J omega)
+
+(omega the body rates, rad/s), so that J omega_dot = J v_eta + (the drag). With a diagonal J the printed eq (27)
+applies (its omega x J omega is second order about hover and the paper leaves it out): every preset's inertia is
+diagonal and flies eq (27) as printed.
 """
 
 from __future__ import annotations
@@ -18,7 +27,7 @@ import numpy as np
 
 from quadsim.physics.params import QuadParams
 
-__all__ = ["MIN_TILT_COSINE", "channel_damping", "generalised_input"]
+__all__ = ["MIN_TILT_COSINE", "channel_damping", "coupled_torques", "generalised_input"]
 
 #: cos(phi) cos(theta) below this (tilt beyond about 84 deg) is clamped so T stays finite; the caller sees it
 #: through the saturation report of the mixer, which then clips the rotor thrusts.
@@ -43,3 +52,12 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
 def channel_damping(params: QuadParams) -> np.ndarray:
     """Linear damping rate of each channel after linearisation, (Az/m, Ar/Ixx, Ar/Iyy, Ar/Izz) (1/s)."""
     return np.array([params.Az / params.m, params.Ar / params.Ixx, params.Ar / params.Iyy, params.Ar / params.Izz])
+
+
+def coupled_torques(v_eta: np.ndarray, inertia: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """tau = J v_eta + omega x (J omega) (N m), (..., 3), for angular virtual accelerations ``v_eta`` (..., 3,
+    rad/s^2), inertia tensors ``inertia`` (..., 3, 3, kg m^2) and body rates ``omega`` (..., 3, rad/s): the torques of
+    eq (27) for an inertia tensor with products of inertia (module docstring)."""
+    v_eta, inertia, omega = (np.asarray(a, dtype=float) for a in (v_eta, inertia, omega))
+    j_omega = np.einsum("...ij,...j->...i", inertia, omega)
+    return np.einsum("...ij,...j->...i", inertia, v_eta) + np.cross(omega, j_omega)

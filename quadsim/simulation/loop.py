@@ -45,15 +45,17 @@ from quadsim.agents.pi_observer import PIObserver, design_pi_observer, noise_wei
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
-from quadsim.control.feedback_linearization import generalised_input
+from quadsim.control.feedback_linearization import coupled_torques, generalised_input
 from quadsim.control.protocols import accepts_rates
-from quadsim.faults import Channel, ChannelGroup, FaultSchedule
+from quadsim.faults import Channel, ChannelGroup, FaultKind, FaultSchedule
 from quadsim.faults.bank import FaultBank
-from quadsim.physics.batch_plant import BatchPlant
+from quadsim.physics.airframe import Airframe
+from quadsim.physics.allocation import Allocator
+from quadsim.physics.batch_plant import BatchPlant, model_layout
 from quadsim.physics.linear_model import MODELS, SENSORS, linear_model
 from quadsim.physics.mixer import Mixer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
-from quadsim.physics.params import QuadParams, stack_params
+from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, wrap_angle
 from quadsim.physics.vehicle_arrays import VehicleArrays
 from quadsim.simulation.atomic import replacing
@@ -65,6 +67,7 @@ __all__ = [
     "AUX_SENSORS",
     "FLY_AWAY",
     "PAPER_SENSORS",
+    "REALLOCATE",
     "RECORDED",
     "ClosedLoop",
     "Rollout",
@@ -100,6 +103,8 @@ _DONE = "flew its duration"
 PAPER_SENSORS = ("z", "phi", "theta", "psi")
 AUX_SENSORS = ("x", "y", "z_baro", "psi_mag")
 _LAYOUT = tuple(SENSORS)  # the columns of the measured vector: PAPER_SENSORS, then AUX_SENSORS when any is flown
+#: Choices of SimulationConfig.reallocate: what tells the allocation that a rotor has failed (None: nothing).
+REALLOCATE = (None, "oracle")
 
 
 def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float = 0.0, psi: float = 0.0) -> Reference:
@@ -153,6 +158,24 @@ class SimulationConfig:
     ``hold_position`` (x, y) (m, world frame, relative to the start; needs the position fix) holds the vehicle
     there: the outer loop of :class:`~quadsim.agents.position_hold.PositionHold` replaces the roll and pitch
     set-points of the reference with the tilts that bring the measured position to it.
+
+    ``airframe`` flies another vehicle than ``params``' plus quad: an :class:`~quadsim.physics.airframe.Airframe`, a
+    preset name (``"firefly"``), the path of a TOML file, or a dict of its fields (:meth:`Airframe.load`,
+    :meth:`Airframe.from_dict`); None (default) flies ``params``. It replaces ``params`` and ``plant_params``
+    (give neither with it): the controllers, eq (27) and the observer are designed on its rigid body
+    (:meth:`Airframe.rigid_body`: mass, inertia, drag), the PID's limits on its rotors' authority
+    (:func:`~quadsim.agents.pid.default_limits`), and the rotor thrusts come from its allocation
+    (:class:`~quadsim.physics.allocation.Allocator`). An airframe that is the paper's plus quad without motor lag
+    (``"paper"``, ``"luukkonen"``) flies exactly as ``params=airframe.to_quad_params()``: today's model and mixer,
+    bit for bit. ``motor_lag`` (None: on where the airframe has a motor time constant, tau_up or tau_down > 0;
+    False: ideal motors) switches the airframe's first-order rotor lag (:mod:`quadsim.physics.batch_plant`).
+
+    ``reallocate`` says what tells the allocation that a rotor has failed, so that it drops that rotor's column
+    of the effectiveness matrix and makes the wrench with the others (a hexacopter keeps flying with a rotor off):
+    ``"oracle"`` takes the fault schedule's ``rotor_off`` faults as known from their onset (for studies: no
+    detection delay or error); None (default) never reallocates. (quadsim has no fault isolation yet, so there is
+    no mode that learns it from the observer.) A quad that has lost a rotor cannot hold thrust, roll, pitch and
+    yaw at once (rank 3): its reallocation gives up yaw (thrust and tilt torques only).
     """
 
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
@@ -175,8 +198,12 @@ class SimulationConfig:
     hold_position: tuple[float, float] | None = None
     altitude_filter: bool = True
     altitude_rate: bool = False
+    airframe: Airframe | str | Path | dict | None = None
+    motor_lag: bool | None = None
+    reallocate: str | None = None
 
     def __post_init__(self) -> None:
+        self._check_airframe()
         for name in ("duration", "physics_dt", "control_dt"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -243,6 +270,100 @@ class SimulationConfig:
                     f"SimulationConfig.faults: a fault on sensor {spec.target.value!r}, which the vehicle does not "
                     f"measure (sensors {list(self.sensors)})"
                 )
+        check_rotor_faults(self.faults, self.n_rotors, self.vehicle_name, where="SimulationConfig.faults")
+
+    def _check_airframe(self) -> None:
+        """Normalise ``airframe`` to an Airframe and check it against params, plant_params, motor_lag and
+        reallocate (each error names its field)."""
+        if self.reallocate not in REALLOCATE:
+            hint = (
+                " ('isolated' would take the observer's fault isolation, which quadsim does not have)"
+                if self.reallocate == "isolated"
+                else ""
+            )
+            raise ValueError(
+                f"SimulationConfig.reallocate must be one of {list(REALLOCATE)}, got {self.reallocate!r}{hint}"
+            )
+        if self.motor_lag is not None and not isinstance(self.motor_lag, bool):
+            raise ValueError(f"SimulationConfig.motor_lag must be True, False or None, got {self.motor_lag!r}")
+        if not isinstance(self.params, QuadParams):
+            raise ValueError(
+                f"SimulationConfig.params must be a QuadParams (give another vehicle as airframe=), got "
+                f"{type(self.params).__name__}"
+            )
+        airframe = self.airframe
+        if airframe is None:
+            if self.motor_lag is not None:
+                raise ValueError(
+                    "SimulationConfig.motor_lag applies to an airframe; the plus quad of params has its "
+                    "QuadParams.motor_tau"
+                )
+            return
+        try:
+            if isinstance(airframe, str | Path):
+                airframe = Airframe.load(airframe)
+            elif isinstance(airframe, dict):
+                airframe = Airframe.from_dict(airframe)
+            elif not isinstance(airframe, Airframe):
+                raise ValueError(
+                    "must be an Airframe, a preset name, a TOML path or a dict of fields, got "
+                    f"{type(airframe).__name__}"
+                )
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"SimulationConfig.airframe: {exc}") from None
+        object.__setattr__(self, "airframe", airframe)
+        if self.plant_params is not None:
+            raise ValueError(
+                "SimulationConfig.plant_params: not with an airframe (it is the vehicle flown); give one or the other"
+            )
+        if self.motor_lag and not airframe.motor_lagged:
+            raise ValueError(
+                f"SimulationConfig.motor_lag: airframe {airframe.name!r} has no motor time constant (tau_up = tau_down "
+                "= 0); allowed: None or False"
+            )
+        own = self.flown_airframe.to_quad_params() if self.quad_path else None
+        if self.params != QuadParams.preset("paper") and self.params != own:
+            raise ValueError(
+                f"SimulationConfig.params: not with airframe {airframe.name!r} (it replaces params); give one or the "
+                "other"
+            )
+        if own is not None:
+            object.__setattr__(self, "params", own)  # the plus quad flies today's QuadParams path, bit for bit
+
+    @property
+    def quad_path(self) -> bool:
+        """Whether the vehicle flies as the paper's plus quad (QuadParams, the mixer of eq 26): no airframe, or
+        one that is that quad with ideal motors (:meth:`Airframe.plus_quad_mismatch`)."""
+        if self.airframe is None:
+            return True
+        return self.airframe.plus_quad_mismatch() == "" and not self.flown_airframe.motor_lagged
+
+    @property
+    def flown_airframe(self) -> Airframe | None:
+        """The airframe MuJoCo flies (its motor lag as ``motor_lag`` says), or None without an airframe."""
+        if self.airframe is None:
+            return None
+        return self.airframe.without_motor_lag() if self.motor_lag is False else self.airframe
+
+    @property
+    def design(self) -> QuadParams | Airframe:
+        """What the controllers and the observer are designed with: ``params``, or the airframe."""
+        return self.params if self.quad_path else self.airframe
+
+    @property
+    def body(self) -> QuadParams | RigidBodyParams:
+        """The design's rigid body (eq 27, the PID's channels, the position hold, the observer's linear model)."""
+        return self.params if self.quad_path else self.airframe.rigid_body()
+
+    @property
+    def n_rotors(self) -> int:
+        """Rotors of the vehicle (4 for the plus quad)."""
+        return 4 if self.quad_path else self.airframe.n_rotors
+
+    @property
+    def vehicle_name(self) -> str:
+        """The airframe's name, or ``"QuadParams"`` for the plus quad of params."""
+        return "QuadParams" if self.airframe is None else self.airframe.name
 
     @property
     def observer_noise(self) -> tuple[float, ...]:
@@ -256,9 +377,23 @@ class SimulationConfig:
         return PAPER_SENSORS if self.observer_model == "paper" else self.sensors
 
     @property
-    def plant(self) -> QuadParams:
-        """The parameters MuJoCo flies (``plant_params``, or ``params``)."""
+    def plant(self) -> QuadParams | Airframe:
+        """The vehicle MuJoCo flies: ``plant_params`` or ``params`` (the plus quad), or the airframe
+        (:attr:`flown_airframe`)."""
+        if not self.quad_path:
+            return self.flown_airframe
         return self.plant_params or self.params
+
+
+def check_rotor_faults(faults: FaultSchedule | None, n_rotors: int, vehicle: str, *, where: str) -> None:
+    """ValueError naming ``where`` and the vehicle's rotors when a fault of ``faults`` targets a rotor the vehicle
+    (``n_rotors`` rotors, named ``vehicle``) does not have."""
+    for spec in faults.faults if faults is not None else ():
+        if spec.target.group is ChannelGroup.ROTOR and spec.target.index >= n_rotors:
+            raise ValueError(
+                f"{where}: a fault on {spec.target.value!r}, which {vehicle} does not have; allowed rotors: "
+                f"rotor1..rotor{n_rotors}"
+            )
 
 
 #: Every signal a period records, the fields of :class:`Rollout` (``f_hat`` in the layout of :data:`ALL_CHANNELS`).
@@ -279,6 +414,11 @@ _STATE_SIGNALS = {
 _U = ("T", "tau_phi", "tau_theta", "tau_psi")
 _Y = ("z", "phi", "theta", "psi")
 _ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
+
+
+def _rotor_names(values: np.ndarray) -> tuple[str, ...]:
+    """``rotor1..rotorR`` for the R columns of a thrust record (the paper's four when it holds fewer columns)."""
+    return tuple(f"rotor{i + 1}" for i in range(max(values.shape[1] if values.ndim == 2 else 0, 4)))
 
 
 class RolloutFileError(ValueError):
@@ -305,8 +445,8 @@ class Rollout:
     u_cmd: np.ndarray  # (K, 4) controller output [T, tau_phi, tau_theta, tau_psi] (N, N m)
     u: np.ndarray  # (K, 4) after FTC input compensation
     u_applied: np.ndarray  # (K, 4) after actuator faults
-    thrusts: np.ndarray  # (K, 4) N, rotor thrusts sent to MuJoCo (after saturation and rotor faults)
-    saturation: np.ndarray  # (K, 4) N, requested - applied rotor thrust, mixer and rotor faults (0 = not clipped)
+    thrusts: np.ndarray  # (K, R) N, rotor thrusts sent to MuJoCo (after saturation and rotor faults); R = 4 rotors
+    saturation: np.ndarray  # (K, R) N, requested - applied rotor thrust, mixer/allocation and rotor faults (0 = none)
     f_true: np.ndarray  # (K, r) true additive faults on the observer's channels
     f_hat: np.ndarray  # (K, r) their estimates used in period k
     f_actuator: np.ndarray  # (K, 4) true additive actuator faults on [T, tau_phi, tau_theta, tau_psi]
@@ -322,7 +462,8 @@ class Rollout:
             "position": ("x", "y", "z"), "quat": ("w", "x", "y", "z"), "euler": ("phi", "theta", "psi"),
             "velocity": ("x", "y", "z"), "body_rates": ("p", "q", "r"), "wind": ("x", "y", "z"),
             "u_cmd": _U, "u": _U, "u_applied": _U, "f_actuator": _U, "reference": _Y, "y_true": _LAYOUT,
-            "y_meas": _LAYOUT, "y_control": _LAYOUT, "f_sensor": _LAYOUT, "thrusts": _ROTORS, "saturation": _ROTORS,
+            "y_meas": _LAYOUT, "y_control": _LAYOUT, "f_sensor": _LAYOUT, "thrusts": _rotor_names(self.thrusts),
+            "saturation": _rotor_names(self.saturation),
             "f_true": self.channels, "f_hat": self.channels,
         }  # fmt: skip
         out = {"t": self.t}
@@ -501,10 +642,21 @@ class ClosedLoop:
         self.n = n = len(configs)
         self.control_dt = first.control_dt
         self._substeps = round(first.control_dt / first.physics_dt)
-        self.params = stack_params([c.params for c in configs], n)
+        vehicles = tuple(c.plant for c in configs)
+        layouts = [model_layout(v) for v in vehicles]
+        for i, layout in enumerate(layouts):
+            if layout != layouts[0]:
+                raise ValueError(
+                    f"ClosedLoop: configs[{i}] ({configs[i].vehicle_name}) and configs[0] ({first.vehicle_name}) fly "
+                    "MuJoCo models of different layouts (rotors, flywheel, motor lag), which one batch cannot hold: "
+                    "fly them in separate ClosedLoops (simulate_batch does so by itself)"
+                )
+        #: Whether every vehicle flies as the paper's plus quad (QuadParams and the mixer, today's arithmetic).
+        self.quad_path = all(c.quad_path for c in configs)
+        self.params = stack_params([c.body for c in configs], n)
         if plant is None:
-            plant = BatchPlant([c.plant for c in configs], physics_dt=first.physics_dt, nthread=nthread)
-        elif plant.n != n or plant.params.items != tuple(c.plant for c in configs):
+            plant = BatchPlant(list(vehicles), physics_dt=first.physics_dt, nthread=nthread)
+        elif plant.n != n or tuple(plant.vehicles) != vehicles:
             raise ValueError(
                 f"ClosedLoop: plant must hold the {n} vehicles of the configs, with their plant parameters in order; "
                 f"it has {plant.n} vehicles{'' if plant.n != n else ' with other parameters'}"
@@ -514,8 +666,12 @@ class ClosedLoop:
                 f"ClosedLoop: plant steps {plant.physics_dt} s, the configs' physics_dt is {first.physics_dt} s"
             )
         self.plant = plant
-        self.mixer = Mixer(self.params)
-        self.controller = controller or AttitudeAltitudePID([c.params for c in configs], first.control_dt, n=n)
+        #: Rotors per vehicle (4 on the plus quad): the width of the thrusts and saturation records.
+        self.n_rotors = plant.n_rotors
+        #: The plus quads' mixer of eq (26) (None when the vehicles are airframes: they are allocated).
+        self.mixer = Mixer(self.params) if self.quad_path else None
+        self._setup_allocation()
+        self.controller = controller or AttitudeAltitudePID([c.design for c in configs], first.control_dt, n=n)
         # where the altitude is noisy the controllers see its Kalman estimate from the altitude sensor and the IMU's
         # vertical acceleration (agents.altitude_filter), as a flight controller's estimator gives it
         z_noise = np.array([c.sensor_noise_std[0] if c.altitude_filter else 0.0 for c in configs])
@@ -546,10 +702,19 @@ class ClosedLoop:
                 )
         self.wind = WindBatch([c.wind for c in configs], dt=first.control_dt)
         self._drag = self.plant.params.translational_drag  # (N, 3) kg/s of the flown vehicle
-        # The flown vehicles' rotor limits (N) as (N, 4) arrays, the shape of the thrusts: NumPy clips faster on equal
+        # The flown vehicles' rotor limits (N) as (N, R) arrays, the shape of the thrusts: NumPy clips faster on equal
         # shapes than with the plant's (N, 1) broadcast, to the same values.
-        self._thrust_lo = np.repeat(plant.thrust_min, 4, axis=1)
-        self._thrust_hi = np.repeat(plant.thrust_max, 4, axis=1)
+        if plant.thrust_min.shape[1] == 1:
+            self._thrust_lo = np.repeat(plant.thrust_min, self.n_rotors, axis=1)
+            self._thrust_hi = np.repeat(plant.thrust_max, self.n_rotors, axis=1)
+        else:
+            self._thrust_lo, self._thrust_hi = plant.thrust_min.copy(), plant.thrust_max.copy()
+        #: Rows whose inertia tensor has products of inertia: eq (27)'s torques from coupled_torques.
+        self._coupled = np.array([bool(getattr(c.body, "has_products", False)) for c in configs])
+        self._any_coupled = bool(self._coupled.any())
+        if self._any_coupled:
+            self._inertia = np.array([c.body.inertia_matrix if self._coupled[i] else np.eye(3)
+                                      for i, c in enumerate(configs)])  # fmt: skip
         self._start = plant.home.copy()  # (N, 3) m
         self._fly_away = np.array([np.inf if c.fly_away is None else c.fly_away for c in configs])
         self._limited = bool(np.isfinite(self._fly_away).any())
@@ -564,7 +729,7 @@ class ClosedLoop:
                 noise = c.observer_noise if c.observer_method == "kalman" else None
                 fed = noise is not None and z_noise[i] > 0 and Channel.Z not in sen  # fed the altitude estimate
                 altitude = float(z_noise[i]) if fed else None
-                key = (c.params, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise,
+                key = (c.body, act, sen, c.ftc, c.observer_model, c.observer_outputs, c.observer_method, noise,
                        altitude, float(plant.home[i, 2]))  # fmt: skip
                 groups.setdefault(key, []).append(i)
         #: Vehicles whose observer is fed the altitude filter's estimate of z (end_period), not the measured z.
@@ -629,10 +794,19 @@ class ClosedLoop:
         seeds = [self.seeds[i] for i in ids] if seeds is None else [int(s) for s in seeds]
         if len(seeds) != len(ids) or (faults is not None and len(faults) != len(ids)):
             raise ValueError(f"ClosedLoop.reset: need one seed and one fault schedule per vehicle of ids ({len(ids)})")
+        if faults is not None:
+            for j, i in enumerate(ids.tolist()):
+                check_rotor_faults(
+                    faults[j], self.n_rotors, self.configs[i].vehicle_name, where=f"ClosedLoop.reset: faults[{j}]"
+                )
         for j, i in enumerate(ids.tolist()):
             self.seeds[i] = seeds[j]
             if faults is not None:
                 self.schedules[i] = faults[j]
+        if self._oracle is not None:
+            for i in ids.tolist():
+                self._oracle[i] = _known_rotor_losses(self.schedules[i]) if self._reallocating[i] else ()
+            self._oracle_rows = [i for i in range(self.n) if self._oracle[i]]
         if faults is None:
             self.faults.reset(ids, seeds)
         else:
@@ -847,6 +1021,9 @@ class ClosedLoop:
             for i, value in override.items():
                 v[:, i] = value
         u_cmd = generalised_input(v, y_c4[:, 1:], self.params)
+        if self._any_coupled:  # products of inertia: tau = J v + omega x J omega (the IMU's gyro)
+            rows = self._coupled
+            u_cmd[rows, 1:] = coupled_torques(v[rows, 1:], self._inertia[rows], plant.qvel[rows, 3:6])
         if command:
             u_cmd = u_cmd.copy()
             for i, value in command.items():
@@ -863,9 +1040,13 @@ class ClosedLoop:
             u_f, f_a = u, self._no_fault
         else:
             u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, self._time(), u, t_max=t_max)
-        requested = self.mixer.thrusts(u_f)
         lo, hi = self._thrust_lo, self._thrust_hi  # the rotors of the flown vehicle saturate
-        clipped = np.minimum(np.maximum(requested, lo), hi)
+        if self._allocators is None:  # plus quads, no reallocation: eq (26), today's arithmetic
+            requested = self.mixer.thrusts(u_f)
+            clipped = np.minimum(np.maximum(requested, lo), hi)
+        else:
+            requested, clipped = self._allocate(u_f)
+            clipped = np.minimum(np.maximum(clipped, lo), hi)
         if self.faults.idle(ChannelGroup.ROTOR, t_max):
             faulty = thrusts = clipped
         else:
@@ -950,6 +1131,90 @@ class ClosedLoop:
         self._measured = None
         self._terminate(step)
 
+    # ------------------------------------------------------------------ allocation
+    def _setup_allocation(self) -> None:
+        """The allocation of each vehicle: eq (26) for plus quads (today's arithmetic), an
+        :class:`~quadsim.physics.allocation.Allocator` of its airframe otherwise, and of the known-failed rotors under
+        ``reallocate`` (:class:`SimulationConfig`)."""
+        configs = self.configs
+        self._reallocating = np.array([c.reallocate is not None for c in configs])
+        #: Per vehicle, the (rotor index, rotor_off spec) pairs the oracle knows (set by reset), or None: no oracle.
+        self._oracle: list[tuple] | None = [()] * self.n if self._reallocating.any() else None
+        self._oracle_rows: list[int] = []
+        #: The Allocators made so far, by (airframe index, failed rotors); None: plus quads, eq (26) only.
+        self._allocators: dict | None = None if self.quad_path and self._oracle is None else {}
+        if self._allocators is None:
+            return
+        # the airframe each vehicle is allocated on (its design), as an index into the distinct ones
+        distinct: dict[Airframe, int] = {}
+        airframes = [c.design if not c.quad_path else Airframe.from_quad_params(c.params) for c in configs]
+        index = [distinct.setdefault(a, len(distinct)) for a in airframes]
+        self._alloc_airframes = list(distinct)
+        self._alloc_index = index
+        self._base_groups = {}
+        if not self.quad_path:  # every airframe vehicle is allocated, healthy unless the oracle knows better
+            for i, j in enumerate(index):
+                self._base_groups.setdefault(j, []).append(i)
+            self._base_groups = {j: np.array(rows) for j, rows in self._base_groups.items()}
+
+    def _allocator(self, airframe: int, failed: tuple[int, ...]) -> Allocator:
+        """The Allocator of airframe ``airframe`` (an index of the distinct ones) with rotors ``failed`` (0-based)
+        removed.
+
+        Healthy: the redistributed pseudo-inverse (``rpi``, :mod:`quadsim.physics.allocation`). After a loss:
+        ``rpi+lsq``, the bounded least-squares wrench where RPI leaves an error: on a hexacopter whose remaining
+        rotors cannot hold yaw at hover (Du et al.'s ACAI < 0 with yaw, > 0 without: ``firefly_ppnnpn`` without
+        rotor 5 or 6) RPI's greedy fixing loses thrust and tilt with yaw and the vehicle flips, the least-squares
+        allocation gives up yaw torque and keeps it hovering (it spins; measured, ``tests/test_airframe_loop.py``).
+        Yaw is given up outright when the others cannot set all four axes (rank 3: a quad after a loss); nothing is
+        removed when they cannot even hold thrust and tilt."""
+        key = (airframe, failed)
+        alloc = self._allocators.get(key)
+        if alloc is None:
+            method = "rpi+lsq" if failed else "rpi"
+            for axes in ((0, 1, 2, 3), (0, 1, 2)):
+                try:
+                    alloc = Allocator(self._alloc_airframes[airframe], failed=list(failed), axes=axes, method=method)
+                    break
+                except ValueError:
+                    continue
+            else:
+                alloc = self._allocator(airframe, ())
+            self._allocators[key] = alloc
+        return alloc
+
+    def _failed_now(self, i: int) -> tuple[int, ...]:
+        """The rotors (0-based) vehicle ``i``'s allocation takes as failed at its current time (``reallocate``)."""
+        t = float(self.k[i]) * self.control_dt
+        return tuple(sorted({rotor for rotor, spec in self._oracle[i] if spec.is_active(t)}))
+
+    def _allocate(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(requested, allocated) rotor thrusts (N, R) for the wrenches ``u`` (N, 4): the unconstrained solution and
+        what the allocation makes within the rotor limits (their difference is the saturation record)."""
+        moved: dict[tuple[int, tuple[int, ...]], list[int]] = {}
+        for i in self._oracle_rows:
+            failed = self._failed_now(i)
+            if failed:
+                moved.setdefault((self._alloc_index[i], failed), []).append(i)
+        if self.quad_path:  # eq (26) for every plus quad, an Allocator where a rotor is known to have failed
+            requested = self.mixer.thrusts(u)
+            applied = np.minimum(np.maximum(requested, self._thrust_lo), self._thrust_hi)
+        elif not moved and len(self._base_groups) == 1:  # one airframe, no known loss: one call for every row
+            return self._allocator(next(iter(self._base_groups)), ()).thrusts(u)
+        else:
+            requested = np.empty((self.n, self.n_rotors))
+            applied = np.empty((self.n, self.n_rotors))
+            taken = np.zeros(self.n, dtype=bool)
+            for rows in moved.values():
+                taken[rows] = True
+            for j, rows in self._base_groups.items():
+                rows = rows[~taken[rows]] if moved else rows
+                if rows.size:
+                    requested[rows], applied[rows] = self._allocator(j, ()).thrusts(u[rows])
+        for (j, failed), rows in moved.items():
+            requested[rows], applied[rows] = self._allocator(j, failed).thrusts(u[rows])
+        return requested, applied
+
     def _state_signal(self, key: str) -> np.ndarray:
         """A copy of the state signal ``key`` of :data:`RECORDED` (position, quat, velocity, body_rates), (N, ...)."""
         array, columns = _STATE_SIGNALS[key]
@@ -983,6 +1248,15 @@ class ClosedLoop:
 
 
 _PAPER = np.arange(4)
+
+
+def _known_rotor_losses(schedule: FaultSchedule) -> tuple[tuple[int, object], ...]:
+    """The (rotor index, spec) pairs of the schedule's ``rotor_off`` faults: what ``reallocate="oracle"`` knows."""
+    return tuple(
+        (f.target.index, f)
+        for f in schedule.faults
+        if f.target.group is ChannelGroup.ROTOR and f.kind is FaultKind.ROTOR_OFF
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -1045,6 +1319,26 @@ def simulate_batch(
     unknown = sorted(set(keep) - set(RECORDED))
     if unknown:
         raise ValueError(f"simulate_batch: record names unknown signals {unknown}; allowed: {list(RECORDED)}")
+    configs = list(configs)
+    layouts = [model_layout(c.plant) for c in configs]
+    if len(set(layouts)) > 1:  # one batch per model layout (one mujoco.batch.Batch holds one), results in order
+        if controller is not None:
+            raise ValueError(
+                "simulate_batch: configs of several model layouts (rotors, flywheel, motor lag) fly as separate "
+                "batches, which one controller for all of them cannot serve; give controller=None or one layout"
+            )
+        groups: dict[tuple, list[int]] = {}
+        for i, layout in enumerate(layouts):
+            groups.setdefault(layout, []).append(i)
+        out: list[Rollout | None] = [None] * len(configs)
+        for rows in groups.values():
+            part = simulate_batch(
+                [configs[i] for i in rows], _reference_rows(reference, rows), record=record, nthread=nthread,
+                progress=progress,
+            )  # fmt: skip
+            for i, rollout in zip(rows, part, strict=True):
+                out[i] = rollout
+        return out
     loop = ClosedLoop(configs, controller=controller, nthread=nthread)
     if reference is None:
         reference = constant_reference()
@@ -1103,10 +1397,36 @@ def simulate_batch(
                     "ftc": config.ftc,
                     "seed": config.seed,
                     "flown_periods": int(flown[i]),
+                    **_airframe_meta(config),
                 },
             )
         )
     return out
+
+
+def _reference_rows(reference: Reference | np.ndarray | None, rows: list[int]) -> Reference | np.ndarray | None:
+    """The set-points of vehicles ``rows`` of a batch's ``reference`` (one for all, or a row per vehicle)."""
+    if reference is None:
+        return None
+
+    def pick(r):
+        r = np.asarray(r, dtype=float)
+        return r[rows] if r.ndim == 2 else r
+
+    return (lambda t: pick(reference(t))) if callable(reference) else pick(reference)
+
+
+def _airframe_meta(config: SimulationConfig) -> dict:
+    """The rollout metadata of an airframe config: its name, rotors, motor lag and reallocation (none without)."""
+    if config.airframe is None:
+        return {}
+    flown = config.flown_airframe
+    return {
+        "airframe": flown.name,
+        "rotors": flown.n_rotors,
+        "motor_lag": [flown.tau_up, flown.tau_down] if flown.motor_lagged else None,
+        "reallocate": config.reallocate,
+    }
 
 
 def simulate(
