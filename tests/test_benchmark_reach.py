@@ -130,7 +130,8 @@ def test_one_seed_gives_no_interval_and_only_equal_scores_tie() -> None:
     tie, a difference is not called either way."""
     equal = all_row(separation_table(counted({"a": 12, "b": 12, "c": 4})))
     assert equal["margin"] == 0 and equal["margin_ci"] is None and equal["tie"] is True and equal["seeds"] == 1
-    assert equal["leaders"] == 2
+    assert equal["leaders"] is None  # c's lower score is not called either way
+    assert all_row(separation_table(counted({"a": 12, "b": 12, "c": 12})))["leaders"] == 3
     apart = all_row(separation_table(counted({"a": 12, "c": 4})))
     assert apart["margin"] == pytest.approx(0.4) and apart["margin_ci"] is None and apart["tie"] is None
     board = leaderboard(counted({"a": 12, "b": 12, "c": 4}))

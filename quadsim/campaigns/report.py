@@ -282,7 +282,8 @@ def separation_table(
     (paired: a resample draws the same seeds for both; :class:`_SeedBootstrap`); ``tie``: True where the margin is
     0 or its interval holds 0 (the margin is within the seeds' noise), None where there is no interval (one
     seed) or no second controller; ``leaders``, how many controllers tie with the best in that sense (the best
-    included: 1 where the best stands alone, the number of controllers where nothing separates them); ``spread``,
+    included: 1 where the best stands alone, the number of controllers where nothing separates them; None where
+    a margin has no interval, one seed and unequal scores); ``spread``,
     the highest minus the lowest survival rate of the group.
     """
     _check_level(level)
@@ -311,17 +312,17 @@ def separation_table(
         margin = points[best][0] - points[second][0] if second is not None else math.nan
         ci = _interval(draws[best][0] - draws[second][0], boot, level) if second is not None else None
         tie = None if second is None else _tied(points[best][0] - points[second][0], ci)
-        leaders = [
-            c
+        verdicts = [
+            _tied(points[best][0] - points[c][0], _interval(draws[best][0] - draws[c][0], boot, level))
             for c in ordered[1:]
-            if _tied(points[best][0] - points[c][0], _interval(draws[best][0] - draws[c][0], boot, level))
         ]
+        leaders = None if None in verdicts else 1 + sum(verdicts)
         rates = [p[0] for p in points.values()]
         rows.append({
             by: group, "runs": points[best][2], "seeds": len(set(cols["seed"][mask].tolist())) if "seed" in cols else 1,
             "best": best, "best_survival": points[best][0], "second": second,
             "second_survival": points[second][0] if second is not None else math.nan, "margin": margin,
-            "margin_ci": ci, "tie": tie, "leaders": 1 + len(leaders), "spread": max(rates) - min(rates),
+            "margin_ci": ci, "tie": tie, "leaders": leaders, "spread": max(rates) - min(rates),
         })  # fmt: skip
     return rows
 
@@ -552,14 +553,18 @@ def separation_text(rows: Sequence[dict[str, Any]], by: str = "fault_family") ->
     how = (
         f"Per fault family (and over all faulty runs, `all`): the best controller by survival rate (then median "
         f"post-fault attitude RMSE), its survival margin over the second, the {CI_LEVEL:.0%} percentile bootstrap "
-        f"interval of that margin over the seeds ({BOOTSTRAP_RESAMPLES} resamples of the {seeds} seeds drawn with "
-        f"replacement, generator seed {BOOTSTRAP_SEED}; paired: a resample draws the same seeds for both), `tie` "
+        f"interval of that margin over the seeds ({BOOTSTRAP_RESAMPLES} resamples of the {seeds} "
+        f"seed{'s' if seeds != 1 else ''} drawn with replacement, generator seed {BOOTSTRAP_SEED}; paired: a "
+        "resample draws the same seeds for both), `tie` "
         "where the interval contains 0 (or the margin is 0), `leaders`: how many controllers tie with the best so "
         "(the best included), and the spread of the survival rates across the controllers. A margin's interval "
         "lies within the range of its per-seed values (a resample's margin is a weighted mean of them)."
     )
     if seeds < 2:
-        how += " With one seed there is nothing to resample: no interval, and no tie but an equal score."
+        how += (
+            " With one seed there is nothing to resample: no interval, no tie but an equal score, and no `leaders` "
+            "count where scores differ."
+        )
     elif seeds <= 3:  # P(every resample of one seed) = n^-n >= 2.5 %: the interval is the whole range
         how += (
             f" With {seeds} seeds it is that range: a margin of the same sign on every seed is no tie, which a "
