@@ -208,6 +208,8 @@ def test_a_quad_reallocated_after_a_loss_gives_up_yaw():
     kept, lost = simulate_batch(
         [SimulationConfig(duration=6.0, faults=ROTOR_OFF, reallocate=r) for r in ("oracle", None)]
     )
+    # until the loss, eq (26) byte for byte
+    assert kept.thrusts[kept.t < 1.0].tobytes() == lost.thrusts[lost.t < 1.0].tobytes()
     assert kept.terminated is None and lost.terminated.startswith("flip")
     assert abs(kept.y_true[-1, 0] - 1.0) < 0.01 and np.abs(kept.euler[-100:, :2]).max() < 0.01
     assert abs(kept.body_rates[-1, 2]) > 0.3

@@ -16,7 +16,7 @@ from quadsim.physics.arena import Arena, build_arena, vehicle_spec
 from quadsim.physics.batch_plant import BatchPlant
 from quadsim.physics.mixer import Mixer, MixResult, Saturation
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT, build_model, build_spec
-from quadsim.physics.params import PRESETS, ParamsStack, QuadParams, stack_params
+from quadsim.physics.params import PRESETS, ParamsStack, QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.plant import QuadPlant
 from quadsim.physics.scene_plant import ScenePlant
 
@@ -31,6 +31,7 @@ __all__ = [
     "ParamsStack",
     "QuadParams",
     "QuadPlant",
+    "RigidBodyParams",
     "Saturation",
     "ScenePlant",
     "build_arena",

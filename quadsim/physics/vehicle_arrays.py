@@ -82,7 +82,7 @@ class VehicleArrays:
         self.n_rotors = rotors.pop()
         self._flywheel_dof = 6 if flywheel else None
         self._lagged = any(a.motor_lagged for a in airframes)
-        #: (N, R) spin_i / sqrt(kf_i) (s/rad... per sqrt N): Omega_Gamma = sum_i sqrt(f_i) spin_i / sqrt(kf_i)
+        #: (N, R) spin_i / sqrt(kf_i) (rad/s per sqrt(N)): Omega_Gamma = sum_i sqrt(f_i) spin_i / sqrt(kf_i)
         self._spin_root = np.array([a.spins / np.sqrt(a.kf_array) for a in airframes])
         self.thrust_min = np.array([a.thrust_min for a in airframes])  # (N, R) N
         self.thrust_max = np.array([a.thrust_max for a in airframes])

@@ -11,6 +11,16 @@ One control period k, for every vehicle i at once (DESIGN.md, "The data flow")::
     thrust = rotor faults(mixer(u_f))                    -> MuJoCo ctrl, control_dt / physics_dt physics steps
     (x_hat, f_hat)_{k+1} = observer.update(u_k, y_f,k)   (PI observer, eq 33)
 
+Any airframe (``SimulationConfig.airframe``, :class:`~quadsim.physics.airframe.Airframe`): the same period with
+the airframe's R rotors. Its rigid body (mass, inertia tensor, drag) gives the PID's channels, eq (27) and the
+observer's linear model; its rotors the PID's limits (:func:`~quadsim.agents.pid.default_limits`) and the
+allocation in place of the mixer: u_f -> :class:`~quadsim.physics.allocation.Allocator` -> R thrusts within their
+limits, the unconstrained minimum-norm thrusts less the allocated ones reported as the saturation (R columns), and
+with ``reallocate`` the known-failed rotors dropped from B. The paper's plus quad with ideal motors (the ``paper``
+and ``luukkonen`` airframes) keeps eq (26) and today's arithmetic, byte for byte. Vehicles of one MuJoCo model
+layout (rotors, flywheel, motor lag: :func:`~quadsim.physics.batch_plant.model_layout`) share a ClosedLoop;
+:func:`simulate_batch` flies configs of several layouts as one batch per layout.
+
 Every stage works on arrays with a leading vehicle axis (N, ...), in NumPy, with no Python loop over vehicles:
 the plant is one :class:`mujoco.batch.Batch` (:class:`~quadsim.physics.batch_plant.BatchPlant`), the faults one
 :class:`~quadsim.faults.bank.FaultBank`, noise and wind per-vehicle streams drawn in blocks
