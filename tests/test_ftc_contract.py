@@ -48,3 +48,13 @@ def test_basic_index_is_a_slice_only_for_a_consecutive_run():
     values = np.arange(10.0)
     for index in ([2, 3, 4], [5], [1, 3, 4]):
         np.testing.assert_array_equal(values[basic_index(np.array(index))], values[index])
+
+
+def test_a_batch_of_vehicles_is_compensated_row_by_row():
+    ftc = FaultTolerantCompensator(_stable_system(actuator_channels=["T"], sensor_channels=["theta", "psi"]))
+    f_hat = np.array([[0.5, 0.15, 0.01], [-0.5, 0.0, 0.2]])
+    u_cmd, y_f = np.tile([4.6, 0.0, 0.0, 0.0], (2, 1)), np.tile([1.0, 0.0, 0.15, 0.01], (2, 1))
+    np.testing.assert_allclose(ftc.input(u_cmd, f_hat), [[4.1, 0, 0, 0], [5.1, 0, 0, 0]])
+    np.testing.assert_allclose(ftc.output(y_f, f_hat), [[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.15, -0.19]], atol=1e-15)
+    with pytest.raises(ValueError, match=r"\(N, 3\)"):
+        ftc.input(u_cmd, f_hat[:, :2])
