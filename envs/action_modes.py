@@ -19,11 +19,21 @@ of eq 27) and ``command`` (channels of the generalised input u = [T, tau_phi, ta
     with J = diag(Ixx, Iyy, Izz), K = :data:`RATE_GAIN` and D the channel damping of the linear model
     (:func:`quadsim.control.feedback_linearization.channel_damping`, Ar / I), so that, on the model,
     omega_dot = K (omega* - omega): a first-order rate response of time constant 1/K.
-``"rotors"`` (4,)
+``"rotors"`` (R,)
     a_i the thrust f_i of rotor i (N), through the mixer's eq (8) (u = M f): the rotor thrusts themselves.
 
 Thrusts map piecewise linearly so that a = 0 hovers: f = f_h + a (f_max - f_h) for a >= 0, f_h + a (f_h - f_min)
 for a < 0, with f_h = m g / 4 per rotor (T: m g, and 4 f_max, 4 f_min).
+
+Any airframe (the envs' ``airframe=``, an :class:`~quadsim.physics.airframe.Airframe` that is not the paper's plus
+quad) has R rotors: ``"rotors"`` is (R,), each rotor mapped as above between its own limits f_min,i = kf_i
+omega_min^2 and f_max,i = kf_i omega_max^2 about its hover thrust f_h,i (:meth:`Airframe.hover_thrusts`: m g / R on
+symmetric layouts), and reaches the vehicle as its wrench u = B f (B the airframe's 4 x R effectiveness matrix),
+which the loop allocates back to the rotors (:class:`~quadsim.physics.allocation.Allocator`): with R > 4 the part
+of f in the null space of B (thrusts that cancel) is not flown, and a = 0 hovers (B f_h = [m g, 0, 0, 0]).
+``"thrust_rates"``' collective thrust maps about m g between sum_i f_min,i and sum_i f_max,i; its rate loop uses
+the airframe's inertia tensor J (with products of inertia where it has them). The plus quad (no airframe,
+``"paper"``, ``"luukkonen"``) keeps the arithmetic above.
 
 Where faults, the observer and FTC act (every mode flies the same loop from u on):
 
@@ -48,9 +58,10 @@ import numpy as np
 from gymnasium import spaces
 
 from quadsim.agents.pid import AXES, default_limits
-from quadsim.control.feedback_linearization import channel_damping
+from quadsim.control.feedback_linearization import channel_damping, coupled_torques
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import Mixer
-from quadsim.physics.params import QuadParams
+from quadsim.physics.params import QuadParams, RigidBodyParams
 
 __all__ = ["ACTIONS", "RATE_GAIN", "RATE_LIMIT", "ActionMode", "action_mode", "hover_map"]
 
@@ -68,21 +79,39 @@ def hover_map(a: np.ndarray, hover: float, low: float, high: float) -> np.ndarra
 
 
 class ActionMode:
-    """One ``action=`` mode for N vehicles (module docstring): its space and the loop hooks of a period."""
+    """One ``action=`` mode for N vehicles (module docstring): its space and the loop hooks of a period.
 
-    def __init__(self, name: str, params: QuadParams, *, axis_index: int = 3) -> None:
+    ``params`` is the vehicle's design (``SimulationConfig.design``): the plus quad's :class:`QuadParams`, or an
+    :class:`~quadsim.physics.airframe.Airframe` flown through its allocation (module docstring).
+    """
+
+    def __init__(self, name: str, params: QuadParams | Airframe, *, axis_index: int = 3) -> None:
         self.name = name
         self.params = params
         self.axis_index = axis_index
-        self.dim = 1 if name == "axis" else 4
+        airframe = params if isinstance(params, Airframe) else None
+        #: Rotors R: 4 on the plus quad.
+        self.n_rotors = 4 if airframe is None else airframe.n_rotors
+        self.dim = 1 if name == "axis" else (self.n_rotors if name == "rotors" else 4)
         self.space = spaces.Box(-1.0, 1.0, shape=(self.dim,), dtype=np.float32)
         limits = default_limits(params)
         #: v_max of [z, phi, theta, psi] (m/s^2, rad/s^2).
         self.accel_limit = np.array([limits[a][1] for a in AXES])
-        self.inertia = np.array(params.inertia)
-        self.damping = channel_damping(params)[1:]
-        self.mixer = Mixer(params)
-        self.rotor = (params.hover_thrust / 4.0, params.thrust_min, params.thrust_max)
+        body: QuadParams | RigidBodyParams = params if airframe is None else airframe.rigid_body()
+        self.inertia = np.array(body.inertia)
+        #: The inertia tensor J (kg m^2) where it has products of inertia (the rate loop's coupled torques), else None.
+        self.inertia_matrix = body.inertia_matrix if getattr(body, "has_products", False) else None
+        self.damping = channel_damping(body)[1:]
+        self.airframe = airframe
+        if airframe is None:
+            self.mixer = Mixer(params)
+            self.rotor = (params.hover_thrust / 4.0, params.thrust_min, params.thrust_max)
+            self.collective = tuple(4 * x for x in self.rotor)
+        else:
+            self.mixer = None
+            self.rotor = (airframe.hover_thrusts(), airframe.thrust_min, airframe.thrust_max)
+            self.collective = (airframe.hover_thrust, float(airframe.thrust_min.sum()),
+                               float(airframe.thrust_max.sum()))  # fmt: skip
         #: True when the mode reads the state every period (the rate loop); the others are fixed over an agent step.
         self.per_period = name == "thrust_rates"
 
@@ -95,18 +124,22 @@ class ActionMode:
             v = a * self.accel_limit
             return {i: v[:, i] for i in range(4)}, None
         if self.name == "rotors":
-            u = self.mixer.wrench(hover_map(a, *self.rotor))
+            f = hover_map(a, *self.rotor)
+            u = self.mixer.wrench(f) if self.airframe is None else self.airframe.wrench(f)
             return None, {i: u[:, i] for i in range(4)}
-        hover, low, high = self.rotor
-        thrust = hover_map(a[:, 0], 4 * hover, 4 * low, 4 * high)
+        thrust = hover_map(a[:, 0], *self.collective)
         omega = body_rates
-        j_omega = omega * self.inertia
-        tau = self.inertia * (RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega)
-        tau += np.cross(omega, j_omega)
+        v_rates = RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega
+        if self.inertia_matrix is None:
+            j_omega = omega * self.inertia
+            tau = self.inertia * v_rates
+            tau += np.cross(omega, j_omega)
+        else:
+            tau = coupled_torques(v_rates, self.inertia_matrix, omega)
         return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}
 
 
-def action_mode(name: str, params: QuadParams, axis: str) -> ActionMode:
+def action_mode(name: str, params: QuadParams | Airframe, axis: str) -> ActionMode:
     """The :class:`ActionMode` ``name`` (one of :data:`ACTIONS`); ``axis`` is the axis of the ``"axis"`` mode."""
     if not (isinstance(name, str) and name in ACTIONS):
         raise ValueError(f"QuadFaultEnv: action must be one of {ACTIONS}, got {name!r}")

@@ -12,7 +12,8 @@ Beyond the paper's task, ``action=`` (:mod:`quadsim.envs.action_modes`: axis, vi
 rotors), ``observation=`` (:mod:`quadsim.envs.observation_modes`: paper, estimate, state, sensors, with optional
 fault estimates and last action) and ``task=`` (:mod:`quadsim.envs.tasks`: setpoint, hover, trajectory,
 fault_recovery) choose what the agent commands, observes and is asked; the spaces, rewards and success of those
-modes are in their modules. Below: the paper's (the defaults).
+modes are in their modules. ``airframe=`` flies any vehicle (``SimulationConfig.airframe``; the QuadFaultEnv
+docstring). Below: the paper's (the defaults).
 
 Spaces (per env)
 ----------------
@@ -57,6 +58,7 @@ from __future__ import annotations
 import functools
 import inspect
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -77,6 +79,7 @@ from quadsim.envs.observation_modes import (
 from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_reward
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import wrap_angle
@@ -273,6 +276,7 @@ class AxisTask:
         trajectory: str = "figure8",
         period: float = 20.0,
         success_band: float | None = None,
+        airframe: Airframe | str | Path | Mapping | None = None,
     ) -> None:
         if not (isinstance(axis, str) and axis in AXES):
             raise ValueError(f"QuadFaultEnv: axis must be one of {AXES}, got {axis!r}")
@@ -351,6 +355,15 @@ class AxisTask:
                 raise ValueError(f"QuadFaultEnv: {name} must be True or False, got {value!r}")
         if params is not None and not isinstance(params, QuadParams):
             raise ValueError(f"QuadFaultEnv: params must be a QuadParams or None, got {type(params).__name__}")
+        if airframe is not None and params is not None:
+            raise ValueError("QuadFaultEnv: give params (the plus quad) or airframe (any vehicle), not both")
+        vehicle = None  # the airframe resolved once (a name, a TOML path or a dict), shared by every env's config
+        if airframe is not None:
+            try:
+                vehicle = SimulationConfig(airframe=dict(airframe) if isinstance(airframe, Mapping) else airframe)
+            except ValueError as exc:
+                why = str(exc).removeprefix("SimulationConfig.airframe: ")
+                raise ValueError(f"QuadFaultEnv: airframe: {why}") from None
         noise_ok = isinstance(sensor_noise_std, Sequence) and not isinstance(sensor_noise_std, str)
         if not (noise_ok and len(sensor_noise_std) == 4 and all(_is_real(v) for v in sensor_noise_std)):
             raise ValueError(
@@ -379,14 +392,19 @@ class AxisTask:
         self.episode_steps = episode_steps
         self.tolerance = tolerance
         self.integral_limit = integral_limit
-        self.params = params or QuadParams.preset("paper")
+        #: The airframe flown (``airframe=``), or None for the plus quad of ``params``.
+        self.airframe = None if vehicle is None else vehicle.airframe
+        #: The vehicle's rigid body (QuadParams for the plus quad) and its design (QuadParams or Airframe:
+        #: ``SimulationConfig.body`` and ``design``).
+        self.params = (params or QuadParams.preset("paper")) if vehicle is None else vehicle.body
+        design = self.params if vehicle is None else vehicle.design
         lo, hi = setpoint_range if setpoint_range is not None else DEFAULT_SETPOINT_RANGE[axis]
         if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
             raise ValueError(
                 f"QuadFaultEnv: setpoint_range must be finite (low, high) with low <= high, got {(lo, hi)}"
             )
         self.setpoint_range = (float(lo), float(hi))
-        self.action_scale = float(default_limits(self.params)[axis][1])
+        self.action_scale = float(default_limits(design)[axis][1])
         self.observation = observation
         #: The estimate the agent observes (``observation="estimate"``), else None.
         self.estimator = (
@@ -396,10 +414,14 @@ class AxisTask:
             else None
         )  # fmt: skip
         self.task_name = task
-        self.action_mode = action_mode(action, self.params, axis)
+        self.action_mode = action_mode(action, design, axis)
+        #: Rotors of the vehicle (4 on the plus quad).
+        self.n_rotors = 4 if vehicle is None else vehicle.n_rotors
         if faults is None and task == "fault_recovery":  # the task's default fault distributions (envs.tasks)
             faults = (
-                FaultDistribution(probability=1.0, onset=(10.0, 50.0)) if action == "axis" else RotorFaultDistribution()
+                FaultDistribution(probability=1.0, onset=(10.0, 50.0))
+                if action == "axis"
+                else RotorFaultDistribution.for_rotors(self.n_rotors)
             )
         self.fault_source = parse_faults(faults)
         if success_band is None:
@@ -418,9 +440,10 @@ class AxisTask:
                 "QuadFaultEnv: a wind model object cannot be shared by several envs (each needs its own stream); "
                 "pass its scenario-file form, e.g. {'kind': 'dryden', ...}"
             )
+        vehicle_keys = {"params": self.params} if vehicle is None else {"airframe": self.airframe}
         configs = [
             SimulationConfig(
-                params=self.params,
+                **vehicle_keys,
                 duration=episode_steps * agent_dt,
                 physics_dt=physics_dt,
                 control_dt=control_dt,

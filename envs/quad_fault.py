@@ -49,7 +49,7 @@ class QuadFaultEnv(gym.Env):
     action
         What the agent commands (:mod:`quadsim.envs.action_modes`): ``"axis"`` (default, the paper's: one axis's
         virtual acceleration), ``"virtual_accel"`` (all four), ``"thrust_rates"`` (collective thrust and body-rate
-        set-points through an inner rate loop) or ``"rotors"`` (the four rotor thrusts).
+        set-points through an inner rate loop) or ``"rotors"`` (the rotor thrusts: four on the plus quad).
     task
         What an episode asks (:mod:`quadsim.envs.tasks`): ``"setpoint"`` (default, the paper's), ``"hover"``,
         ``"trajectory"`` or ``"fault_recovery"``; ``target_range`` (m), ``trajectory`` (``"figure8"`` or
@@ -71,6 +71,13 @@ class QuadFaultEnv(gym.Env):
         list of such tables, :func:`quadsim.simulation.disturbances.wind_from_config`); seeded from the env's generator.
     params
         Vehicle parameters (default ``paper`` preset).
+    airframe
+        Fly another vehicle than ``params``' plus quad (``SimulationConfig.airframe``): an
+        :class:`~quadsim.physics.airframe.Airframe`, a preset name (``"crazyflie2x"``, ``"firefly"``), the path of a
+        TOML file or a dict of its fields; not with ``params``. The controllers, the action limits and the rate loop
+        use its rigid body and rotor authority, ``action="rotors"`` has one entry per rotor (R,) with a = 0 hovering,
+        ``fault_recovery``'s default rotor faults are drawn over its rotors rotor1..rotorR
+        (:mod:`quadsim.envs.action_modes`); ``"paper"`` and ``"luukkonen"`` fly exactly as the default env.
     tolerance
         |e| below which the paper reward pays 10.
     integral_limit

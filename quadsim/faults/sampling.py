@@ -7,7 +7,9 @@
 
 :class:`RotorFaultDistribution` draws rotor losses of effectiveness (f_i -> e f_i after the mixer): with
 probability ``probability`` an episode has between 1 and ``max_faults`` rotors losing effectiveness, each with e
-uniform in ``effectiveness`` and an onset uniform in ``onset`` (s).
+uniform in ``effectiveness`` and an onset uniform in ``onset`` (s). It draws over the ``n_rotors`` rotors
+rotor1..rotorN of the vehicle (4 by default, the quad's; an airframe of R rotors: ``n_rotors=R`` or
+``RotorFaultDistribution.for_rotors(R)``), or over the subset ``rotors`` of them.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadsim.faults.schedule import FaultSchedule
-from quadsim.faults.spec import Channel, ChannelGroup, FaultSpec
+from quadsim.faults.spec import MAX_ROTORS, Channel, ChannelGroup, FaultSpec, rotor_channels
 
 __all__ = ["MAX_BETA_FRACTION", "PAPER_BETA", "ROTORS", "FaultDistribution", "RotorFaultDistribution"]
 
@@ -132,20 +134,25 @@ class RotorFaultDistribution:
     """Random rotor losses of effectiveness per episode (module docstring); ``sample(rng)`` returns a
     :class:`~quadsim.faults.FaultSchedule`."""
 
-    rotors: tuple[str, ...] = ROTORS
+    rotors: tuple[str, ...] | None = None
+    n_rotors: int = 4
     probability: float = 1.0
     max_faults: int = 1
     effectiveness: tuple[float, float] = (0.6, 1.0)
     onset: tuple[float, float] = (1.0, 3.0)
 
     def __post_init__(self) -> None:
-        rotors = self.rotors
+        n = self.n_rotors
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= MAX_ROTORS:
+            raise ValueError(f"RotorFaultDistribution.n_rotors must be an integer in [1, {MAX_ROTORS}], got {n!r}")
+        object.__setattr__(self, "n_rotors", int(n))
+        names = tuple(c.value for c in rotor_channels(int(n)))
+        rotors = names if self.rotors is None else self.rotors
+        allowed = f"rotor1..rotor{n} (n_rotors = {n})"
         if isinstance(rotors, str) or not isinstance(rotors, Sequence) or not rotors:
-            raise ValueError(
-                f"RotorFaultDistribution.rotors must be a non-empty sequence of {list(ROTORS)}, got {rotors!r}"
-            )
-        if any(r not in ROTORS for r in rotors) or len(set(rotors)) != len(rotors):
-            raise ValueError(f"RotorFaultDistribution.rotors must be distinct names of {list(ROTORS)}, got {rotors!r}")
+            raise ValueError(f"RotorFaultDistribution.rotors must be a non-empty sequence of {allowed}, got {rotors!r}")
+        if any(r not in names for r in rotors) or len(set(rotors)) != len(rotors):
+            raise ValueError(f"RotorFaultDistribution.rotors must be distinct names of {allowed}, got {rotors!r}")
         object.__setattr__(self, "rotors", tuple(rotors))
         object.__setattr__(self, "probability", _real(_RFD, "probability", self.probability, 0.0, 1.0))
         object.__setattr__(self, "max_faults", _max_faults(_RFD, self.max_faults, len(rotors)))
@@ -156,6 +163,12 @@ class RotorFaultDistribution:
             )
         object.__setattr__(self, "effectiveness", (lo, hi))
         object.__setattr__(self, "onset", _onset(_RFD, self.onset))
+
+    @classmethod
+    def for_rotors(cls, n: int, **fields) -> RotorFaultDistribution:
+        """The distribution over the ``n`` rotors rotor1..rotorN of an airframe (1 <= n <= MAX_ROTORS), with
+        ``fields`` (rotors, probability, max_faults, effectiveness, onset) as given or their defaults."""
+        return cls(n_rotors=n, **fields)
 
     def sample(self, rng: np.random.Generator) -> FaultSchedule:
         """One schedule drawn with ``rng`` (possibly empty)."""
