@@ -9,6 +9,11 @@ Layout (every table and key optional; unknown keys are errors)::
     [vehicle]
     preset = "paper"                 # or "luukkonen"
     overrides = { Ax = 0.25 }        # any QuadParams field
+    # or any airframe (SimulationConfig.airframe), in place of preset and overrides:
+    # airframe = "crazyflie2x"       # a preset (quadsim.physics.airframe.AIRFRAME_PRESETS), a .toml file (relative
+    #                                # to this file's folder) or a table of its fields ({ preset = "firefly", ... })
+    # motor_lag = false              # ideal motors (default: the airframe's own lag)
+    # reallocate = "oracle"          # reallocate the rotors after a rotor_off fault (default: never)
 
     [timing]
     duration = 100.0                 # s
@@ -59,6 +64,7 @@ import numpy as np
 
 from quadsim.agents.pid import AXES
 from quadsim.faults import Channel, ChannelGroup, FaultSchedule, FaultSpec, available_presets, preset
+from quadsim.physics.airframe import AIRFRAME_PRESETS
 from quadsim.physics.linear_model import MODELS
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
@@ -72,7 +78,7 @@ _SCHEMA: dict[str, Any] = {
     "name": str,
     "description": str,
     "seed": int,
-    "vehicle": {"preset": str, "overrides": dict},
+    "vehicle": {"preset": str, "overrides": dict, "airframe": object, "motor_lag": bool, "reallocate": str},
     "timing": {"duration": float, "physics_dt": float, "control_dt": float},
     "reference": {"z": float, "phi": float, "theta": float, "psi": float, "steps": list},
     "faults": {"preset": str, "list": list, "time_shift": float},
@@ -141,7 +147,8 @@ _KEY_OF_FIELD = {
     "faults": "faults", "observer": "observer.enabled", "ftc": "ftc.enabled", "observer_channels": "observer.channels",
     "wind": "disturbances.wind", "sensor_noise_std": "disturbances.sensor_noise_std", "seed": "seed",
     "sensors": "sensors.extra", "aux_noise_std": "sensors.noise_std", "observer_model": "observer.model",
-    "observer_method": "observer.method",
+    "observer_method": "observer.method", "airframe": "vehicle.airframe", "motor_lag": "vehicle.motor_lag",
+    "reallocate": "vehicle.reallocate", "params": "vehicle",
 }  # fmt: skip
 
 
@@ -155,6 +162,32 @@ def _with_key_path(build: Callable[[], SimulationConfig]) -> SimulationConfig:
         raise ValueError(f"{key}: {exc}") from None
 
 
+def _airframe(vehicle: Mapping[str, Any], base_dir: str | Path | None) -> str | dict | None:
+    """``[vehicle] airframe``: None, a preset name, a TOML path (resolved against ``base_dir``) or a table of
+    Airframe fields (SimulationConfig checks it); ValueError naming the key otherwise."""
+    if "airframe" not in vehicle:
+        return None
+    value = vehicle["airframe"]
+    clash = [f"vehicle.{k}" for k in ("preset", "overrides") if k in vehicle]
+    if clash:
+        raise ValueError(
+            f"vehicle.airframe: not with {' and '.join(clash)} (the airframe is the vehicle); give one or the other"
+        )
+    if isinstance(value, Mapping):
+        return dict(value)
+    if not isinstance(value, str) or not value:
+        raise ValueError(
+            f"vehicle.airframe: expected a preset name {sorted(AIRFRAME_PRESETS)}, the path of a .toml file or a "
+            f"table of Airframe fields, got {value!r}"
+        )
+    if value in AIRFRAME_PRESETS:
+        return value
+    path = Path(base_dir) / value if base_dir and not Path(value).is_absolute() else Path(value)
+    if value.endswith(".toml") and not path.is_file():
+        raise ValueError(f"vehicle.airframe: no airframe file {path}")
+    return str(path)
+
+
 def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir: str | Path | None = None) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML mapping; errors name the key path and what is allowed.
 
@@ -162,6 +195,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
     """
     check_keys(data, _SCHEMA, "")
     vehicle = data.get("vehicle", {})
+    airframe = _airframe(vehicle, base_dir)
     params = prefixed(
         "vehicle", lambda: QuadParams.preset(vehicle.get("preset", "paper"), **vehicle.get("overrides", {}))
     )
@@ -260,7 +294,9 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
             raise ValueError(f"observer.channels[{i}]: unknown fault channel {channel!r}; allowed: {allowed}")
     config = _with_key_path(
         lambda: SimulationConfig(
-            params=params,
+            **({"params": params} if airframe is None else {"airframe": airframe}),
+            motor_lag=vehicle.get("motor_lag"),
+            reallocate=vehicle.get("reallocate"),
             duration=duration,
             physics_dt=physics_dt,
             control_dt=control_dt,
@@ -278,6 +314,11 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
         ),
     )
 
+    if policy_axis is not None and not config.quad_path:
+        raise ValueError(
+            f"controller.{policy_axis}: a trained policy flies the paper's plus quad; vehicle.airframe "
+            f"{config.vehicle_name!r} is not one (fly it with pid)"
+        )
     ref_table = data.get("reference", {})
     base = np.array(
         [_real(f"reference.{a}", ref_table.get(a, HOVER_HEIGHT if a == "z" else 0.0)) for a in AXES], dtype=float
