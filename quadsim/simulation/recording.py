@@ -6,8 +6,9 @@ duration, s, the start of each control period). Entity paths::
 
     world                        static view coordinates (right-handed, z up)
     world/quad                   body pose per period: Transform3D, translation (m) + quaternion (x, y, z, w)
-    world/quad/arms              static arm lines (m, body frame)
-    world/quad/rotors            static rotor boxes at the arm tips, rotor 1 (+x, front) red
+    world/quad/arms              static arm lines (m, body frame): the plus quad's two crossed arms, or one arm
+                                 from the centre of mass to each rotor hub of an airframe
+    world/quad/rotors            static rotor boxes at the arm tips (the R rotor hubs of an airframe), rotor 1 red
     world/quad/thrust            rotor thrust arrows per period (body z, 0.05 m per N)
     world/trail                  static line strip of the flown path (m)
     plots/outputs/<y>/reference  reference of y in z (m), phi, theta, psi (rad)
@@ -15,7 +16,7 @@ duration, s, the start of each control period). Entity paths::
     plots/outputs/<y>/measured   measured output (sensor faults and noise)
     plots/faults/<c>/true        true additive fault on channel c (N, N m, m or rad)
     plots/faults/<c>/estimated   the observer's estimate used in that period
-    plots/thrusts/rotor<i>       rotor thrust (N)
+    plots/thrusts/rotor<i>       rotor thrust (N), i = 1..R (R = 4 on the plus quad, an airframe's rotor count)
     plots/saturation/rotor<i>    1 where the mixer clipped rotor i, else 0
     events/faults                TextLog at each fault onset (WARN) and at an early stop (ERROR)
 
@@ -38,6 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quadsim.faults import FaultSchedule
+from quadsim.physics.airframe import AIRFRAME_PRESETS, Airframe
 from quadsim.physics.mixer import ROTOR_DIRECTIONS
 from quadsim.physics.params import QuadParams
 from quadsim.physics.rotations import quat_wxyz_to_xyzw
@@ -66,6 +68,40 @@ _OUTPUTS = (("z", "m"), ("phi", "rad"), ("theta", "rad"), ("psi", "rad"))
 _FAULT_UNITS = {"T": "N", "tau_phi": "N m", "tau_theta": "N m", "tau_psi": "N m", **dict(_OUTPUTS)}
 _COLORS = {"reference": (160, 160, 160), "true": (40, 120, 230), "measured": (240, 150, 30), "estimated": (230, 60, 60)}
 _ROTOR_COLORS = ((230, 60, 60), (90, 90, 90), (90, 90, 90), (90, 90, 90))
+_OTHER_ROTOR_COLOR = (90, 90, 90)
+
+
+def rotor_geometry(params: QuadParams | Airframe) -> tuple[np.ndarray, float]:
+    """(R, 3) rotor hubs in the body frame (m) and the half width of their boxes (m) of a vehicle: the plus quad's
+    ``L * ROTOR_DIRECTIONS`` and 0.3 L, or an airframe's rotor positions and 0.3 of its mean arm (the hubs' mean
+    distance from the body z axis)."""
+    if isinstance(params, Airframe):
+        hubs = params.positions
+        return hubs, 0.3 * float(np.linalg.norm(hubs[:, :2], axis=1).mean())
+    return params.L * ROTOR_DIRECTIONS, 0.3 * params.L
+
+
+def geometry_of(rollout: Rollout, params: QuadParams | Airframe | None) -> QuadParams | Airframe:
+    """The vehicle a recording of ``rollout`` draws: ``params``, else the airframe preset the rollout flew
+    (``rollout.meta["airframe"]``) or the ``paper`` quad; ValueError when its rotors are not the rollout's thrust
+    columns (a custom airframe must be given)."""
+    rotors = np.asarray(rollout.thrusts).shape[1]
+    if params is None:
+        name = (getattr(rollout, "meta", None) or {}).get("airframe")
+        params = Airframe.preset(name) if name in AIRFRAME_PRESETS else QuadParams.preset("paper")
+        if isinstance(params, Airframe) and params.n_rotors == 4 and not params.plus_quad_mismatch():
+            params = params.to_quad_params()  # the paper's and luukkonen's plus quads draw as today
+    if not isinstance(params, QuadParams | Airframe):
+        raise ValueError(f"params must be a QuadParams, an Airframe or None, got {type(params).__name__}")
+    drawn = params.n_rotors if isinstance(params, Airframe) else 4
+    if drawn != rotors:
+        raise ValueError(
+            f"the rollout has {rotors} rotor thrust columns, the vehicle drawn "
+            f"({getattr(params, 'name', 'QuadParams')}) {drawn} rotors: give params= the rollout's airframe"
+        )
+    return params
+
+
 _THRUST_ARROW_M_PER_N = 0.05  # m of arrow per N of thrust
 
 
@@ -139,7 +175,7 @@ def log_rollout(
     rec: rr.RecordingStream,
     rollout: Rollout,
     *,
-    params: QuadParams | None = None,
+    params: QuadParams | Airframe | None = None,
     onsets: Sequence[float] = (),
     fault_labels: Sequence[str] | None = None,
     root: str = "",
@@ -154,7 +190,10 @@ def log_rollout(
     rollout
         A :class:`~quadsim.simulation.Rollout`; K rows, one per control period.
     params
-        Vehicle parameters for the drawn geometry (arm length L, m); default preset ``paper``.
+        The vehicle drawn: :class:`QuadParams` (its arm length L, m) or an
+        :class:`~quadsim.physics.airframe.Airframe` (its R rotor hubs); default the airframe preset the rollout flew
+        (``rollout.meta["airframe"]``), else the ``paper`` quad. Its rotors must be the rollout's R thrust columns
+        (ValueError otherwise); one thrust and one saturation series per rotor.
     onsets
         Fault onset times (s), logged as WARN events on ``events/faults``; onsets outside the rollout's time span
         are left out. :func:`fault_events` gives them for a schedule.
@@ -166,7 +205,7 @@ def log_rollout(
     trail_label
         Text drawn at the trail in the 3D view (e.g. the vehicle's id and outcome), None for none.
     """
-    params = params or QuadParams.preset("paper")
+    params = geometry_of(rollout, params)
     onsets = tuple(float(t) for t in onsets)
     if fault_labels is None:
         fault_labels = tuple(f"fault onset at {t:g} s" for t in onsets)
@@ -203,7 +242,7 @@ def log_rollout(
             label = f"{channel} fault {what} ({unit})"
             _series(rec, f"{root}plots/faults/{channel}/{what}", times, values, label, _COLORS[what])
     saturated = (np.abs(np.asarray(rollout.saturation, dtype=float)) > 0).astype(float)
-    for i in range(4):
+    for i in range(thrusts.shape[1]):
         _series(rec, f"{root}plots/thrusts/rotor{i + 1}", times, thrusts[:, i], f"rotor {i + 1} thrust (N)")
         _series(rec, f"{root}plots/saturation/rotor{i + 1}", times, saturated[:, i], f"rotor {i + 1} clipped (1 = yes)")
 
@@ -224,22 +263,30 @@ def log_rollout(
         )
 
 
-def log_vehicle_geometry(rec: rr.RecordingStream, params: QuadParams, *, root: str = "") -> None:
-    """The static part of a vehicle's tree under ``root``: view coordinates, arms, rotors, thrust-arrow origins."""
-    arm = params.L * ROTOR_DIRECTIONS
+def log_vehicle_geometry(rec: rr.RecordingStream, params: QuadParams | Airframe, *, root: str = "") -> None:
+    """The static part of a vehicle's tree under ``root``: view coordinates, arms, rotors, thrust-arrow origins
+    (the plus quad's four rotors, or an airframe's R at its rotor hubs: :func:`rotor_geometry`)."""
+    arm, half = rotor_geometry(params)
+    r = len(arm)
+    if isinstance(params, Airframe):
+        strips = [[np.zeros(3), hub] for hub in arm]
+        colors = [_ROTOR_COLORS[0]] + [_OTHER_ROTOR_COLOR] * (r - 1)
+    else:
+        strips = [[arm[0], arm[2]], [arm[1], arm[3]]]
+        colors = _ROTOR_COLORS
     rec.log(f"{root}world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log(
         f"{root}world/quad/arms",
-        rr.LineStrips3D([[arm[0], arm[2]], [arm[1], arm[3]]], colors=(200, 200, 200), radii=0.008),
+        rr.LineStrips3D(strips, colors=(200, 200, 200), radii=0.008),
         static=True,
     )
     rec.log(
         f"{root}world/quad/rotors",
         rr.Boxes3D(
             centers=arm,
-            half_sizes=[(0.3 * params.L, 0.3 * params.L, 0.01)] * 4,
-            colors=_ROTOR_COLORS,
-            labels=[f"rotor {i + 1}" for i in range(4)],
+            half_sizes=[(half, half, 0.01)] * r,
+            colors=colors,
+            labels=[f"rotor {i + 1}" for i in range(r)],
             fill_mode="solid",
         ),
         static=True,
@@ -248,12 +295,13 @@ def log_vehicle_geometry(rec: rr.RecordingStream, params: QuadParams, *, root: s
 
 
 def send_thrust_arrows(rec: rr.RecordingStream, times: rr.TimeColumn, thrusts: np.ndarray, *, root: str = "") -> None:
-    """The rotor thrust arrows (body z, :data:`_THRUST_ARROW_M_PER_N` m per N) of (K, 4) ``thrusts`` at ``times``."""
-    k = len(thrusts)
-    vectors = np.zeros((k * 4, 3))
-    vectors[:, 2] = _THRUST_ARROW_M_PER_N * np.asarray(thrusts, dtype=float).reshape(-1)
+    """The rotor thrust arrows (body z, :data:`_THRUST_ARROW_M_PER_N` m per N) of (K, R) ``thrusts`` at ``times``."""
+    thrusts = np.asarray(thrusts, dtype=float)
+    k, r = thrusts.shape
+    vectors = np.zeros((k * r, 3))
+    vectors[:, 2] = _THRUST_ARROW_M_PER_N * thrusts.reshape(-1)
     rec.send_columns(
-        f"{root}world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * k)
+        f"{root}world/quad/thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([r] * k)
     )
 
 
@@ -279,7 +327,7 @@ def save_rrd(
     rollout: Rollout,
     path: str | Path,
     *,
-    params: QuadParams | None = None,
+    params: QuadParams | Airframe | None = None,
     onsets: Sequence[float] = (),
     fault_labels: Sequence[str] | None = None,
     application_id: str = "quadsim",
