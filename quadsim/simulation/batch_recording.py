@@ -7,7 +7,8 @@ plots, events and summary (timeline ``sim_time``, a duration, s, the start of ea
     world                           static view coordinates (right-handed, z up)
     world/trails                    static line strips, one per vehicle (m): its flown path, labelled
                                     "{id}: {outcome}", blue if it flew its whole duration, red if it stopped early
-    world/fleet                     a static quad mesh (arms and rotors, rotor 1 red, at +x) drawn once per vehicle
+    world/fleet                     a static quad mesh (arms and rotors, rotor 1 red, at +x; an airframe's: an arm
+                                    from the centre to each of its R rotor hubs) drawn once per vehicle
                                     by InstancePoses3D: instance i is vehicle i's pose (m, quaternion x, y, z, w),
                                     per period; a vehicle that stopped early stays at its last pose
     vehicles/{id}/plots             every series of the vehicle, per period, in one multi-value Scalars (names and
@@ -19,6 +20,8 @@ plots, events and summary (timeline ``sim_time``, a duration, s, the start of ea
                                       16-19  rotor 1-4 clipped by the mixer (1 = yes, else 0)
                                       20-    the true fault on each of the r observer channels (N, N m, m or
                                              rad), then the r estimates
+                                    (an airframe of R rotors: 12 to 11 + R its thrusts, then R clipped flags,
+                                    then the faults)
     vehicles/{id}/events/faults     TextLog at each fault onset (WARN) and at an early stop (ERROR)
     vehicles/{id}/summary           static markdown: the vehicle's id, its faults and its outcome
 
@@ -57,16 +60,20 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quadsim.faults import FaultSchedule
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import ROTOR_DIRECTIONS
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.loop import Rollout
 from quadsim.simulation.recording import (
     _COLORS,
     _FAULT_UNITS,
+    _OTHER_ROTOR_COLOR,
     _OUTPUTS,
     _ROTOR_COLORS,
     TIMELINE,
     fault_events,
+    geometry_of,
+    rotor_geometry,
     write_rrd,
 )
 
@@ -78,11 +85,12 @@ DEFAULT_PLOTTED = 8
 #: Columns per record batch: Rerun's writer thread encodes one batch while the next is built.
 _COLUMNS_PER_SEND = 32
 #: Rollout signals a recording logs and the columns it needs of each (f_true and f_hat: the observer's channels).
-_SIGNALS = (("position", 3), ("quat", 4), ("reference", 4), ("y_true", 4), ("y_meas", 4), ("thrusts", 4),
-            ("saturation", 4))  # fmt: skip
+#: (thrusts and saturation: their R columns, 4 on the plus quad).
+_SIGNALS = (("position", 3), ("quat", 4), ("reference", 4), ("y_true", 4), ("y_meas", 4), ("thrusts", None),
+            ("saturation", None))  # fmt: skip
 #: Trail colours of a vehicle that flew its whole duration and of one that stopped early.
 _TRAIL_COLORS = {False: (80, 160, 255), True: (230, 60, 60)}
-#: Plot colours of rotors 1-4.
+#: Plot colours of rotors 1-4 (and of rotors 5-8, 9-12, ... in turn).
 _ROTOR_PLOT_COLORS = ((230, 60, 60), (60, 170, 60), (60, 110, 230), (200, 150, 30))
 
 
@@ -127,6 +135,7 @@ class _Flight:
     t: np.ndarray  # the logged times
     channels: tuple[str, ...]
     terminated: str | None
+    rotors: int = 4  # R: the thrust and saturation columns
 
     def logged(self, signal: str, count: int) -> np.ndarray:
         """The first ``count`` columns of ``signal`` at the logged rows (a copy where the last is added)."""
@@ -154,14 +163,16 @@ def _flight(name: str, rollout: Rollout, every: int) -> _Flight:
         raise ValueError(f"log_batch: vehicle {name}'s rollout has no control period to log")
     channels = tuple(rollout.channels)
     signals = {"t": np.asarray(rollout.t, dtype=float)}
+    rotors = int(np.shape(rollout.thrusts)[1]) if np.ndim(rollout.thrusts) == 2 else 4
     for signal, width in (*_SIGNALS, ("f_true", len(channels)), ("f_hat", len(channels))):
+        width = rotors if width is None else width
         values = np.asarray(getattr(rollout, signal), dtype=float)
         if values.ndim != 2 or values.shape[0] != k or values.shape[1] < width:
             raise ValueError(f"log_batch: vehicle {name}'s rollout has no {signal} of {k} periods ({values.shape})")
         signals[signal] = values
     last = (k - 1) % every != 0
     t = np.append(signals["t"][::every], signals["t"][-1]) if last else signals["t"][::every]
-    return _Flight(signals, every, last, t, channels, rollout.terminated)
+    return _Flight(signals, every, last, t, channels, rollout.terminated, rotors)
 
 
 def _time_major(flights: Sequence[_Flight], signal: str, count: int) -> np.ndarray | None:
@@ -323,8 +334,8 @@ class _Series:
 
 
 @functools.cache
-def _series(channels: tuple[str, ...]) -> _Series:
-    """The series of a vehicle whose observer estimates ``channels`` (module docstring)."""
+def _series(channels: tuple[str, ...], rotors: int = 4) -> _Series:
+    """The series of a vehicle whose observer estimates ``channels``, of ``rotors`` rotors (module docstring)."""
     blocks, names, colors = [], [], []
     groups: dict[str, list[int]] = {y: [] for y, _ in _OUTPUTS}
     for signal, what in (("reference", "reference"), ("y_true", "true"), ("y_meas", "measured")):
@@ -334,12 +345,12 @@ def _series(channels: tuple[str, ...]) -> _Series:
             names.append(f"{y} {what} ({unit})")
             colors.append(_COLORS[what])
     for signal, group, what in (("thrusts", "thrusts", "thrust (N)"), ("clipped", "saturation", "clipped (1 = yes)")):
-        blocks.append((signal, 4))
+        blocks.append((signal, rotors))
         groups[group] = []
-        for i in range(4):
+        for i in range(rotors):
             groups[group].append(len(names))
             names.append(f"rotor {i + 1} {what}")
-            colors.append(_ROTOR_PLOT_COLORS[i])
+            colors.append(_ROTOR_PLOT_COLORS[i % len(_ROTOR_PLOT_COLORS)])
     groups["faults"] = []  # last: the only block whose width varies
     for signal, what in (("f_true", "true"), ("f_hat", "estimated")):
         blocks.append((signal, len(channels)))
@@ -351,15 +362,15 @@ def _series(channels: tuple[str, ...]) -> _Series:
 
 
 @functools.cache
-def _series_style(channels: tuple[str, ...]) -> list:
-    series = _series(channels)
+def _series_style(channels: tuple[str, ...], rotors: int = 4) -> list:
+    series = _series(channels, rotors)
     return _static(rr.SeriesLines(names=list(series.names), colors=list(series.colors)))
 
 
 def _plot_values(flight: _Flight, out: np.ndarray) -> None:
     """Fill ``out``, (K, series), with the values of the vehicle's ``plots``."""
     start = 0
-    for signal, count in _series(flight.channels).blocks:
+    for signal, count in _series(flight.channels, flight.rotors).blocks:
         target = out[:, start : start + count]
         if signal == "clipped":
             _copy_rows(target, flight.signals["saturation"][:, :count], flight, clipped=True)
@@ -390,6 +401,44 @@ def _box(center, half_size, color) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
             triangles += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
     n = len(positions)
     return np.array(positions), np.array(normals), np.array([color] * n), np.array(triangles)
+
+
+def _arm_box(hub: np.ndarray, half_width: float, color) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_box` of an arm from the centre to ``hub`` (m), ``half_width`` wide, turned about z to point at it."""
+    length = float(np.linalg.norm(hub[:2]))
+    positions, normals, colors, triangles = _box(np.zeros(3), np.array([length / 2, half_width, 0.008]), color)
+    angle = float(np.arctan2(hub[1], hub[0]))
+    c, s = np.cos(angle), np.sin(angle)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    positions = (positions + np.array([length / 2, 0.0, 0.0])) @ turn.T + np.array([0.0, 0.0, hub[2]])
+    return positions, normals @ turn.T, colors, triangles
+
+
+def _mesh(boxes) -> list:
+    """The static Mesh3D parts of boxes given as :func:`_box` tuples."""
+    positions, normals, colors, triangles = [], [], [], []
+    for p, n, c, t in boxes:
+        triangles.append(t + sum(len(x) for x in positions))
+        positions.append(p), normals.append(n), colors.append(c)
+    mesh = rr.Mesh3D(
+        vertex_positions=np.concatenate(positions),
+        vertex_normals=np.concatenate(normals),
+        vertex_colors=np.concatenate(colors),
+        triangle_indices=np.concatenate(triangles),
+    )
+    return _static(mesh)
+
+
+@functools.cache
+def _airframe_mesh(hubs: tuple[tuple[float, float, float], ...], half: float) -> list:
+    """The static mesh of an airframe: an arm to each rotor hub (m, body frame) and a rotor box of half width
+    ``half`` there (rotor 1 red)."""
+    points = np.array(hubs, dtype=float)
+    arm = 0.04 * float(np.linalg.norm(points[:, :2], axis=1).mean())
+    boxes = [_arm_box(hub, arm, (200, 200, 200)) for hub in points]
+    boxes += [_box(hub, np.array([half, half, 0.01]), _ROTOR_COLORS[0] if i == 0 else _OTHER_ROTOR_COLOR)
+              for i, hub in enumerate(points)]  # fmt: skip
+    return _mesh(boxes)
 
 
 @functools.cache
@@ -522,7 +571,7 @@ def log_batch(
     ids: Sequence[str | int] | None = None,
     schedules: Sequence[FaultSchedule | None] | None = None,
     outcomes: Sequence[str] | None = None,
-    params: QuadParams | Sequence[QuadParams] | None = None,
+    params: QuadParams | Airframe | Sequence[QuadParams | Airframe | None] | None = None,
     every: int = 1,
 ) -> list[str]:
     """Log every rollout of a batch to ``rec``, vehicle ``ids[i]`` under ``vehicles/{ids[i]}/`` and as instance i
@@ -537,7 +586,12 @@ def log_batch(
     outcomes
         One outcome text per vehicle (default :func:`outcome_of`).
     params
-        Vehicle parameters for the drawn geometry (arm length), one for all or one each (default ``paper``).
+        The vehicles drawn: a :class:`QuadParams` (its arm length) or an
+        :class:`~quadsim.physics.airframe.Airframe` (its rotor hubs), one for all or one each; default (None) the
+        airframe preset each rollout flew, else the ``paper`` quad
+        (:func:`~quadsim.simulation.recording.geometry_of`). Each must have its rollout's R rotors (ValueError);
+        the fleet is one mesh, the first vehicle's, scaled to the others' arms, so every vehicle must have its
+        rotor count.
     every
         Log every ``every``-th control period, and the last (as :func:`thinned`; default 1: all).
 
@@ -550,13 +604,23 @@ def log_batch(
         return names
     schedules = [None] * n if schedules is None else list(schedules)
     outcomes = [outcome_of(r) for r in rollouts] if outcomes is None else [str(o) for o in outcomes]
-    geometry = [params] * n if params is None or isinstance(params, QuadParams) else list(params)
+    geometry = [params] * n if params is None or isinstance(params, QuadParams | Airframe) else list(params)
     for name, values in (("schedules", schedules), ("outcomes", outcomes), ("params", geometry)):
         if len(values) != n:
             raise ValueError(f"log_batch: {name} needs one entry per rollout ({n}), got {len(values)}")
     flights = [_flight(name, r, every) for name, r in zip(names, rollouts, strict=True)]
-    paper = QuadParams.preset("paper")
-    arm_lengths = [float((p or paper).L) for p in geometry]
+    try:
+        geometry = [geometry_of(r, p) for r, p in zip(rollouts, geometry, strict=True)]
+    except ValueError as exc:
+        raise ValueError(f"log_batch: params: {exc}") from None
+    for i, flight in enumerate(flights):
+        if flight.rotors != flights[0].rotors:
+            raise ValueError(
+                f"log_batch: vehicle {names[i]} has {flight.rotors} rotors, vehicle {names[0]} {flights[0].rotors}: "
+                "the fleet is drawn with one mesh; record vehicles of other rotor counts in separate files"
+            )
+    # the arm lengths the fleet mesh is scaled by: L, or an airframe's mean arm (0.3 of it is the rotor box)
+    arm_lengths = [rotor_geometry(p)[1] / 0.3 for p in geometry]
 
     # Each vehicle's series first, the bulk of the data: Rerun's writer thread encodes them while the rest is built.
     # Vehicles with the same times and channels share record batches.
@@ -573,7 +637,7 @@ def log_batch(
         group.append(i)
     for group in groups:
         columns = _Columns(rec, flights[group[0]].t)
-        width = _series(flights[group[0]].channels).width
+        width = _series(flights[group[0]].channels, flights[group[0]].rotors).width
         for start in range(0, len(group), _COLUMNS_PER_SEND):
             chunk = group[start : start + _COLUMNS_PER_SEND]
             values = np.empty((len(chunk), columns.rows, width))  # one allocation: large pages
@@ -588,12 +652,17 @@ def log_batch(
     # Everything static: the scene, then each vehicle's series names and summary.
     static = _Columns(rec)
     static.add_static("world", _static(rr.ViewCoordinates.RIGHT_HAND_Z_UP))
-    static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
+    first = geometry[0]
+    if isinstance(first, Airframe):
+        hubs, half = rotor_geometry(first)
+        static.add_static("world/fleet", _airframe_mesh(tuple(map(tuple, hubs.tolist())), half))
+    else:
+        static.add_static("world/fleet", _quad_mesh(arm_lengths[0]))
     labels = [f"{name}: {outcome}" for name, outcome in zip(names, outcomes, strict=True)]
     _add_trails(static, flights, labels, poses)
     for name, flight, schedule, outcome in zip(names, flights, schedules, outcomes, strict=True):
         static.entity_done()
-        static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels))
+        static.add_static(f"vehicles/{name}/plots", _series_style(flight.channels, flight.rotors))
         faults = schedule.name if schedule is not None and schedule.faults else "none"
         static.add_static(f"vehicles/{name}/summary", _summary(name, faults, outcome))
     static.send()
@@ -625,7 +694,7 @@ _TAB_VIEWS = (
 )
 
 
-def _vehicle_tab(name: str, channels: tuple[str, ...] | None) -> rrb.Vertical:
+def _vehicle_tab(name: str, channels: tuple[str, ...] | None, rotors: int = 4) -> rrb.Vertical:
     """A vehicle's tab: views on its multi-value ``plots`` entity, each showing its group of series (a default of
     the view, so that any vehicle's ``plots`` dropped into it shows the same), or, with ``channels`` None, on the
     subtrees of a tree of one entity per series."""
@@ -635,7 +704,7 @@ def _vehicle_tab(name: str, channels: tuple[str, ...] | None) -> rrb.Vertical:
         if channels is None:
             views[group] = rrb.TimeSeriesView(origin=f"{plots}/{subtree}", name=title)
             continue
-        series = _series(channels)
+        series = _series(channels, rotors)
         shown = np.zeros(series.width, dtype=bool)
         shown[list(series.groups[group])] = True
         if group == "faults":
@@ -657,6 +726,7 @@ def batch_blueprint(
     *,
     plotted: int = DEFAULT_PLOTTED,
     channels: Sequence[Sequence[str]] | None = None,
+    rotors: Sequence[int] | None = None,
 ) -> rrb.Blueprint:
     """The layout of a batch recording: every trajectory and vehicle in one 3D view and every vehicle's events on
     the left; a tab of plots for each of the first ``plotted`` vehicles on the right.
@@ -664,7 +734,8 @@ def batch_blueprint(
     ``channels``: each vehicle's observer channels (``Rollout.channels``), which place its fault series in its
     ``vehicles/{id}/plots`` (:func:`save_batch_rrd` passes them). None: the layout of a vehicle tree of one
     entity per series instead, ``vehicles/{id}/plots/outputs/<y>/...``, ``.../faults/...``, ``.../thrusts/...``,
-    with its 3D parts under ``vehicles/{id}/world`` (the live vector env's, :mod:`quadsim.envs.live_rerun`)."""
+    with its 3D parts under ``vehicles/{id}/world`` (the live vector env's, :mod:`quadsim.envs.live_rerun`).
+    ``rotors``: each vehicle's rotor count R (the thrust and saturation series of its ``plots``; default 4 each)."""
     names = [str(i) for i in ids]
     shown = names[: max(plotted, 1)]
     scene = "world"
@@ -674,7 +745,10 @@ def batch_blueprint(
     else:
         if len(channels) != len(names):
             raise ValueError(f"batch_blueprint: channels needs one entry per id ({len(names)}), got {len(channels)}")
-        tabs = [_vehicle_tab(name, tuple(c)) for name, c in zip(shown, channels, strict=False)]
+        counts = [4] * len(names) if rotors is None else [int(r) for r in rotors]
+        if len(counts) != len(names):
+            raise ValueError(f"batch_blueprint: rotors needs one entry per id ({len(names)}), got {len(counts)}")
+        tabs = [_vehicle_tab(name, tuple(c), r) for name, c, r in zip(shown, channels, counts, strict=False)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -707,7 +781,7 @@ def save_batch_rrd(
     ids: Sequence[str | int] | None = None,
     schedules: Sequence[FaultSchedule | None] | None = None,
     outcomes: Sequence[str] | None = None,
-    params: QuadParams | Sequence[QuadParams] | None = None,
+    params: QuadParams | Airframe | Sequence[QuadParams | Airframe | None] | None = None,
     plotted: int = DEFAULT_PLOTTED,
     every: int = 1,
     application_id: str = "quadsim",
@@ -724,5 +798,10 @@ def save_batch_rrd(
         lambda rec: log_batch(rec, rollouts, **kwargs),
         application_id=application_id,
         recording_id=_recording_id(names, rollouts, application_id, every),
-        default_blueprint=batch_blueprint(names, plotted=plotted, channels=[r.channels for r in rollouts]),
+        default_blueprint=batch_blueprint(
+            names,
+            plotted=plotted,
+            channels=[r.channels for r in rollouts],
+            rotors=[int(np.shape(r.thrusts)[1]) for r in rollouts],
+        ),
     )
