@@ -13,13 +13,16 @@ vector env under ``vehicles/{i}/`` as in a batch recording (:mod:`quadsim.simula
 Time: the timeline ``sim_time`` runs on across episodes (agent steps x ``agent_dt``), and the timeline
 ``episode`` numbers them. Where it goes: a ``rerun.RecordingStream`` of your own (``recording=``, e.g. one that
 ``rr.serve_grpc``/``connect_grpc``/``spawn`` feeds a viewer), or a file (``path=``), or a viewer this wrapper spawns
-(``spawn=True``). Rows are buffered and sent every ``flush_every`` agent steps, at each call of ``reset()`` and at
-close, with ``send_columns``: a logging call per entity and step would cost more than the step itself
-(``quadsim bench live_rerun``).
+(``spawn=True``), or Rerun's web viewer served here for a machine without a display (``web=True``: the URL is
+printed on stderr and kept in ``wrapper.web_viewer.url``; it listens on ``web_host``, 127.0.0.1 by default, and
+stops at ``close()``; :mod:`quadsim.simulation.web_viewer`). Rows are buffered and sent every ``flush_every``
+agent steps, at each call of ``reset()`` and at close, with ``send_columns``: a logging call per entity and step
+would cost more than the step itself (``quadsim bench live_rerun``).
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -46,20 +49,30 @@ __all__ = ["DEFAULT_FLUSH_EVERY", "LiveLogger", "RerunLive", "RerunLiveVector"]
 DEFAULT_FLUSH_EVERY = 10
 
 
-def _stream(recording, path, spawn, application_id, default_blueprint) -> rr.RecordingStream:
+def _stream(recording, path, spawn, web, web_host, application_id, default_blueprint):
+    """The stream to log to, and the web viewer started for it (or None)."""
+    if sum((recording is not None, path is not None, bool(spawn), bool(web))) > 1:
+        raise ValueError("RerunLive: give one of recording, path, spawn=True or web=True, not both")
     if recording is not None:
-        if path is not None or spawn:
-            raise ValueError("RerunLive: give recording, or path / spawn, not both")
-        return recording
+        return recording, None
     rec = rr.RecordingStream(application_id)
+    viewer = None
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         rec.save(path, default_blueprint=default_blueprint)
     elif spawn:
         rec.spawn(default_blueprint=default_blueprint)
+    elif web:
+        from quadsim.simulation.web_viewer import serve_web_viewer
+
+        viewer = serve_web_viewer(None, host=web_host)
+        rec.connect_grpc(viewer.grpc_url, default_blueprint=default_blueprint)
+        print(viewer.banner(), file=sys.stderr, flush=True)
     else:
-        raise ValueError("RerunLive: give a recording, a path (a .rrd file) or spawn=True (a viewer)")
-    return rec
+        raise ValueError(
+            "RerunLive: give a recording, a path (a .rrd file), spawn=True (a viewer) or web=True (a web viewer)"
+        )
+    return rec, viewer
 
 
 class LiveLogger:
@@ -140,11 +153,14 @@ class LiveLogger:
 
 
 def _finish(wrapper) -> None:
-    """Send what is buffered; a stream the wrapper made is disconnected (a file gets its footer)."""
+    """Send what is buffered; a stream the wrapper made is disconnected (a file gets its footer); a web viewer
+    started for it stops."""
     wrapper.logger.flush()
     wrapper.rec.flush()
     if wrapper._own:
         wrapper.rec.disconnect()
+    if wrapper.web_viewer is not None:
+        wrapper.web_viewer.stop()
 
 
 class RerunLive(gym.Wrapper):
@@ -154,20 +170,25 @@ class RerunLive(gym.Wrapper):
     ----------
     env
         ``gym.make("quadsim:QuadFault-v0", ...)`` (any wrapping; its ``unwrapped`` is a QuadFaultEnv).
-    recording, path, spawn
-        Where the stream goes: a ``rerun.RecordingStream``, a ``.rrd`` file, or a viewer spawned here.
+    recording, path, spawn, web
+        Where the stream goes (one of them): a ``rerun.RecordingStream``, a ``.rrd`` file, a viewer spawned here, or
+        Rerun's web viewer served here (its URL printed on stderr; ``self.web_viewer`` is the
+        :class:`~quadsim.simulation.web_viewer.WebViewer`, stopped at ``close()``).
+    web_host
+        With ``web=True``: the IP address the web viewer listens on (default 127.0.0.1, this machine only).
     flush_every
         Agent steps buffered between sends.
     """
 
     def __init__(self, env: gym.Env, *, recording: rr.RecordingStream | None = None, path: str | Path | None = None,
-                 spawn: bool = False, flush_every: int = DEFAULT_FLUSH_EVERY) -> None:  # fmt: skip
+                 spawn: bool = False, web: bool = False, web_host: str = "127.0.0.1",
+                 flush_every: int = DEFAULT_FLUSH_EVERY) -> None:  # fmt: skip
         super().__init__(env)
         task = getattr(env.unwrapped, "task", None)
         if task is None or task.n != 1:
             raise ValueError("RerunLive wraps a QuadFault-v0 env (gym.make('quadsim:QuadFault-v0')); for a vector "
                              "env use RerunLiveVector")  # fmt: skip
-        self.rec = _stream(recording, path, spawn, "quadsim-live", blueprint())
+        self.rec, self.web_viewer = _stream(recording, path, spawn, web, web_host, "quadsim-live", blueprint())
         self._own = recording is None  # a stream made here is closed here (a file's footer is written then)
         self.logger = LiveLogger(task, self.rec, [""], flush_every)
 
@@ -195,14 +216,14 @@ class RerunLiveVector(gym.vector.VectorWrapper):
     ``reset(options={"reset_mask": ...})`` in ``DISABLED``."""
 
     def __init__(self, env: gym.vector.VectorEnv, *, recording: rr.RecordingStream | None = None,
-                 path: str | Path | None = None, spawn: bool = False,
+                 path: str | Path | None = None, spawn: bool = False, web: bool = False, web_host: str = "127.0.0.1",
                  flush_every: int = DEFAULT_FLUSH_EVERY) -> None:  # fmt: skip
         super().__init__(env)
         task = getattr(env.unwrapped, "task", None)
         if task is None:
             raise ValueError("RerunLiveVector wraps QuadFault-v0's native vector env (vector_entry_point)")
         ids = [str(i) for i in range(task.n)]
-        self.rec = _stream(recording, path, spawn, "quadsim-live", batch_blueprint(ids))
+        self.rec, self.web_viewer = _stream(recording, path, spawn, web, web_host, "quadsim-live", batch_blueprint(ids))
         self._own = recording is None
         self.logger = LiveLogger(task, self.rec, [f"vehicles/{i}/" for i in ids], flush_every)
         self._mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
