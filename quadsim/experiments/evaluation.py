@@ -348,6 +348,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "episode is 150 frames at 10 fps, so keep --seeds and --setpoints small)",
     )  # fmt: skip
     parser.add_argument(
+        "--video-size", default="640x480", metavar="WxH",
+        help="--video: the frame size in pixels, each side a multiple of 8 in [16, 4096] (default 640x480; a smaller "
+        "frame renders faster)",
+    )  # fmt: skip
+    parser.add_argument(
         "--rerun", type=Path, metavar="FILE",
         help="every evaluated episode into one Rerun recording (a tree per episode, 10 Hz), for quadsim view",
     )  # fmt: skip
@@ -358,6 +363,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     on_rollout = None
     if args.video is not None or args.rerun is not None:
         if args.video is not None:
+            from quadsim.simulation.video import parse_size
+
+            width, height = parse_size(args.video_size)  # a bad size: one line, exit 2, before anything flies
             from quadsim.simulation.video import _imageio
 
             _imageio()  # the extra is missing: say so before flying anything
@@ -369,7 +377,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.video is not None:
                 from quadsim.simulation.video import save_video
 
-                videos.append(save_video(rollout, args.video / f"{name}.mp4", fps=VIDEO_FPS, width=160, height=120))
+                videos.append(
+                    save_video(rollout, args.video / f"{name}.mp4", fps=VIDEO_FPS, width=width, height=height)
+                )
             if args.rerun is not None:
                 from quadsim.simulation.batch_recording import thinned
 
