@@ -79,7 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from quadsim.simulation.recording import fault_events, save_rrd
 
         onsets, labels = fault_events(scenario.faults)
-        save_rrd(rollout, out / "recording.rrd", params=scenario.config.params, onsets=onsets, fault_labels=labels)
+        save_rrd(rollout, out / "recording.rrd", params=scenario.config.plant, onsets=onsets, fault_labels=labels)
         written.append("recording.rrd")
     status = rollout.terminated or "flew the whole run"
     print(

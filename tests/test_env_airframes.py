@@ -92,9 +92,8 @@ def test_rotor_fault_distribution_checks_its_rotors():
 
 
 def test_vector_env_k_is_the_single_env_seeded_s_plus_k_on_an_airframe():
-    """Env k of a batch of 3, seeded s, flies as the single env seeded s + k: the same fault draw and start, the
-    same flight to round-off (the allocation's matrix product of a batch of 3 rows and of 1 row differ in the last
-    bit: 1e-13 m over 0.3 s, measured with the loop alone)."""
+    """Env k of a batch of 3, seeded s, flies as the single env seeded s + k, bit for bit: the same fault draw,
+    start and flight (the allocation's product is row by row, whatever the batch size)."""
     kwargs = {"airframe": "firefly", "episode_steps": 5}
     n, seed, k = 3, 21, 2
     vec = gym.make_vec("quadsim:QuadFaultRotors-v0", num_envs=n, vectorization_mode="vector_entry_point",
@@ -109,8 +108,8 @@ def test_vector_env_k_is_the_single_env_seeded_s_plus_k_on_an_airframe():
     for a in actions:
         obs_v, rew_v, term_v, _, _ = vec.step(a)
         obs_s, rew_s, term_s, _, _ = single.step(a[k])
-        np.testing.assert_allclose(obs_v[k], obs_s, rtol=1e-6, atol=1e-12)
-        assert rew_v[k] == pytest.approx(rew_s, rel=1e-12) and term_v[k] == term_s
+        np.testing.assert_array_equal(obs_v[k], obs_s)
+        assert rew_v[k] == rew_s and term_v[k] == term_s
     vec.close()
 
 

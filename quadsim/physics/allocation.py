@@ -230,7 +230,9 @@ class Allocator:
         """(unconstrained, thrusts), each (M, N) (N), of finite wrench rows (M, 4): the arrays of :meth:`allocate`
         without its report, for a caller that checks its wrenches itself (the closed loop, once per period)."""
         target = rows if self._plain else self._target(rows)
-        f = target @ self._P.T  # (M, Nh): the exact / minimum-norm solution
+        # (M, Nh): the exact / minimum-norm solution; einsum's own loop gives each row the same bits whatever M is
+        # (a BLAS product's blocking depends on the batch size, so vehicle k of a batch would differ from it alone)
+        f = np.einsum("mk,nk->mn", target, self._P)
         if self._plain:
             unconstrained = f.copy()
         else:
@@ -260,7 +262,7 @@ class Allocator:
 
     def _unconstrained(self, rows: np.ndarray) -> np.ndarray:
         """Step 1 of the module docstring: the exact / minimum-norm thrusts (M, Nh) of wrench rows (M, 4)."""
-        return self._target(rows) @ self._P.T
+        return np.einsum("mk,nk->mn", self._target(rows), self._P)
 
     def _rpi(self, target: np.ndarray, f: np.ndarray) -> np.ndarray:
         """Redistributed pseudo-inverse on rows (M, k) whose first solution ``f`` (M, Nh) left the limits."""
