@@ -18,6 +18,10 @@ SHORT_ARGS = {
     "arena_three_vehicles.py": ["--duration", "2"],
     "batch_to_rerun.py": ["--vehicles", "3", "--duration", "2"],
     "rotor_fault_policy.py": ["--episodes", "1"],
+    "train_sb3.py": ["--steps", "200"],
+    "small_campaign.py": ["--duration", "3"],
+    "airframes.py": ["--duration", "2"],
+    "reproduce_short.py": ["--duration", "12"],
 }
 
 
@@ -30,7 +34,7 @@ def test_example_runs(name, tmp_path):
     args = [*SHORT_ARGS[name]]
     if name == "fault_scenario.py":
         args += ["--out", str(tmp_path / "rollout.npz")]
-    if name in ("record_scenario.py", "batch_to_rerun.py"):
+    if name in ("record_scenario.py", "batch_to_rerun.py", "train_sb3.py", "small_campaign.py", "reproduce_short.py"):
         args += ["--out", str(tmp_path)]
     done = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -48,3 +52,11 @@ def test_example_runs(name, tmp_path):
         assert "policy        episode 0" in done.stdout and "(success)" in done.stdout
     if name == "dm_env_yaw.py":
         assert "over 10 steps of 0.1 s" in done.stdout
+    if name == "train_sb3.py":
+        assert (tmp_path / "psi_ddpg_example.zip").is_file() and "this agent    : return" in done.stdout
+    if name == "small_campaign.py":
+        assert done.stdout.startswith("12 runs") and (tmp_path / "results.parquet").is_file()
+    if name == "airframes.py":
+        assert "firefly_ppnnpn" in done.stdout and "firefly: flew the whole run" in done.stdout
+    if name == "reproduce_short.py":
+        assert (tmp_path / "numbers.md").is_file() and "# Reproduction" in done.stdout
