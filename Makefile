@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 OUT ?= out
 
-.PHONY: demo validate test test-explore mutate bench lint clean
+.PHONY: demo validate test test-explore mutate bench lint clean docs docs-serve
 
 $(BIN)/.installed: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -43,6 +43,23 @@ bench: $(BIN)/.installed
 	$(BIN)/quadsim bench recording
 	$(BIN)/quadsim bench live_rerun
 	$(BIN)/quadsim bench campaign
+
+# The documentation site (mkdocs.yml, docs/) into $(OUT)/site, strictly: a broken link or reference, a page missing
+# from the navigation or a docstring Griffe cannot parse fails the build. Its pictures come from commands:
+# docs/gen/gen_figures.py draws the figures (mkdocs' hook, when missing) and the browser test saves the web viewer's
+# screenshot (run here when it is missing: it needs apt-get install chromium tesseract-ocr).
+DOCS_ASSETS ?= $(OUT)/docs-assets
+$(BIN)/.docs-installed: $(BIN)/.installed pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[docs]"
+	touch $@
+
+docs: $(BIN)/.docs-installed
+	test -f $(DOCS_ASSETS)/rerun-web-viewer.png || QUADSIM_SCREENSHOT_DIR=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl \
+		$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_web_viewer.py -k view_web
+	QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs build --strict
+
+docs-serve: docs
+	QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:8000
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check quadsim assets envs agents tests examples
