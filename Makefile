@@ -56,10 +56,10 @@ $(BIN)/.docs-installed: $(BIN)/.installed pyproject.toml
 docs: $(BIN)/.docs-installed
 	test -f $(DOCS_ASSETS)/rerun-web-viewer.png || QUADSIM_SCREENSHOT_DIR=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl \
 		$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_web_viewer.py -k view_web
-	QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs build --strict
+	NO_MKDOCS_2_WARNING=1 QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs build --strict
 
 docs-serve: docs
-	QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:8000
+	NO_MKDOCS_2_WARNING=1 QUADSIM_DOCS_ASSETS=$(abspath $(DOCS_ASSETS)) MUJOCO_GL=egl $(BIN)/mkdocs serve --strict --dev-addr 127.0.0.1:8000
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check quadsim assets envs agents tests examples
