@@ -1,5 +1,8 @@
 """The site's figures, drawn from flights flown here (never hand-made): ``make docs`` calls :func:`make`.
 
+The README's picture is ``docs/assets/paper1-ftc-on-off.png``, committed as this command draws it:
+``.venv/bin/python docs/gen/gen_figures.py docs/assets --only paper1-ftc-on-off.png``.
+
 - ``paper1-fault-estimates.png``: paper scenario 1 (onsets moved 48 s earlier, as examples/fault_scenario.py),
   the true actuator faults and the PI observer's estimates.
 - ``paper1-ftc-on-off.png``: the same flight with and without fault-tolerant control, tracking error of each
@@ -16,9 +19,12 @@ from pathlib import Path
 FIGURES = ("paper1-fault-estimates.png", "paper1-ftc-on-off.png", "chase-camera.png")
 
 
-def make(out: Path, *, force: bool = False) -> list[str]:
-    """Draw the figures missing from ``out`` (all with ``force``); returns the names drawn."""
-    todo = [name for name in FIGURES if force or not (out / name).is_file()]
+def make(out: Path, *, force: bool = False, only: tuple[str, ...] = FIGURES) -> list[str]:
+    """Draw the figures of ``only`` missing from ``out`` (all of them with ``force``); returns the names drawn."""
+    unknown = sorted(set(only) - set(FIGURES))
+    if unknown:
+        raise ValueError(f"gen_figures: unknown figure(s) {unknown}; the figures are {list(FIGURES)}")
+    todo = [name for name in only if force or not (out / name).is_file()]
     if not todo:
         return []
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -73,6 +79,10 @@ def make(out: Path, *, force: bool = False) -> list[str]:
 
 
 if __name__ == "__main__":
-    import sys
+    import argparse
 
-    print(make(Path(sys.argv[1] if len(sys.argv) > 1 else "out/docs-assets"), force=True))
+    parser = argparse.ArgumentParser(description="Redraw the site's figures (all, or those named).")
+    parser.add_argument("out", type=Path, nargs="?", default=Path("out/docs-assets"), help="folder (out/docs-assets)")
+    parser.add_argument("--only", nargs="+", default=list(FIGURES), choices=FIGURES, help="these figures only")
+    args = parser.parse_args()
+    print(make(args.out, force=True, only=tuple(args.only)))
