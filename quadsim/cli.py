@@ -4,7 +4,7 @@ Subcommands
 -----------
 ``quadsim run SCENARIO --out DIR [--rrd]``  fly a scenario file (or a built-in name): rollout, summary, recording
 ``quadsim scenarios``            the built-in scenarios and fault presets
-``quadsim view FILE.rrd``        open a recording in the Rerun viewer
+``quadsim view FILE.rrd [--web]``  open a recording in the Rerun viewer (``--web``: in a browser)
 ``quadsim reproduce --out DIR``  the paper's experiments (Figs 4-5) as figures, numbers and recordings (main job)
 ``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0, or PPO / SAC on another id (``--env``)
 ``quadsim evaluate ...``         score PID and a policy on each axis (``quadsim evaluate --help``)
@@ -102,6 +102,10 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    if args.web:
+        from quadsim.simulation.web_viewer import serve_until_interrupted
+
+        return serve_until_interrupted(args.file, host=args.host, web_port=args.port, grpc_port=args.grpc_port)
     from quadsim.simulation.recording import view
 
     view(args.file)  # a missing or broken file: main() prints the error naming it
@@ -297,8 +301,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the built-in scenarios and fault presets")
     p.set_defaults(func=_cmd_scenarios)
 
-    p = sub.add_parser("view", help="open a .rrd recording in the Rerun viewer")
+    p = sub.add_parser(
+        "view", help="open a .rrd recording in the Rerun viewer (--web: in a browser, no display needed)"
+    )
     p.add_argument("file", help=".rrd file")
+    from quadsim.simulation.web_viewer import add_arguments as add_web_arguments  # standard library only
+
+    add_web_arguments(p)  # --web, --host, --port, --grpc-port
     p.set_defaults(func=_cmd_view)
 
     p = sub.add_parser("validate", help="compare the MuJoCo model with the reference equations")

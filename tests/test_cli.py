@@ -102,3 +102,37 @@ def test_model_for_an_airframe_has_a_rotor_actuator_per_rotor(tmp_path, capsys):
     assert sum(name.startswith("rotor") for name in names) == 6, names
     assert main(["model", "--airframe", "firefly", "--out", str(path)]) == 2  # two time constants: choose one
     assert "motor_lag" in capsys.readouterr().err
+
+
+def test_view_web_serves_on_loopback_and_stops_on_ctrl_c(tmp_path):
+    """``quadsim view FILE --web``: the banner names the URL and that it listens on 127.0.0.1; Ctrl-C ends it, and
+    the viewer process with it."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    from quadsim.simulation import SimulationConfig, simulate
+    from quadsim.simulation.recording import save_rrd
+
+    path = save_rrd(simulate(SimulationConfig(duration=0.2), lambda t: np.array([1.0, 0, 0, 0])), tmp_path / "f.rrd")
+    env = {**__import__("os").environ, "XDG_CONFIG_HOME": str(tmp_path / "c"), "XDG_DATA_HOME": str(tmp_path / "d")}
+    command = [str(Path(sys.executable).with_name("quadsim")), "view", str(path), "--web", "--port", "0"]
+    proc = subprocess.Popen([*command, "--grpc-port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)  # fmt: skip
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any("Ctrl-C" in line for line in lines):
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+        banner = "".join(lines)
+        assert "http://127.0.0.1:" in banner and "127.0.0.1" in banner, banner + proc.stderr.read()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=60) == 0
