@@ -595,7 +595,10 @@ def log_batch(
     every
         Log every ``every``-th control period, and the last (as :func:`thinned`; default 1: all).
 
-    Returns the ids as logged (strings).
+    Returns
+    -------
+    list of str
+        The ids as logged.
     """
     names = _ids(rollouts, ids)
     _check_every(every)
