@@ -1,5 +1,5 @@
 """A campaign driver killed part-way leaves no process behind: the local backend's workers and a local Ray instance
-end with it (quadsim.campaigns.lifetime), and ``--resume`` still gives the uninterrupted table."""
+end with it (quadsim.simulation.lifetime), and ``--resume`` still gives the uninterrupted table."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from quadsim.campaigns import parse_campaign, run_campaign
-from quadsim.campaigns.lifetime import LocalRayHead, die_with_parent
+from quadsim.simulation.lifetime import LocalRayHead, die_with_parent
 
 from table_checks import same_table
 

@@ -2,7 +2,7 @@
 
 Install with ``pip install quadsim[ray]``. With no ``address`` (and no ``RAY_ADDRESS`` in the environment)
 :func:`execute` starts a local instance with ``num_cpus`` CPUs, in a helper process of its own session
-(:class:`~quadsim.campaigns.lifetime.LocalRayHead`), and shuts it down at the end; the instance ends with this
+(:class:`~quadsim.simulation.lifetime.LocalRayHead`), and shuts it down at the end; the instance ends with this
 process however it ends: a SIGKILLed driver leaves no Ray process behind. With an address (``ray start --head``
 prints one, ``auto`` finds a running local one) it joins that cluster, which it never stops; its nodes need quadsim
 installed (and any user controller module importable). Ray already initialised in this process (``ray.init`` by the
@@ -19,8 +19,8 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
-from quadsim.campaigns.lifetime import LocalRayHead
 from quadsim.campaigns.spec import CampaignSpec
+from quadsim.simulation.lifetime import LocalRayHead
 
 __all__ = ["MAX_RETRIES", "execute"]
 

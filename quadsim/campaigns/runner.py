@@ -21,9 +21,9 @@ Backends:
             (``address``).
 
 Nothing a campaign started outlives it: the workers end with the driver however it ends, SIGKILL included
-(:func:`~quadsim.campaigns.lifetime.die_with_parent`), and on Ctrl-C or an error the chunks in flight are dropped
+(:func:`~quadsim.simulation.lifetime.die_with_parent`), and on Ctrl-C or an error the chunks in flight are dropped
 and the workers killed at once (the finished chunks stay for ``resume``); a local Ray instance ends with the driver
-too (:class:`~quadsim.campaigns.lifetime.LocalRayHead`), a cluster's is left as it was.
+too (:class:`~quadsim.simulation.lifetime.LocalRayHead`), a cluster's is left as it was.
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ import pyarrow as pa
 
 from quadsim.campaigns import ray_backend, results
 from quadsim.campaigns.chunks import Chunk, chunks_of, run_chunk
-from quadsim.campaigns.lifetime import die_with_parent
 from quadsim.campaigns.spec import CampaignSpec
+from quadsim.simulation.lifetime import die_with_parent
 
 __all__ = ["BACKENDS", "CampaignResult", "Chunk", "chunks_of", "run_campaign", "run_chunk"]
 

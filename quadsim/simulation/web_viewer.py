@@ -19,7 +19,7 @@ whoever runs it; :func:`serve_web_viewer` asks for every interface only when ``h
 Ports: ``None`` takes Rerun's default (web 9090, gRPC 9876) when it is free on ``host``, else a free port; ``0``
 always a free port; any other port must be free (a :class:`ValueError` names it otherwise). The ``rerun`` process
 ends with :meth:`WebViewer.stop`, at interpreter exit, and on Linux also when the process that started it dies
-(``PR_SET_PDEATHSIG``, :func:`quadsim.campaigns.lifetime.die_with_parent`).
+(``PR_SET_PDEATHSIG``, :func:`quadsim.simulation.lifetime.die_with_parent`).
 
 Measured (rerun-sdk 0.46.1, 2-core development machine, ``ps``): while it serves a *file*, the ``rerun`` process
 keeps one core busy (95-100 %) even with no browser connected; serving a live stream (``path=None``) it idles
@@ -266,7 +266,7 @@ def serve_web_viewer(
     command += ["--serve-web", "--bind", host, "--port", str(grpc), "--web-viewer-port", str(web)]
     preexec = None
     if sys.platform.startswith("linux"):  # the kernel ends it with this process (imported before the fork)
-        from quadsim.campaigns.lifetime import die_with_parent
+        from quadsim.simulation.lifetime import die_with_parent
 
         preexec = functools.partial(die_with_parent, os.getpid(), mechanism="prctl")
     fd, log_name = tempfile.mkstemp(prefix="quadsim-web-viewer-", suffix=".log")
