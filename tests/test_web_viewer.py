@@ -108,6 +108,36 @@ def _text(png: Path) -> str:
     return done.stdout.lower()
 
 
+def _within_one_edit(a: str, b: str) -> bool:
+    """Whether ``a`` becomes ``b`` by at most one substitution, insertion or deletion (Levenshtein distance <= 1)."""
+    if abs(len(a) - len(b)) > 1:
+        return False
+    i = 0
+    while i < min(len(a), len(b)) and a[i] == b[i]:
+        i += 1
+    return a[i + 1 :] == b[i + 1 :] or a[i + 1 :] == b[i:] or a[i:] == b[i + 1 :]
+
+
+def seen(word: str, text: str) -> bool:
+    """Whether OCR's ``text`` shows ``word``: exactly, or, for a word of six letters or more, within one misread
+    letter (tesseract reads the canvas's small type with the odd slip: "quadsim-tive" for "quadsim-live")."""
+    if word in text:
+        return True
+    if len(word) < 6:
+        return False
+    return any(
+        _within_one_edit(word, text[start : start + size])
+        for size in (len(word) - 1, len(word), len(word) + 1)
+        for start in range(max(0, len(text) - size + 1))
+    )
+
+
+def test_seen_allows_one_misread_letter_and_no_more():
+    assert seen("quadsim-live", "sources quadsim-tive blueprint") and seen("measured", "z measurd")
+    assert not seen("quadsim-live", "quadsim-tibe") and not seen("quadsim-live", "quadsim")
+    assert not seen("thrust", "thirst") and seen("thrust", "rotor 1 thrust")
+
+
 def _not_blank(png: Path) -> bool:
     from PIL import Image
 
@@ -136,7 +166,7 @@ def _shows(playwright, chromium: str, url: str, words: tuple[str, ...], png: Pat
                 if shot == previous:  # settled: nothing loads or moves any more
                     png.write_bytes(shot)
                     text = _text(png)
-                    if all(word in text for word in words):
+                    if all(seen(word, text) for word in words):
                         break
                 previous = shot
             return text
@@ -158,7 +188,7 @@ def test_quadsim_view_web_shows_the_recording_in_a_browser(recording, tmp_path):
         url = banner.split(": ", 1)[1].strip()
         png = tmp_path / "rerun-web-viewer.png"
         text = _shows(playwright, chromium, url, ("quadsim", *SHOWN), png)
-        assert "quadsim" in text and all(word in text for word in SHOWN), text
+        assert seen("quadsim", text) and all(seen(word, text) for word in SHOWN), text
         assert _not_blank(png)
         if os.environ.get("QUADSIM_SCREENSHOT_DIR"):
             target = Path(os.environ["QUADSIM_SCREENSHOT_DIR"])
@@ -186,7 +216,7 @@ def test_a_live_run_served_with_web_true_shows_in_a_browser(tmp_path):
             env.step(env.action_space.sample())
         env.logger.flush()
         text = _shows(playwright, chromium, viewer.url, ("quadsim-live", *SHOWN), tmp_path / "live.png")
-        assert "quadsim-live" in text and all(word in text for word in SHOWN), text
+        assert seen("quadsim-live", text) and all(seen(word, text) for word in SHOWN), text
         assert _not_blank(tmp_path / "live.png")
     finally:
         env.close()
