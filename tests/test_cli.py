@@ -121,8 +121,11 @@ def test_view_web_serves_on_loopback_and_stops_on_ctrl_c(tmp_path):
     path = save_rrd(simulate(SimulationConfig(duration=0.2), lambda t: np.array([1.0, 0, 0, 0])), tmp_path / "f.rrd")
     env = {**__import__("os").environ, "XDG_CONFIG_HOME": str(tmp_path / "c"), "XDG_DATA_HOME": str(tmp_path / "d")}
     command = [str(Path(sys.executable).with_name("quadsim")), "view", str(path), "--web", "--port", "0"]
+    # Ctrl-C as in a terminal: a process started in the background of a non-interactive shell (as CI may run this)
+    # inherits SIGINT ignored, and Python keeps it ignored
+    interruptible = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
     proc = subprocess.Popen([*command, "--grpc-port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)  # fmt: skip
+                            text=True, env=env, preexec_fn=interruptible)  # fmt: skip
     try:
         lines = []
         deadline = time.monotonic() + 120
@@ -133,6 +136,9 @@ def test_view_web_serves_on_loopback_and_stops_on_ctrl_c(tmp_path):
             lines.append(line)
         banner = "".join(lines)
         assert "http://127.0.0.1:" in banner and "127.0.0.1" in banner, banner + proc.stderr.read()
-    finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
