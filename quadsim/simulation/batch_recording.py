@@ -450,18 +450,7 @@ def _quad_mesh(arm_length: float) -> list:
         ((0.0, 0.0, 0.0), (0.04 * arm_length, arm_length, 0.008), (200, 200, 200)),
         *[(arm[i], (0.3 * arm_length, 0.3 * arm_length, 0.01), _ROTOR_COLORS[i]) for i in range(4)],
     ]
-    positions, normals, colors, triangles = [], [], [], []
-    for center, half_size, color in boxes:
-        p, n, c, t = _box(np.asarray(center, float), np.asarray(half_size, float), color)
-        triangles.append(t + sum(len(x) for x in positions))
-        positions.append(p), normals.append(n), colors.append(c)
-    mesh = rr.Mesh3D(
-        vertex_positions=np.concatenate(positions),
-        vertex_normals=np.concatenate(normals),
-        vertex_colors=np.concatenate(colors),
-        triangle_indices=np.concatenate(triangles),
-    )
-    return _static(mesh)
+    return _mesh(_box(np.asarray(center, float), np.asarray(half, float), color) for center, half, color in boxes)
 
 
 def _poses(flights: Sequence[_Flight]) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
