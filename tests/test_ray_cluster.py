@@ -35,7 +35,9 @@ pytestmark = [
     pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="walks /proc (Linux)"),
 ]
 
-from test_campaign_kill import campaign_processes, same_table  # noqa: E402  the same /proc scan and comparison
+from test_campaign_kill import campaign_processes  # noqa: E402  the same /proc scan
+
+from table_checks import same_table  # noqa: E402
 
 SPEC = """
 name = "two-nodes"
