@@ -22,6 +22,7 @@ import shutil
 import sys
 from pathlib import Path
 
+from mkdocs.plugins import event_priority
 from mkdocs.structure.files import File
 
 HERE = Path(__file__).resolve().parent
@@ -54,6 +55,7 @@ def _mirror(folder: Path, target: Path) -> None:
             shutil.copy2(entry, folder / entry.name)
 
 
+@event_priority(100)  # First: mkdocstrings' Python handler globs its ``paths`` when it is made, in its own on_config.
 def on_config(config, **kwargs):
     shutil.rmtree(SOURCES, ignore_errors=True)
     package = SOURCES / "quadsim"
