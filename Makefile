@@ -38,8 +38,11 @@ bench: $(BIN)/.installed
 	$(BIN)/quadsim bench physics
 	$(BIN)/quadsim bench observer
 	$(BIN)/quadsim bench closed_loop
+	$(BIN)/quadsim bench closed_loop --airframe crazyflie2x
+	$(BIN)/quadsim bench closed_loop --airframe firefly
 	$(BIN)/quadsim bench batch
 	$(BIN)/quadsim bench vector_env
+	$(BIN)/quadsim bench vector_env --airframe crazyflie2x --sizes 1 256
 	$(BIN)/quadsim bench recording
 	$(BIN)/quadsim bench live_rerun
 	$(BIN)/quadsim bench campaign

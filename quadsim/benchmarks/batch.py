@@ -10,7 +10,8 @@ For each N (default 1, 16, 64, 256), measured in the same run, interleaved over 
     full model at the same step and thread count, a ``ctrl`` write and ``step(nstep)`` per 10-ms period.
 
 Per N: ``ratio`` = loop / physics (goal <= 1.3 at N = 256) and the aggregate real-time factor, vehicles x simulated
-seconds per wall second (goal >= 570 at N = 256 on the 2-core development machine). Prints one JSON line.
+seconds per wall second (goal >= 570 at N = 256 on the 2-core development machine). ``--airframe NAME`` flies that
+airframe in both. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -25,17 +26,22 @@ from quadsim.simulation import SimulationConfig, simulate_batch
 __all__ = ["main", "run"]
 
 
-def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), duration: float = 20.0, rounds: int = 3, nthread: int = 0):
-    """Measure and return the benchmark record."""
-    simulate_batch([SimulationConfig(duration=0.1, faults=preset("paper-1"))], record=())  # observer design, imports
+def run(
+    *, sizes: tuple[int, ...] = (1, 16, 64, 256), duration: float = 20.0, rounds: int = 3, nthread: int = 0,
+    airframe: str | None = None,
+) -> dict:  # fmt: skip
+    """Measure and return the benchmark record (``airframe``: a preset or TOML file; None, the paper's plus quad)."""
+    vehicle = {} if airframe is None else {"airframe": airframe}
+    simulate_batch([SimulationConfig(duration=0.1, faults=preset("paper-1"), **vehicle)], record=())  # design, imports
     rows = []
     for n in sizes:
         configs = [
-            SimulationConfig(duration=duration, faults=preset("paper-1", time_shift=-45.0), seed=i) for i in range(n)
+            SimulationConfig(duration=duration, faults=preset("paper-1", time_shift=-45.0), seed=i, **vehicle)
+            for i in range(n)
         ]
         first = configs[0]
         periods = round(duration / first.control_dt)
-        physics = bare_batch(first.params, n, physics_dt=first.physics_dt, periods=periods, nthread=nthread)
+        physics = bare_batch(first.plant, n, physics_dt=first.physics_dt, periods=periods, nthread=nthread)
 
         def loop(configs=configs):
             out = simulate_batch(configs, record=(), nthread=nthread)
@@ -53,6 +59,7 @@ def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), duration: float = 20.0, ro
         })  # fmt: skip
     return {
         "benchmark": "batch",
+        "airframe": airframe if airframe is not None else "paper",
         "duration_s": duration,
         "rounds": rounds,
         "physics_dt_s": configs[0].physics_dt,
@@ -69,8 +76,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds per flight (default 20)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds, median reported (default 3)")
     parser.add_argument("--nthread", type=int, default=0, help="threads of the physics batch (0: all CPUs)")
+    parser.add_argument(
+        "--airframe", default=None, help="an airframe preset (quadsim airframes) or .toml file (default: paper quad)"
+    )
     args = parser.parse_args(argv)
-    record = run(sizes=tuple(args.sizes), duration=args.duration, rounds=args.rounds, nthread=args.nthread)
+    options = {"duration": args.duration, "rounds": args.rounds, "nthread": args.nthread, "airframe": args.airframe}
+    record = run(sizes=tuple(args.sizes), **options)
     print(json.dumps(record))
     return record
 

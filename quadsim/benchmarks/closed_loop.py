@@ -8,51 +8,42 @@ Measured in the same run, interleaved over rounds (median reported):
     (``record=()``), at the default physics step.
 ``physics``
     the same simulated time of bare MuJoCo physics on the full model at the same step: ``mj_step(nstep)`` per
-    10 ms period with a ``ctrl`` write, from a moving state (what the loop costs at least).
+    10 ms period with a ``ctrl`` write, from a moving state (what the loop costs at least;
+    :func:`quadsim.benchmarks.bare.bare_single`).
 ``env``
     ``QuadFault-v0`` steps (yaw agent, 10 control periods each) with a fixed action.
 
 ``ratio`` = flight / physics (goal <= 1.3); ``env_ratio`` = env time per agent step / physics time of its 10
-periods; real-time factors = simulated seconds per wall second. Prints one JSON line.
+periods; real-time factors = simulated seconds per wall second. ``--airframe NAME`` flies that airframe (its
+model, its rotors, its motor lag) in all three. Prints one JSON line.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
-import time
 
-import mujoco
 import numpy as np
 
+from quadsim.benchmarks.bare import bare_single, interleaved_medians
 from quadsim.faults import preset
 from quadsim.simulation import SimulationConfig, simulate
 
 __all__ = ["main", "run"]
 
 
-def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> dict:
-    """Measure and return the benchmark record."""
+def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500, airframe: str | None = None) -> dict:
+    """Measure and return the benchmark record (``airframe``: a preset or TOML file; None, the paper's plus quad)."""
     import gymnasium as gym
 
-    config = SimulationConfig(duration=duration, faults=preset("paper-1"))
-    simulate(SimulationConfig(duration=0.1, faults=preset("paper-1")))  # observer design cached, imports warm
+    vehicle = {} if airframe is None else {"airframe": airframe}
+    config = SimulationConfig(duration=duration, faults=preset("paper-1"), **vehicle)
+    simulate(dataclasses.replace(config, duration=0.1))  # observer design cached, imports warm
     periods = round(duration / config.control_dt)
-    substeps = round(config.control_dt / config.physics_dt)
-    from quadsim.physics.plant import QuadPlant
+    physics = bare_single(config.plant, physics_dt=config.physics_dt, periods=periods, control_dt=config.control_dt)
 
-    plant = QuadPlant(config.params)
-    model, data = plant.model, plant.data
-    hover = config.params.hover_thrust / 4
-
-    def physics():
-        mujoco.mj_resetDataKeyframe(model, data, 0)
-        data.qvel[:6] = (0.5, -0.3, 0.2, 0.4, -0.6, 0.3)
-        for k in range(periods):
-            data.ctrl[:4] = hover * (1.0 + 0.01 * (k % 3 - 1))
-            mujoco.mj_step(model, data, nstep=substeps)
-
-    env = gym.make("quadsim:QuadFault-v0").unwrapped
+    env = gym.make("quadsim:QuadFault-v0", **vehicle).unwrapped
     action = np.array([0.1], dtype=np.float32)
 
     def env_loop():
@@ -60,17 +51,14 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500) -> di
         for _ in range(env_steps):
             env.step(action)
 
-    samples: dict[str, list[float]] = {"flight": [], "physics": [], "env": []}
-    for _ in range(rounds):
-        for name, fn in (("physics", physics), ("flight", lambda: simulate(config, record=())), ("env", env_loop)):
-            start = time.perf_counter()
-            fn()
-            samples[name].append(time.perf_counter() - start)
-    med = {k: float(np.median(v)) for k, v in samples.items()}
+    flight = lambda: simulate(config, record=())  # noqa: E731
+    med = interleaved_medians({"physics": physics, "flight": flight, "env": env_loop}, rounds)
     physics_per_period = med["physics"] / periods
     env_per_step = med["env"] / env_steps
     return {
         "benchmark": "closed_loop",
+        "airframe": config.vehicle_name if airframe is not None else "paper",
+        "rotors": config.n_rotors,
         "duration_s": duration,
         "periods": periods,
         "rounds": rounds,
@@ -94,8 +82,11 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--duration", type=float, default=100.0, help="simulated seconds (default 100)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds, median reported (default 3)")
     parser.add_argument("--env-steps", type=int, default=500, help="env steps per round (default 500)")
+    parser.add_argument(
+        "--airframe", default=None, help="an airframe preset (quadsim airframes) or .toml file (default: paper quad)"
+    )
     args = parser.parse_args(argv)
-    record = run(duration=args.duration, rounds=args.rounds, env_steps=args.env_steps)
+    record = run(duration=args.duration, rounds=args.rounds, env_steps=args.env_steps, airframe=args.airframe)
     print(json.dumps(record))
     return record
 

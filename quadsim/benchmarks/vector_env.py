@@ -4,7 +4,7 @@ For each N, measured in the same run, interleaved over rounds (median reported):
 ``gymnasium.make_vec("quadsim:QuadFault-v0", num_envs=N, vectorization_mode="vector_entry_point")`` with random
 actions (observer and FTC on, as the env's defaults); ``physics``, the same N vehicles and simulated time of bare
 ``mujoco.batch`` physics. Reports env steps per second (N x steps / wall), the aggregate real-time factor and the
-ratio env / physics. Prints one JSON line.
+ratio env / physics. ``--airframe NAME`` flies that airframe in both. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -22,17 +22,19 @@ from quadsim.benchmarks.bare import bare_batch, interleaved_medians
 __all__ = ["main", "run"]
 
 
-def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 200, rounds: int = 3) -> dict:
-    """Measure and return the benchmark record."""
+def run(
+    *, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 200, rounds: int = 3, airframe: str | None = None
+) -> dict:
+    """Measure and return the benchmark record (``airframe``: a preset or TOML file; None, the paper's plus quad)."""
+    vehicle = {} if airframe is None else {"airframe": airframe}
     rows = []
     for n in sizes:
-        env = gym.make_vec("quadsim:QuadFault-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        env = gym.make_vec("quadsim:QuadFault-v0", num_envs=n, vectorization_mode="vector_entry_point", **vehicle)
         task = env.unwrapped.task
         rng = np.random.default_rng(0)
         actions = rng.uniform(-1, 1, (steps, n, 1)).astype(np.float32)
-        physics = bare_batch(
-            task.params, n, physics_dt=task.loop.plant.physics_dt, periods=steps * task.control_periods
-        )
+        plant = task.loop.plant
+        physics = bare_batch(plant.vehicles[0], n, physics_dt=plant.physics_dt, periods=steps * task.control_periods)
 
         def env_loop(env=env, actions=actions):
             env.reset(seed=0)
@@ -48,7 +50,8 @@ def run(*, sizes: tuple[int, ...] = (1, 16, 64, 256), steps: int = 200, rounds: 
             "ratio": round(med["env"] / med["physics"], 3),
         })  # fmt: skip
         env.close()
-    return {"benchmark": "vector_env", "steps": steps, "rounds": rounds, "sizes": rows}
+    name = airframe if airframe is not None else "paper"
+    return {"benchmark": "vector_env", "airframe": name, "steps": steps, "rounds": rounds, "sizes": rows}
 
 
 def _rss_kb() -> int:
@@ -97,12 +100,15 @@ def main(argv: list[str] | None = None) -> dict:
         "--soak", type=int, default=None, metavar="ENV_STEPS",
         help="instead: ENV_STEPS env steps of 256 envs, resident memory sampled ten times",
     )  # fmt: skip
+    parser.add_argument(
+        "--airframe", default=None, help="an airframe preset (quadsim airframes) or .toml file (default: paper quad)"
+    )
     args = parser.parse_args(argv)
     if args.soak is not None:
         record = soak(env_steps=args.soak)
         print(json.dumps(record))
         return record
-    record = run(sizes=tuple(args.sizes), steps=args.steps, rounds=args.rounds)
+    record = run(sizes=tuple(args.sizes), steps=args.steps, rounds=args.rounds, airframe=args.airframe)
     print(json.dumps(record))
     return record
 
