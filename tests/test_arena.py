@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from quadsim.faults import preset
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.arena import build_arena, vehicle_spec
 from quadsim.physics.model import build_model
 from quadsim.physics.params import QuadParams
-from quadsim.physics.scene_plant import ScenePlant
+from quadsim.physics.scene_plant import ScenePlant, step_scene
 from quadsim.simulation import ClosedLoop, SimulationConfig
 
 USER_SCENE = """
@@ -150,3 +151,96 @@ def test_reset_drops_a_period_begun_and_not_ended():
     loop.reset()
     loop.step(np.array([1.0, 0.0, 0.0, 0.0]))
     assert loop.k[0] == 1
+
+
+#: The Crazyflie 2.x in the paper quad's world: the vehicles of one scene share one gravity (its preset has 9.8).
+CRAZYFLIE = Airframe.preset("crazyflie2x", g=QuadParams().g)
+
+
+def test_an_arena_of_a_crazyflie_a_plus_quad_and_a_hexacopter_flies_each_as_alone():
+    """Three model layouts in one scene (X quad without flywheel, the paper's plus quad, the Firefly with motor lag):
+    one plant and one loop each on the scene's one clock; each vehicle holds its own set-point and flies as it does
+    alone in a batch (no contact between them)."""
+    configs = [
+        SimulationConfig(airframe=CRAZYFLIE, seed=1, sensor_noise_std=(0.0, 1e-3, 1e-3, 2e-3)),
+        SimulationConfig(seed=2, faults=preset("paper-1", time_shift=-48.0)),  # faults from 2 s, FTC on
+        SimulationConfig(airframe="firefly", seed=3),
+    ]
+    arena = build_arena(
+        positions=[(0.0, 0.0, 1.0), (1.0, 0.0, 1.0), (2.0, 0.0, 1.0)], params=[c.plant for c in configs]
+    )
+    assert arena.groups == ((0,), (1,), (2,))
+    with pytest.raises(ValueError, match=r"3 model layouts .* Arena.plants\(\)"):
+        arena.plant()
+    plants = arena.plants()
+    assert [p.n_rotors for p in plants] == [4, 4, 6]
+    loops = [ClosedLoop(c, plant=p) for c, p in zip(configs, plants, strict=True)]
+    alone = [ClosedLoop(c) for c in configs]
+    reference = np.array([[1.2, 0.0, 0.0, 0.3], [0.8, 0.0, 0.0, -0.3], [1.0, 0.0, 0.0, 0.2]])
+    for _ in range(400):
+        records = arena.step(loops, reference, keep=("thrusts",))
+        for loop, r in zip(alone, reference, strict=True):
+            loop.step(r)
+        assert arena.data.ncon == 0
+    assert [r["thrusts"].shape for r in records] == [(1, 4), (1, 4), (1, 6)]
+    assert arena.data.time == pytest.approx(4.0)
+    for i, (loop, single) in enumerate(zip(loops, alone, strict=True)):
+        assert loop.terminated[0] is None
+        np.testing.assert_allclose(loop.plant.qpos[0, 2], reference[i, 0], atol=0.01)
+        np.testing.assert_allclose(loop.plant.euler[0, 2], reference[i, 3], atol=0.01)
+        moved = loop.plant.qpos[0, :3] - arena.positions[i]
+        np.testing.assert_allclose(moved, single.plant.qpos[0, :3] - single.plant.home[0], atol=1e-9)
+        np.testing.assert_allclose(loop.plant.qpos[0, 3:], single.plant.qpos[0, 3:], atol=1e-9)
+
+
+def test_in_a_mixed_arena_resetting_one_loop_leaves_the_others_vehicles():
+    configs = [SimulationConfig(airframe=CRAZYFLIE), SimulationConfig()]
+    arena = build_arena(params=[c.plant for c in configs])
+    loops = [ClosedLoop(c, plant=p) for c, p in zip(configs, arena.plants(), strict=True)]
+    for _ in range(50):
+        arena.step(loops, [[1.5, 0.0, 0.0, 0.0], [1.5, 0.0, 0.0, 0.0]])
+    quad = loops[1].plant.qpos.copy()
+    loops[0].reset()
+    np.testing.assert_array_equal(loops[0].plant.qpos[0, :3], arena.positions[0])
+    np.testing.assert_array_equal(loops[1].plant.qpos, quad)
+    loops[1].stop(np.array([True]), "stopped by the test")  # a loop whose vehicles stopped: the others fly on
+    records = arena.step(loops, [[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
+    assert records[1] is None and records[0] is not None and loops[0].k[0] == 1
+    loops[0].stop(np.array([True]), "stopped by the test")
+    with pytest.raises(RuntimeError, match="every vehicle of every loop has stopped"):
+        arena.step(loops, [[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("airframe", ["crazyflie2x", "firefly"])
+def test_an_airframe_in_a_scene_flies_as_in_the_batch_bit_for_bit(airframe):
+    """The airframe's vehicle spec has the batch plant's rotor dynamics, and the ScenePlant its motor lag (the
+    Firefly's tau_up != tau_down): the same flight, bit for bit."""
+    config = SimulationConfig(airframe=airframe, duration=5.0, sensor_noise_std=(0, 1e-3, 1e-3, 2e-3), seed=3)
+    batch = ClosedLoop(config)
+    scene = ClosedLoop(config, plant=build_arena(1, params=config.plant).plant())
+    reference = np.array([1.0, 0.0, 0.0, 0.5])
+    for _ in range(300):
+        a, b = batch.step(reference), scene.step(reference)
+    np.testing.assert_array_equal(batch.plant.qpos, scene.plant.qpos)
+    np.testing.assert_array_equal(batch.plant.thrusts, scene.plant.thrusts)
+    np.testing.assert_array_equal(a["thrusts"], b["thrusts"])
+
+
+def test_bad_mixed_arenas_and_scene_steps_raise_naming_the_field():
+    with pytest.raises(ValueError, match="one gravity"):
+        build_arena(params=[Airframe.preset("crazyflie2x"), QuadParams()])
+    with pytest.raises(ValueError, match="QuadParams or Airframes"):
+        build_arena(params=[QuadParams(), "firefly"])
+    arena = build_arena(params=[CRAZYFLIE, QuadParams()])
+    with pytest.raises(ValueError, match=r"mixes QuadParams .* and Airframes"):
+        ScenePlant(arena.model, arena.data, list(arena.params), prefixes=arena.prefixes)
+    plants = arena.plants()
+    with pytest.raises(ValueError, match="each plant once"):
+        step_scene([plants[0], plants[0]])
+    with pytest.raises(ValueError, match="nstep must be an integer >= 1"):
+        step_scene(plants, 0)
+    other = build_arena(1)
+    with pytest.raises(ValueError, match="share one model and MjData"):
+        step_scene([plants[0], other.plant()])
+    with pytest.raises(ValueError, match=r"loops\[0\] does not fly a ScenePlant over this arena"):
+        arena.step([ClosedLoop(SimulationConfig(), plant=other.plant())], [[1.0, 0.0, 0.0, 0.0]])
