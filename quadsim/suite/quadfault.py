@@ -2,9 +2,12 @@
 
 One implementation, two APIs: the task here is :class:`quadsim.envs.axis_task.AxisTask`, the task of the Gymnasium
 env ``QuadFault-v0`` (its N = 1 case), flown in the MuJoCo data of a :class:`Physics` built from the same MJCF
-(:func:`quadsim.physics.model.build_model`) through :class:`~quadsim.physics.scene_plant.ScenePlant`. Same seed,
-same trajectory: with ``task_kwargs={"random": s}`` (an integer) the episodes equal ``QuadFault-v0``'s after
-``reset(seed=s)`` and the resets after it, bit for bit (``tests/test_suite.py``).
+(:func:`quadsim.physics.batch_plant.build_plant_model`: the plus quad of ``params``, or the vehicle of
+``airframe=``, any preset, TOML file or :class:`~quadsim.physics.airframe.Airframe`) through
+:class:`~quadsim.physics.scene_plant.ScenePlant`. Same seed, same trajectory: with ``task_kwargs={"random": s}`` (an
+integer) the episodes equal ``QuadFault-v0``'s after ``reset(seed=s)`` and the resets after it, bit for bit
+(``tests/test_suite.py``; for airframes, ``tests/test_suite_airframes.py``), e.g.
+``suite.load("quadfault", "yaw", task_kwargs={"random": 0, "airframe": "crazyflie2x"})``.
 
 Seeding
 -------
@@ -39,7 +42,8 @@ Spaces
 ------
 action
     ``BoundedArray((1,), float64, -1, 1)``, the normalised virtual acceleration of the task's axis (with another
-    ``action=`` of the env, :mod:`quadsim.envs.action_modes`, a (4,) array named after the mode).
+    ``action=`` of the env, :mod:`quadsim.envs.action_modes`, an array named after the mode: (4,), or (R,) for
+    ``rotors`` on an airframe of R rotors).
 observation
     An ordered dict of named (1,) float32 arrays: ``measured`` (y of the axis as the controllers see it, m or rad),
     ``error`` (r - y) and ``integral`` (of the error over the episode, units x s), bounded as QuadFault-v0's.
@@ -54,6 +58,7 @@ terminates (crash, flip, fly-away, non-finite state, ``physics.termination``), 1
 from __future__ import annotations
 
 import collections
+from collections.abc import Mapping
 from typing import Any
 
 import mujoco
@@ -65,9 +70,12 @@ from dm_env import specs
 
 from quadsim.envs.axis_task import AxisTask
 from quadsim.faults.sampling import FaultDistribution
-from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT, build_model
+from quadsim.physics.airframe import Airframe
+from quadsim.physics.batch_plant import build_plant_model
+from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.physics.scene_plant import ScenePlant
+from quadsim.simulation import SimulationConfig
 
 __all__ = ["SUITE", "Physics", "QuadFaultTask", "fault_recovery", "hover", "pitch", "roll", "yaw"]
 
@@ -139,6 +147,21 @@ class Physics(dm_mujoco.Physics):
         return None if self._flight is None else self._flight.loop.terminated[0]
 
 
+def _flown_vehicle(env_kwargs: dict[str, Any]) -> QuadParams | Airframe:
+    """What MuJoCo flies for QuadFault-v0's keywords: ``params`` (the plus quad, default ``paper``), or the vehicle
+    of ``airframe=`` as the env's :class:`~quadsim.simulation.SimulationConfig` flies it (its ``plant``: the plus
+    quad's QuadParams for an airframe that is the paper's quad with ideal motors, else the airframe)."""
+    airframe = env_kwargs.get("airframe")
+    if airframe is None:
+        params = env_kwargs.get("params")
+        return params if isinstance(params, QuadParams) else QuadParams.preset("paper")  # the task names a bad one
+    try:
+        return SimulationConfig(airframe=dict(airframe) if isinstance(airframe, Mapping) else airframe).plant
+    except ValueError:
+        AxisTask(n=1, **env_kwargs)  # raises the env's own error, naming the keyword
+        raise
+
+
 class QuadFaultTask(base.Task):
     """QuadFault-v0's task (keyword arguments of :class:`quadsim.envs.quad_fault.QuadFaultEnv`; module docstring).
 
@@ -151,15 +174,15 @@ class QuadFaultTask(base.Task):
         super().__init__(random=random)
         #: The state of :attr:`random` after the last episode's draw (None before the first episode).
         self._left: dict | None = None
-        params = env_kwargs.get("params") or QuadParams.preset("paper")
+        vehicle = _flown_vehicle(env_kwargs)
         physics_dt = env_kwargs.get("physics_dt", DEFAULT_PHYSICS_DT)
         try:
-            model = build_model(params, timestep=physics_dt)
+            model = build_plant_model(vehicle, physics_dt=physics_dt)
         except (TypeError, ValueError) as err:  # the task below names the keyword; the builder may see it first
             raise ValueError(f"QuadFaultEnv: physics_dt must be a finite number > 0 s, got {physics_dt!r}") from err
         #: The Physics this task flies (the suite's factories hand it to the Environment).
         self.physics = Physics.from_model(dm_mujoco.wrapper.MjModel(model))
-        plant = ScenePlant(self.physics.model.ptr, self.physics.data.ptr, params)
+        plant = ScenePlant(self.physics.model.ptr, self.physics.data.ptr, vehicle)
         #: QuadFault-v0's task of one env over :attr:`physics` (validates the keywords as the env does).
         self.task = AxisTask(n=1, plant=plant, **env_kwargs)
         self.physics.fly(self.task)
