@@ -22,6 +22,7 @@ SHORT_ARGS = {
     "small_campaign.py": ["--duration", "3"],
     "airframes.py": ["--duration", "2"],
     "reproduce_short.py": ["--duration", "12"],
+    "crazyflie_hover.py": ["--duration", "3"],
 }
 
 
@@ -58,5 +59,7 @@ def test_example_runs(name, tmp_path):
         assert done.stdout.startswith("12 runs") and (tmp_path / "results.parquet").is_file()
     if name == "airframes.py":
         assert "firefly_ppnnpn" in done.stdout and "firefly: flew the whole run" in done.stdout
+    if name == "crazyflie_hover.py":
+        assert done.stdout.startswith("crazyflie2x: 4 rotors") and done.stdout.count("flew the whole run") == 2
     if name == "reproduce_short.py":
         assert (tmp_path / "numbers.md").is_file() and "# Reproduction" in done.stdout
