@@ -1,9 +1,10 @@
 """A campaign's chunks, and flying one: what every backend runs.
 
 Chunks are fixed by the spec: its runs in order, cut into groups of at most ``chunk_size`` runs that share a
-controller. A chunk flies as one :func:`~quadsim.simulation.simulate_batch` (one ``mujoco.batch``) and gives one
-row per run (:mod:`quadsim.campaigns.scoring`); every vehicle's numbers depend on its own parameters and seed only,
-not on the chunk, the worker or the backend.
+controller and an airframe (the runs of one airframe are consecutive: :mod:`quadsim.campaigns.spec`). A chunk flies
+as one :func:`~quadsim.simulation.simulate_batch` (one ``mujoco.batch`` of one model: a campaign of several
+airframes flies one batch per airframe) and gives one row per run (:mod:`quadsim.campaigns.scoring`); every
+vehicle's numbers depend on its own parameters and seed only, not on the chunk, the worker or the backend.
 
 The backends import this module: the local one (:mod:`quadsim.campaigns.runner`) and Ray's
 (:mod:`quadsim.campaigns.ray_backend`), whose tasks fly a chunk each; the runner imports the Ray backend, never the
@@ -28,7 +29,7 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class Chunk:
-    """Runs flown together: consecutive runs of one controller."""
+    """Runs flown together: consecutive runs of one controller and one airframe."""
 
     index: int
     runs: tuple[Run, ...]
@@ -43,7 +44,10 @@ def chunks_of(spec: CampaignSpec) -> list[Chunk]:
     chunks: list[Chunk] = []
     current: list[Run] = []
     for run in spec.runs:
-        if current and (len(current) == spec.chunk_size or run.controller != current[0].controller):
+        first = current[0] if current else None
+        if first and (
+            len(current) == spec.chunk_size or (run.controller, run.airframe) != (first.controller, first.airframe)
+        ):
             chunks.append(Chunk(len(chunks), tuple(current)))
             current = []
         current.append(run)

@@ -2,8 +2,9 @@
 
 Layout of a campaign folder::
 
-    campaign.json            name, version, digest of the spec, run count, chunk size, quadsim version, and per
-                             controller the file scored and its SHA-256 (:func:`controller_files`)
+    campaign.json            name, version, digest of the spec, run count, chunk size, quadsim version, per
+                             controller the file scored and its SHA-256 (:func:`controller_files`), and in a
+                             campaign with airframes each one's fields by name (``airframes``, Airframe.to_dict)
     spec.toml                a copy of the campaign file as given (absent for a shipped campaign given by name)
     chunks/chunk-00012.parquet   the rows of chunk 12, written atomically (temp file + rename) when it finishes
     results.parquet          every run's row, in run order (pyarrow), once every chunk has finished
@@ -42,9 +43,11 @@ __all__ = [
     "write_results",
 ]
 
-_STRINGS = {"run_id", "controller", "fault_family", "fault_kind", "fault_target", "outcome", "error"}
+_STRINGS = {
+    "run_id", "controller", "fault_family", "fault_kind", "fault_target", "outcome", "error", "airframe", "reallocate",
+}  # fmt: skip
 _INTS = {"index", "seed", "saturated_periods"}
-_BOOLS = {"observer", "ftc"}
+_BOOLS = {"observer", "ftc", "motor_lag"}
 
 
 class CampaignFileError(ValueError):
@@ -90,6 +93,8 @@ def write_manifest(out: Path, spec: CampaignSpec, spec_text: str | None) -> None
         "name": spec.name, "version": spec.version, "digest": spec.digest, "runs": len(spec.runs),
         "chunk_size": spec.chunk_size, "quadsim": version("quadsim"), "controllers": controller_files(spec),
     }  # fmt: skip
+    if spec.airframes:  # what the report's controllability table analyses (a TOML file's airframe included)
+        manifest["airframes"] = {a.name: a.to_dict() for a in spec.airframes}
     _atomic(out / "campaign.json", lambda p: p.write_text(json.dumps(manifest, indent=2)))
     if spec_text is not None:
         _atomic(out / "spec.toml", lambda p: p.write_text(spec_text))

@@ -1,11 +1,12 @@
 """Running a campaign: its runs in chunks (one batched closed loop each), on a backend, resumable.
 
 Chunks are fixed by the spec (:mod:`quadsim.campaigns.chunks`): runs in order, cut into groups of at most
-``chunk_size`` that share a controller. A chunk flies as one :func:`~quadsim.simulation.simulate_batch` (one
-``mujoco.batch``); its rows are written as one file when it finishes (:mod:`quadsim.campaigns.results`), so a
-campaign stopped at any point (even by SIGKILL) resumes with ``resume=True`` from its finished chunks and gives the
-same table as an uninterrupted run: every vehicle's numbers depend on its own parameters and seed only, not on the
-chunk, worker or backend.
+``chunk_size`` that share a controller and an airframe. A chunk flies as one
+:func:`~quadsim.simulation.simulate_batch` (one ``mujoco.batch`` of one model: several airframes fly as one batch
+per airframe, their rows in one table); its rows are written as one file when it finishes
+(:mod:`quadsim.campaigns.results`), so a campaign stopped at any point (even by SIGKILL) resumes with
+``resume=True`` from its finished chunks and gives the same table as an uninterrupted run: every vehicle's numbers
+depend on its own parameters and seed only, not on the chunk, worker or backend.
 
 A run that raises becomes a row with outcome ``error`` and the exception: a chunk whose batch raises is flown
 again run by run, so that the error lands on the run that caused it.

@@ -15,6 +15,11 @@ Layout (unknown keys are errors, which name their key path)::
     fly_away = 50.0                  # m from the start along any world axis (a box: the loop's test), 0: no limit
     preset = "paper"                 # the nominal vehicle (QuadParams.preset), overrides = { ... }
     reference = { z = 1.0, psi = 0.0 }
+    # or any airframe, in place of preset and overrides (as a scenario's [vehicle] airframe):
+    # airframe = "crazyflie2x"       # a preset (AIRFRAME_PRESETS), a .toml file (relative to the campaign file's
+    #                                # folder) or a table of its fields ({ preset = "firefly", mass = 1.6 })
+    # motor_lag = false              # ideal motors (default: the airframe's own lag; needs an airframe)
+    # reallocate = "oracle"          # reallocate the rotors after a rotor_off fault (default "none")
 
     [sampling]
     method = "latin_hypercube"       # or "uniform": how {low, high} ranges are drawn
@@ -29,6 +34,8 @@ Layout (unknown keys are errors, which name their key path)::
 
     [axes]                           # crossed with everything below
     seed = [0, 1, 2]
+    airframe = ["firefly", "firefly_ppnnpn"]   # airframes (each as flight.airframe takes one), not with it
+    reallocate = ["none", "oracle"]  # with and without reallocation
     "vehicle.mass" = { low = -0.1, high = 0.1 }   # a range: sampled, `samples` points
     samples = 8
 
@@ -49,9 +56,19 @@ horizontal), ``wind.direction`` (deg from +x), ``wind.turbulence`` (Dryden W20 a
 :data:`~quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD`), ``noise.z`` (altitude sensor noise, m; default 0:
 the z PID differentiates its measurement, and the default 3 cm saturates the thrust, REPRODUCTION.md).
 
-Expansion: for each controller, for each fault case (blocks in order, each the grid of its lists times its sampled
-points), for each point of ``[axes]``: one :class:`Run`, whose id is the hash of its parameters, so that the same
-file always gives the same runs, in the same order. Two identical runs are an error.
+Vehicles: ``[flight] airframe`` (or the ``airframe`` axis) flies any :class:`~quadsim.physics.airframe.Airframe`
+(``SimulationConfig.airframe``) in place of the plus quad of ``preset``; its PID is designed on the airframe's rigid
+body and its rotors are allocated (:mod:`quadsim.simulation.loop`). ``reallocate`` (``"none"`` or ``"oracle"``,
+:data:`~quadsim.simulation.loop.REALLOCATE`) and ``motor_lag`` are the loop's. A campaign that sets any of them has
+the columns ``airframe`` (the airframe's name; "" for the plus quad of ``preset``), ``motor_lag`` (whether the flown
+motors lag) and ``reallocate`` in its table and its run ids; one that sets none has neither, and the run ids it had.
+The ``vehicle.*`` axes perturb the plus quad's plant only (``plant_params``), and the controllers of an airframe are
+the PID's (``pid``, ``pid+observer``, ``pid+ftc``): a policy or a factory is designed on QuadParams.
+
+Expansion: for each controller, for each airframe, for each ``reallocate``, for each fault case (blocks in order,
+each the grid of its lists times its sampled points), for each point of ``[axes]``: one :class:`Run`, whose id is
+the hash of its parameters, so that the same file always gives the same runs, in the same order. Two identical runs
+are an error.
 """
 
 from __future__ import annotations
@@ -68,16 +85,20 @@ from typing import Any
 import numpy as np
 
 from quadsim.campaigns.controllers import ControllerSpec, parse_controller
-from quadsim.faults import Channel, FaultKind, FaultSchedule, FaultSpec
+from quadsim.faults import Channel, ChannelGroup, FaultKind, FaultSchedule, FaultSpec
+from quadsim.physics.airframe import Airframe
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
-from quadsim.simulation.loop import FLY_AWAY, SimulationConfig
+from quadsim.simulation.loop import FLY_AWAY, REALLOCATE, SimulationConfig
+from quadsim.simulation.scenario import _airframe as _scenario_airframe
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = [
     "AXES",
     "MAGNITUDE_OF",
+    "REALLOCATE_CHOICES",
+    "VEHICLE_COLUMNS",
     "CampaignSpec",
     "MetricSettings",
     "Run",
@@ -117,13 +138,14 @@ _SCHEMA: dict[str, Any] = {
     "flight": {
         "duration": float, "control_dt": float, "physics_dt": float, "fly_away": float, "preset": str,
         "overrides": dict, "reference": {"z": float, "phi": float, "theta": float, "psi": float},
+        "airframe": object, "motor_lag": bool, "reallocate": str,
     },
     "sampling": {"method": str, "seed": int},
     "metrics": {
         "band": {"z": float, "phi": float, "theta": float, "psi": float}, "recovery_hold": float,
         "detection": dict, "detection_window": float, "settle": float,
     },
-    "axes": {**dict.fromkeys(AXES, _VALUE), "samples": int},
+    "axes": {**dict.fromkeys(AXES, _VALUE), "samples": int, "airframe": object, "reallocate": object},
     "faults": list,
 }  # fmt: skip
 _BLOCK_SCHEMA: dict[str, Any] = {
@@ -131,6 +153,12 @@ _BLOCK_SCHEMA: dict[str, Any] = {
     "duration": _VALUE, "samples": int, **dict.fromkeys(_FAULT_PARAMS, _VALUE),
 }  # fmt: skip
 _METHODS = ("latin_hypercube", "uniform")
+#: Values of ``reallocate`` in a campaign file: the loop's :data:`~quadsim.simulation.loop.REALLOCATE`, None as
+#: ``"none"`` (TOML has no null).
+REALLOCATE_CHOICES = tuple("none" if r is None else r for r in REALLOCATE)
+#: The columns a campaign with airframes (or ``reallocate``) adds after ``ftc``: the airframe's name ("" for the plus
+#: quad of ``[flight] preset``), whether its motors lag as flown, and the reallocation ("none" or "oracle").
+VEHICLE_COLUMNS = ("airframe", "motor_lag", "reallocate")
 #: Most runs a campaign file may expand to (and points a grid or a sample may hold): a typo such as
 #: ``samples = 100000000`` is an error, not an expansion that fills the memory.
 MAX_RUNS = 1_000_000
@@ -172,12 +200,27 @@ class Run:
     family: str
     fault: tuple[tuple[str, Any], ...]  # FaultSpec fields (empty: healthy), plus "magnitude"
     axes: tuple[tuple[str, float], ...]  # column -> value, every axis of AXES
+    #: VEHICLE_COLUMNS -> value in a campaign with airframes or reallocation; empty otherwise (no such columns)
+    vehicle: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def airframe(self) -> str:
+        """The name of the airframe flown ("" for the plus quad of ``[flight] preset``)."""
+        return dict(self.vehicle).get("airframe", "")
+
+    @property
+    def reallocate(self) -> str | None:
+        """The loop's ``reallocate`` of this run (None: never)."""
+        value = dict(self.vehicle).get("reallocate", "none")
+        return None if value == "none" else value
 
     def parameters(self) -> dict[str, Any]:
-        """Every parameter as a flat column: run_id, index, controller, fault_* and the axes' columns."""
+        """Every parameter as a flat column: run_id, index, controller, observer, ftc, the vehicle's columns (only in
+        a campaign with airframes or reallocation: :data:`VEHICLE_COLUMNS`), fault_* and the axes' columns."""
         fault = dict(self.fault)
         out: dict[str, Any] = {"run_id": self.run_id, "index": self.index, "controller": self.controller,
-                               "observer": self.observer, "ftc": self.ftc, "fault_family": self.family}  # fmt: skip
+                               "observer": self.observer, "ftc": self.ftc, **dict(self.vehicle),
+                               "fault_family": self.family}  # fmt: skip
         out["fault_kind"] = fault.get("kind", "none")
         out["fault_target"] = fault.get("target", "")
         for key in ("magnitude", "onset", "duration", *_FAULT_PARAMS):
@@ -215,15 +258,24 @@ class CampaignSpec:
     metrics: MetricSettings
     runs: tuple[Run, ...]
     digest: str  # sha256 of the document, the controllers (policies by content), the run ids and the metric settings
+    airframes: tuple[Airframe, ...] = ()  # the airframes flown, in the file's order (none: the plus quad of params)
+    motor_lag: bool | None = None  # [flight] motor_lag (SimulationConfig.motor_lag)
 
     def controller(self, name: str) -> ControllerSpec:
         """The controller called ``name``."""
         return next(c for c in self.controllers if c.name == name)
 
+    def airframe(self, name: str) -> Airframe | None:
+        """The airframe called ``name`` (None for "", the plus quad of :attr:`params`)."""
+        return next((a for a in self.airframes if a.name == name), None) if name else None
+
     def config(self, run: Run) -> SimulationConfig:
-        """The :class:`SimulationConfig` of ``run``: nominal design, perturbed plant, its faults, wind and noise."""
+        """The :class:`SimulationConfig` of ``run``: nominal design, perturbed plant (or its airframe), its faults,
+        wind and noise."""
         a = dict(run.axes)
         p = self.params
+        airframe = self.airframe(run.airframe)
+        vehicle: dict[str, Any] = {"reallocate": run.reallocate}
         plant = p.replace(
             m=p.m * (1 + a["vehicle_mass"]),
             Ixx=p.Ixx * (1 + a["vehicle_inertia"]), Iyy=p.Iyy * (1 + a["vehicle_inertia"]),
@@ -239,8 +291,12 @@ class CampaignSpec:
         if a["wind_turbulence"] > 0:
             winds.append({"kind": "dryden", "wind_speed_6m": a["wind_turbulence"], "altitude": HOVER_HEIGHT})
         controller = self.controller(run.controller)
+        if airframe is not None:
+            vehicle.update(airframe=airframe, motor_lag=self.motor_lag)
+        else:
+            vehicle.update(params=p, plant_params=plant if plant != p else None)
         return SimulationConfig(
-            params=p, plant_params=plant if plant != p else None, duration=a["duration"], physics_dt=self.physics_dt,
+            **vehicle, duration=a["duration"], physics_dt=self.physics_dt,
             control_dt=self.control_dt, faults=run.fault_schedule(), observer=controller.observer,
             ftc=controller.ftc, observer_channels=controller.observer_channels if controller.observer else None,
             wind=wind_from_config(winds, dt=self.control_dt) if winds else None,
@@ -377,6 +433,94 @@ def _fault_cases(block: Mapping[str, Any], where: str, method: str, seed: int, p
     return cases
 
 
+def _airframe_of(where: str, value: Any, flight: Mapping[str, Any], base_dir: str | Path | None) -> Airframe:
+    """The Airframe of a ``flight.airframe`` or ``axes.airframe[i]`` entry ``value``: a preset name, a TOML path
+    (relative to ``base_dir``) or a table of Airframe fields, resolved as a scenario's ``[vehicle] airframe``
+    (:mod:`quadsim.simulation.scenario`) and loaded as :class:`SimulationConfig` loads it; ValueError naming
+    ``where`` (and ``flight.preset`` / ``flight.overrides``, which an airframe replaces) otherwise."""
+    clash = {k: flight[k] for k in ("preset", "overrides") if k in flight}
+    try:
+        source = _scenario_airframe({"airframe": value, **clash}, base_dir)
+    except ValueError as exc:  # the scenario's key paths, as this file's
+        raise ValueError(str(exc).replace("vehicle.airframe", where).replace("vehicle.", "flight.")) from None
+    return prefixed(where, lambda: SimulationConfig(airframe=source).airframe)
+
+
+def _choice(where: str, value: Any) -> str:
+    if value not in REALLOCATE_CHOICES:
+        raise ValueError(f"{where}: unknown reallocation {value!r}; allowed: {list(REALLOCATE_CHOICES)}")
+    return value
+
+
+def _entries(where: str, value: Any) -> list[tuple[str, Any]]:
+    """(key path, entry) of an axis of choices: one entry, or a non-empty list of them."""
+    if not isinstance(value, list):
+        return [(where, value)]
+    if not value:
+        raise ValueError(f"{where}: expected a value or a non-empty list of them, got []")
+    return [(f"{where}[{i}]", v) for i, v in enumerate(value)]
+
+
+def _vehicles(
+    flight: Mapping[str, Any], axes_table: Mapping[str, Any], base_dir: str | Path | None
+) -> tuple[list[Airframe | None], list[str], bool | None, bool]:
+    """The airframes (None: the plus quad of ``[flight] preset``), the reallocations and ``motor_lag`` of a
+    campaign, and whether it sets any of them (its runs then have :data:`VEHICLE_COLUMNS`)."""
+    for key in ("airframe", "reallocate"):
+        if key in flight and key in axes_table:
+            raise ValueError(f"axes.{key}: not with flight.{key} (the axis gives the choices); give one or the other")
+    airframes: list[Airframe | None] = [None]
+    if "airframe" in flight:
+        airframes = [_airframe_of("flight.airframe", flight["airframe"], flight, base_dir)]
+    elif "airframe" in axes_table:
+        entries = _entries("axes.airframe", axes_table["airframe"])
+        airframes = [_airframe_of(where, value, flight, base_dir) for where, value in entries]
+        seen: dict[str, str] = {}
+        for (where, _), airframe in zip(entries, airframes, strict=True):
+            if seen.setdefault(airframe.name, where) != where:
+                raise ValueError(f"{where}: airframe {airframe.name!r} is already {seen[airframe.name]}'s")
+    if "reallocate" in axes_table:
+        reallocate = [_choice(where, v) for where, v in _entries("axes.reallocate", axes_table["reallocate"])]
+        if len(set(reallocate)) != len(reallocate):
+            raise ValueError(f"axes.reallocate: each choice once, got {reallocate}")
+    else:
+        reallocate = [_choice("flight.reallocate", flight.get("reallocate", "none"))]
+    motor_lag = flight.get("motor_lag")
+    if motor_lag is not None:
+        if airframes == [None]:
+            raise ValueError("flight.motor_lag: applies to an airframe; set flight.airframe or axes.airframe")
+        for airframe in airframes:
+            prefixed("flight.motor_lag", lambda a=airframe: SimulationConfig(airframe=a, motor_lag=motor_lag))
+    if airframes != [None]:
+        for name in sorted(set(axes_table) & set(AXES)):
+            if name.startswith("vehicle."):
+                raise ValueError(
+                    f"axes.{name}: perturbs the plus quad of flight.preset (its plant_params), not an airframe; "
+                    "remove it, or the airframe"
+                )
+    used = any(k in flight for k in ("airframe", "motor_lag", "reallocate")) or bool(
+        {"airframe", "reallocate"} & set(axes_table)
+    )
+    return airframes, reallocate, motor_lag, used
+
+
+def _check_rotors(cases: Sequence[tuple], airframes: Sequence[Airframe | None], where: str) -> None:
+    """ValueError naming ``where`` for a rotor fault on a rotor an airframe of the campaign does not have."""
+    for airframe in airframes:
+        if airframe is None:  # the plus quad: its rotors are checked as before, by the loop
+            continue
+        for _, fault in cases:
+            target = dict(fault).get("target")
+            if target is None:
+                continue
+            channel = Channel.parse(target)
+            if channel.group is ChannelGroup.ROTOR and channel.index >= airframe.n_rotors:
+                raise ValueError(
+                    f"{where}: {target!r} is not a rotor of airframe {airframe.name!r}; allowed rotors: "
+                    f"rotor1..rotor{airframe.n_rotors}"
+                )
+
+
 def _run_id(parameters: Mapping[str, Any]) -> str:
     text = json.dumps({k: v for k, v in parameters.items() if k not in ("run_id", "index")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -442,9 +586,17 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     detection_window = _number("metrics.detection_window", metrics_table.get("detection_window", 0.2), 0.0, 60.0)
 
     axes_table = data.get("axes", {})
+    airframes, reallocations, motor_lag, vehicle_columns = _vehicles(flight, axes_table, base_dir)
+    if airframes != [None]:
+        for i, c in enumerate(controllers):
+            if c.kind != "pid":
+                raise ValueError(
+                    f"controllers[{i}]: {c.name!r} is designed on the plus quad's QuadParams; the airframes of this "
+                    "campaign fly the PID (pid, pid+observer, pid+ftc)"
+                )
     axis_values = {}
     for name, value in axes_table.items():
-        if name != "samples":
+        if name not in ("samples", "airframe", "reallocate"):
             _, _, (lo, hi), _ = AXES[name]
             axis_values[name] = _values(f"axes.{name}", value, lo, hi)
     samples = axes_table.get("samples")
@@ -457,34 +609,42 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     if not blocks:
         raise ValueError("faults: expected a non-empty list of [[faults]] blocks")
     cases = []
+    vehicles = len(airframes) * len(reallocations)
     for i, block in enumerate(blocks):
-        cases += _fault_cases(block, f"faults[{i}]", method, seed, i)
-        if len(controllers) * len(cases) * len(points) > MAX_RUNS:
+        block_cases = _fault_cases(block, f"faults[{i}]", method, seed, i)
+        _check_rotors(block_cases, airframes, f"faults[{i}].target")
+        cases += block_cases
+        if len(controllers) * vehicles * len(cases) * len(points) > MAX_RUNS:
             raise ValueError(
-                f"faults[{i}]: the campaign expands to more than {MAX_RUNS} runs (controllers x fault cases x axes "
-                "points)"
+                f"faults[{i}]: the campaign expands to more than {MAX_RUNS} runs (controllers x airframes x "
+                "reallocations x fault cases x axes points)"
             )
 
     runs: list[Run] = []
     where_of: dict[str, int] = {}
-    for controller in controllers:
-        for family, fault in cases:
-            for point in points:
-                axes = tuple(
-                    (column, float(point.get(name, duration if name == "duration" else default)))
-                    for name, (column, default, _, _) in AXES.items()
-                )
-                common = {"controller": controller.name, "observer": controller.observer, "ftc": controller.ftc,
-                          "family": family, "fault": fault, "axes": axes}  # fmt: skip
-                partial = Run(index=len(runs), run_id="", **common)
-                run_id = _run_id(partial.parameters())
-                if run_id in where_of:
-                    raise ValueError(
-                        f"runs {where_of[run_id]} and {len(runs)} are identical ({partial.parameters()}): a block or "
-                        "an axis repeats a value"
-                    )
-                where_of[run_id] = len(runs)
-                runs.append(Run(index=len(runs), run_id=run_id, **common))
+    for controller, airframe, reallocate, (family, fault), point in itertools.product(
+        controllers, airframes, reallocations, cases, points
+    ):
+        axes = tuple(
+            (column, float(point.get(name, duration if name == "duration" else default)))
+            for name, (column, default, _, _) in AXES.items()
+        )
+        vehicle = ()
+        if vehicle_columns:
+            lagged = params.motor_tau > 0 if airframe is None else airframe.motor_lagged and motor_lag is not False
+            vehicle = (("airframe", "" if airframe is None else airframe.name), ("motor_lag", bool(lagged)),
+                       ("reallocate", reallocate))  # fmt: skip
+        common = {"controller": controller.name, "observer": controller.observer, "ftc": controller.ftc,
+                  "family": family, "fault": fault, "axes": axes, "vehicle": vehicle}  # fmt: skip
+        partial = Run(index=len(runs), run_id="", **common)
+        run_id = _run_id(partial.parameters())
+        if run_id in where_of:
+            raise ValueError(
+                f"runs {where_of[run_id]} and {len(runs)} are identical ({partial.parameters()}): a block or an axis "
+                "repeats a value"
+            )
+        where_of[run_id] = len(runs)
+        runs.append(Run(index=len(runs), run_id=run_id, **common))
     if not runs:
         raise ValueError("the campaign expands to no run")
     for run in runs:
@@ -496,17 +656,18 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     metrics = MetricSettings(
         band=band, recovery_hold=recovery_hold, detection=detection, detection_window=detection_window, settle=settle
     )
-    canonical = json.dumps(
-        {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers],
-         "runs": [r.run_id for r in runs], "metrics": metrics.__dict__},
-        sort_keys=True,
-    )  # fmt: skip
+    document = {"data": _canonical(data), "controllers": [c.fingerprint() for c in controllers],
+                "runs": [r.run_id for r in runs], "metrics": metrics.__dict__}  # fmt: skip
+    flown = tuple(a for a in airframes if a is not None)
+    if flown:  # the airframes by content (a TOML file's too); a campaign without one keeps its digest
+        document["airframes"] = [a.to_dict() for a in flown]
+    canonical = json.dumps(document, sort_keys=True)
     return CampaignSpec(
         name=data["name"], version=data.get("version", "1"), description=data.get("description", ""),
         controllers=controllers, chunk_size=chunk_size, params=params, duration=duration, control_dt=control_dt,
         physics_dt=physics_dt, fly_away=fly_away, reference=reference,
         metrics=metrics, runs=tuple(runs),
-        digest=hashlib.sha256(canonical.encode()).hexdigest(),
+        digest=hashlib.sha256(canonical.encode()).hexdigest(), airframes=flown, motor_lag=motor_lag,
     )  # fmt: skip
 
 
