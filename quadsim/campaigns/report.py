@@ -16,7 +16,11 @@
   faulty runs, ``"all"``) the best controller, its survival margin over the second with the margin's bootstrap
   confidence interval over the seeds, whether that is a tie, and the survival spread across controllers;
 - ``heatmap_{X}_{Y}.png``: survival rate over two columns of the table of the user's choice, one panel per
-  controller.
+  controller;
+- in a campaign with airframes, the score table per airframe too, and ``controllability.json``
+  (:func:`controllability_table`): per airframe and lost rotor (a ``rotor_off`` fault, and ``none`` for the healthy
+  flights), the hover controllability of :mod:`quadsim.physics.controllability` with and without yaw beside the
+  survival and recovered rates with and without reallocation, which ``report.md`` shows as a table.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 import pyarrow as pa
 
 from quadsim.campaigns.results import load_results, read_manifest
+from quadsim.campaigns.spec import REALLOCATE_CHOICES
 
 __all__ = [
     "BOOTSTRAP_RESAMPLES",
@@ -38,6 +43,8 @@ __all__ = [
     "CI_LEVEL",
     "SCORE_COLUMNS",
     "SEPARATION_COLUMNS",
+    "controllability_table",
+    "controllability_text",
     "controller_intervals",
     "markdown_table",
     "score_table",
@@ -327,6 +334,97 @@ def separation_table(
     return rows
 
 
+# ---------------------------------------------------------------------- controllability beside survival
+def _airframes_of(manifest: dict[str, Any], names: Sequence[str]) -> dict[str, Any]:
+    """The airframes called ``names``: from the manifest (``airframes``: their fields), else the presets of that
+    name; a name neither knows is left out."""
+    from quadsim.physics.airframe import AIRFRAME_PRESETS, Airframe
+
+    stored = manifest.get("airframes") or {}
+    out = {}
+    for name in names:
+        if name in stored:
+            out[name] = Airframe.from_dict(stored[name])
+        elif name in AIRFRAME_PRESETS:
+            out[name] = Airframe.preset(name)
+    return out
+
+
+def controllability_table(table: pa.Table, airframes: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """The hover controllability of each airframe and lost rotor beside the survival of its flights.
+
+    One row per controller, airframe (column ``airframe``; the plus quad of ``[flight] preset``, "", is left out)
+    and lost rotor: ``none`` (the healthy flights, fault kind ``none``) and every rotor of a ``rotor_off`` fault
+    (``fault_target``). ``rotors`` is its spin string (P counter-clockwise seen from above); ``acai`` and
+    ``acai_no_yaw`` are Du et al.'s available control authority index rho (N, N m mixed) of the attainable wrench
+    set with that rotor's thrust held at 0, in R^4 [T, tau_x, tau_y, tau_z] and in R^3 without yaw;
+    ``controllable`` / ``controllable_no_yaw`` the verdict of :func:`quadsim.physics.controllability.analyse`
+    (full-rank hover linearisation and rho > 0). Then per reallocation of the table (``none``, ``oracle``): the
+    survival rate (no crash, flip or fly-away) and the recovered rate (survived and back in the recovery band, the
+    heading included, to the end: :func:`score_table`) of its runs, NaN where it has none.
+
+    ``airframes`` maps names to :class:`~quadsim.physics.airframe.Airframe` (default: the presets); an airframe
+    it does not hold is left out. Empty for a table without an ``airframe`` column.
+    """
+    from quadsim.physics.controllability import analyse
+
+    if "airframe" not in table.column_names or table.num_rows == 0:
+        return []
+    cols = _columns(table)
+    names = [n for n in dict.fromkeys(cols["airframe"].tolist()) if n]
+    airframes = airframes if airframes is not None else _airframes_of({}, names)
+    realloc = cols["reallocate"] if "reallocate" in cols else np.full(table.num_rows, "none", dtype=object)
+    choices = [c for c in REALLOCATE_CHOICES if (realloc == c).any()]
+    rotor_off = cols["fault_kind"] == "rotor_off"
+    healthy = cols["fault_kind"] == "none"
+    survived = cols["outcome"] == "survived"
+    recovered = survived & np.isfinite(cols["recovery_time_s"].astype(float))
+    rows = []
+    for controller in dict.fromkeys(cols["controller"].tolist()):
+        for name in names:
+            airframe = airframes.get(name)
+            if airframe is None:
+                continue
+            mine = (cols["controller"] == controller) & (cols["airframe"] == name)
+            targets = sorted(set(cols["fault_target"][mine & rotor_off].tolist()), key=lambda t: int(t[5:]))
+            losses = [("none", mine & healthy, ())] * bool((mine & healthy).any())
+            losses += [(t[5:], mine & rotor_off & (cols["fault_target"] == t), (int(t[5:]) - 1,)) for t in targets]
+            for lost, mask, failed in losses:
+                with_yaw, no_yaw = analyse(airframe, failed=failed), analyse(airframe, failed=failed, yaw=False)
+                row = {
+                    "controller": controller, "airframe": name,
+                    "rotors": "".join("P" if s > 0 else "N" for s in airframe.rotor_spins), "lost": lost,
+                    "acai": with_yaw.acai, "controllable": with_yaw.controllable, "acai_no_yaw": no_yaw.acai,
+                    "controllable_no_yaw": no_yaw.controllable,
+                }  # fmt: skip
+                for choice in choices:
+                    group = mask & (realloc == choice)
+                    n = int(group.sum())
+                    row[f"survival_{choice}"] = float(survived[group].mean()) if n else math.nan
+                    row[f"recovered_{choice}"] = float(recovered[group].mean()) if n else math.nan
+                rows.append(row)
+    return rows
+
+
+def controllability_text(rows: Sequence[dict[str, Any]]) -> str:
+    """:func:`controllability_table` as Markdown: what its columns are, then the table."""
+    how = (
+        "Per airframe and lost rotor (`none`: the healthy flights), the hover controllability of the airframe with "
+        "that rotor's thrust held at 0 (`quadsim airframes`; Du, Quan, Yang and Cai 2015): `acai` is the available "
+        "control authority index rho (N, N m), the signed distance from the hover wrench [m g, 0, 0, 0] to the "
+        "boundary of the attainable wrench set, `controllable` whether the hover is controllable (rho > 0, full "
+        "rank); `_no_yaw` the same for [T, tau_x, tau_y] (the vehicle lets its yaw go). Beside it, per "
+        "reallocation (`none`: the allocation keeps the failed rotor; `oracle`: it drops it from the onset), the "
+        "share of the flights that survived (no crash, flip or fly-away: what the index without yaw predicts) and "
+        "that recovered (survived, and back in the recovery band, heading included, to the end: what the index "
+        "with yaw predicts)."
+    )
+    columns = list(rows[0])
+    if len({r["controller"] for r in rows}) == 1:
+        columns.remove("controller")
+    return how + "\n\n" + markdown_table(rows, columns)
+
+
 def _fmt(value: Any) -> str:
     if value is None:
         return "-"
@@ -481,6 +579,10 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
             raise ValueError(f"report: heat-map axis {name!r} is not a column; allowed: {table.column_names}")
     cols = _columns(table)
     separation = separation_table(table)
+    controllability = []
+    if "airframe" in table.column_names:
+        names = [n for n in dict.fromkeys(cols["airframe"].tolist()) if n]
+        controllability = controllability_table(table, _airframes_of(manifest, names))
     import matplotlib.pyplot as plt
 
     figure = survival_figure(table)
@@ -518,6 +620,17 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         "",
         separation_text(separation),
         "",
+    ]
+    if "airframe" in table.column_names:
+        text += [
+            "## Scores per airframe",
+            "",
+            markdown_table(score_table(table, by="airframe"), ["airframe", "controller", *SCORE_COLUMNS]),
+            "",
+        ]
+    if controllability:
+        text += ["## Controllability and survival", "", controllability_text(controllability), ""]
+    text += [
         "## Figures",
         "",
         "![survival rate against magnitude](survival_vs_magnitude.png)",
@@ -536,6 +649,8 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
     ]
     (out / "scores.json").write_text(json.dumps(scores, indent=2))
     (out / "separation.json").write_text(json.dumps([_json_row(r) for r in separation], indent=2))
+    if controllability:
+        (out / "controllability.json").write_text(json.dumps([_json_row(r) for r in controllability], indent=2))
     return path
 
 
