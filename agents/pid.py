@@ -20,6 +20,19 @@ Gains come from pole placement (:func:`design_pid`, python-control ``place``) on
 channel augmented with the error integral, poles at exp(-w dt), exp(-1.25 w dt), exp(-1.5 w dt) for a chosen
 bandwidth w. Defaults (:data:`DEFAULT_BANDWIDTH`): 3 rad/s on z, 12 rad/s on phi and theta, 8 rad/s on psi.
 The step responses these give on the MuJoCo plant are measured by ``tests/test_pid.py`` and listed in the README.
+
+Airframes: what the design leaves out, the loop has
+-------------------------------------------------------
+The placement sees the channel alone; the loop also has the derivative filter (``derivative_tau``) and, on an
+airframe with motor dynamics, the rotors' first-order lag (``tau = max(tau_up, tau_down)``, the slower way). With
+them the poles move: :func:`channel_poles` gives the discrete closed loop as it is flown (ZOH channel with the lag,
+the PID exactly as :class:`PID` runs it; python-control's ``feedback``), and :func:`damping_ratio` its least
+damping ratio. For an :class:`~quadsim.physics.airframe.Airframe` each channel's bandwidth is the largest of
+w, 0.98 w, 0.98^2 w, ... whose closed loop has every pole damped by at least :data:`MIN_DAMPING_RATIO`
+(:func:`damped_bandwidth`). Measured: the Firefly and Hummingbird (25 ms down) at the defaults have roll poles
+outside the unit circle (zeta -0.15: a limit cycle that only the output limits bound), and fly at 4.3 rad/s on the
+angles; the Crazyflie X (no lag, light rigid-body damping) at 9.0 rad/s on roll and pitch. The plus quad of
+:class:`QuadParams` (the paper's, Luukkonen's) keeps the defaults, so that every published number stays as it is.
 """
 
 from __future__ import annotations
@@ -40,10 +53,14 @@ from quadsim.physics.rotations import wrap_angle
 __all__ = [
     "AXES",
     "DEFAULT_BANDWIDTH",
+    "MIN_DAMPING_RATIO",
     "PID",
     "AttitudeAltitudePID",
     "PIDGains",
     "airframe_authority",
+    "channel_poles",
+    "damped_bandwidth",
+    "damping_ratio",
     "default_limits",
     "design_pid",
 ]
@@ -53,6 +70,10 @@ AXES = ("z", "phi", "theta", "psi")
 ANGLE_AXES = ("phi", "theta", "psi")
 #: Closed-loop bandwidth of each channel (rad/s) for :func:`design_pid`.
 DEFAULT_BANDWIDTH = {"z": 3.0, "phi": 12.0, "theta": 12.0, "psi": 8.0}
+#: The least damping ratio an airframe's channel loop may have, motor lag and derivative filter included.
+MIN_DAMPING_RATIO = 0.3
+#: The derivative filter's time constant (s) of :class:`PIDGains` by default.
+DERIVATIVE_TAU = 0.02
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -65,7 +86,7 @@ class PIDGains:
     kd: float | np.ndarray
     output_min: float | np.ndarray
     output_max: float | np.ndarray
-    derivative_tau: float | np.ndarray = 0.02  # s
+    derivative_tau: float | np.ndarray = DERIVATIVE_TAU  # s
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd", "output_min", "output_max", "derivative_tau"):
@@ -94,6 +115,61 @@ def design_pid(damping: float, bandwidth: float, dt: float) -> tuple[float, floa
     poles = np.exp(-bandwidth * np.array([1.0, 1.25, 1.5]) * dt)
     k = np.asarray(control.place(a_aug, b_aug, poles)).ravel()
     return float(k[0]), float(-k[2]), float(k[1])
+
+
+def channel_poles(
+    kp: float, ki: float, kd: float, *, damping: float, dt: float, motor_tau: float = 0.0,
+    derivative_tau: float = DERIVATIVE_TAU,
+) -> np.ndarray:  # fmt: skip
+    """Poles (z-plane) of one channel's closed loop as it is flown: the channel ``s_ddot = -damping s_dot + f``
+    with the rotors' lag ``tau f_dot = v - f`` (none for ``motor_tau = 0``), zero-order hold over ``dt``, under
+    :class:`PID` with r = 0:
+
+        v_k = -(Kp + Ki dt / (z - 1) + Kd (alpha / dt) (z - 1) / (z - 1 + alpha)) y_k,   alpha = dt / (tau_d + dt)
+
+    (the integral of the errors before k, the first-order filtered difference of the measurement).
+    """
+    if motor_tau > 0:
+        a = [[0.0, 1.0, 0.0], [0.0, -damping, 1.0], [0.0, 0.0, -1.0 / motor_tau]]
+        b = [[0.0], [0.0], [1.0 / motor_tau]]
+        c = [[1.0, 0.0, 0.0]]
+    else:
+        a, b, c = [[0.0, 1.0], [0.0, -damping]], [[0.0], [1.0]], [[1.0, 0.0]]
+    channel = control.c2d(control.ss(a, b, c, 0.0), dt, method="zoh")
+    alpha = dt / (derivative_tau + dt)
+    z = control.tf([1.0, 0.0], [1.0], dt)
+    pid = kp + ki * dt / (z - 1) + kd * (alpha / dt) * (z - 1) / (z - 1 + alpha)
+    return np.asarray(control.feedback(channel, pid).poles())
+
+
+def damping_ratio(poles: np.ndarray, dt: float) -> float:
+    """The least damping ratio zeta = -Re(s) / |s| of discrete poles p, s = ln(p) / dt (poles at z = 0, which
+    settle in one step, are left out); negative for a pole outside the unit circle."""
+    p = np.asarray(poles, dtype=complex)
+    s = np.log(p[np.abs(p) > 1e-12]) / dt
+    return float(np.min(-s.real / np.abs(s))) if s.size else 1.0
+
+
+def damped_bandwidth(
+    damping: float, bandwidth: float, dt: float, *, motor_tau: float = 0.0, derivative_tau: float = DERIVATIVE_TAU,
+    min_damping: float = MIN_DAMPING_RATIO,
+) -> float:  # fmt: skip
+    """The largest of ``bandwidth`` * 0.98^k (k = 0, 1, ...) whose :func:`design_pid` gains give a closed loop
+    (:func:`channel_poles`, with the lag and the derivative filter) damped by at least ``min_damping``.
+
+    Raises ValueError when none down to a hundredth of ``bandwidth`` is (a lag too slow for the control period).
+    """
+    w = float(bandwidth)
+    while w >= bandwidth / 100:
+        gains = design_pid(damping, w, dt)
+        poles = channel_poles(*gains, damping=damping, dt=dt, motor_tau=motor_tau, derivative_tau=derivative_tau)
+        if damping_ratio(poles, dt) >= min_damping:
+            return w
+        w *= 0.98
+    raise ValueError(
+        f"no bandwidth in [{bandwidth / 100:g}, {bandwidth:g}] rad/s damps the channel (damping {damping:g} 1/s, motor "
+        f"tau {motor_tau:g} s, derivative tau {derivative_tau:g} s, dt {dt:g} s) by zeta >= {min_damping:g}"
+    )
 
 
 def default_limits(params: QuadParams | Airframe) -> dict[str, tuple[float, float]]:
@@ -335,12 +411,17 @@ def _body(params: QuadParams | Airframe) -> QuadParams | RigidBodyParams:
 
 @functools.lru_cache(maxsize=256)
 def _channel_gains(params: QuadParams | Airframe, dt: float, bandwidth: tuple[tuple[str, float], ...]) -> np.ndarray:
-    """(5, 4) rows kp, ki, kd, output_min, output_max of the four channels (design once per parameter set)."""
+    """(5, 4) rows kp, ki, kd, output_min, output_max of the four channels (design once per parameter set); an
+    airframe's bandwidths as :func:`damped_bandwidth` lowers them (module docstring)."""
     bw = dict(bandwidth)
     limits = default_limits(params)
     damping = dict(zip(AXES, channel_damping(_body(params)), strict=True))
     table = np.zeros((5, 4))
     for j, axis in enumerate(AXES):
-        table[:3, j] = design_pid(damping[axis], bw[axis], dt)
+        w = bw[axis]
+        if isinstance(params, Airframe):
+            tau = max(params.tau_up, params.tau_down)
+            w = damped_bandwidth(damping[axis], w, dt, motor_tau=tau)
+        table[:3, j] = design_pid(damping[axis], w, dt)
         table[3:, j] = limits[axis]
     return table

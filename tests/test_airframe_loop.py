@@ -6,8 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadsim.agents.pid import airframe_authority, default_limits
-from quadsim.control.feedback_linearization import coupled_torques
+from quadsim.agents.pid import (
+    AXES,
+    DEFAULT_BANDWIDTH,
+    MIN_DAMPING_RATIO,
+    AttitudeAltitudePID,
+    airframe_authority,
+    channel_poles,
+    damping_ratio,
+    default_limits,
+    design_pid,
+)
+from quadsim.control.feedback_linearization import channel_damping, coupled_torques
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.allocation import Allocator
@@ -141,6 +151,70 @@ def test_firefly_hovers_with_its_motor_lag():
     np.testing.assert_allclose(r.thrusts[-1], config.airframe.hover_thrusts(), rtol=1e-6)
     assert np.abs(r.y_true[:, 0] - 1.0).max() < 1e-6
     assert r.meta["motor_lag"] == [0.0125, 0.025] and r.meta["rotors"] == 6
+
+
+LAGGED = ["firefly", "firefly_ppnnpn", "hummingbird", "hummingbird_rotorpy"]
+
+
+def _flown_poles(gains: np.ndarray, damping: float, airframe: Airframe, dt: float) -> np.ndarray:
+    """Poles of one channel's closed loop, built here as a state map (not through python-control): the ZOH channel
+    with the lag, the integral, the filtered difference and the last measurement of quadsim.agents.pid.PID."""
+    from scipy.signal import cont2discrete
+
+    kp, ki, kd = gains
+    tau = max(airframe.tau_up, airframe.tau_down)
+    if tau > 0:
+        a_c, b_c = np.array([[0, 1, 0], [0, -damping, 1], [0, 0, -1 / tau]]), np.array([[0], [0], [1 / tau]])
+    else:
+        a_c, b_c = np.array([[0, 1], [0, -damping]]), np.array([[0], [1]])
+    nx = len(a_c)
+    a_d, b_d, *_ = cont2discrete((a_c, b_c, np.eye(nx), np.zeros((nx, 1))), dt, method="zoh")
+    alpha = dt / (0.02 + dt)
+    n = nx + 3  # [x, integral, filtered rate, last y]
+    y = np.eye(n)[0]
+    rate = (1 - alpha) * np.eye(n)[nx + 1] + alpha / dt * (y - np.eye(n)[nx + 2])
+    v = -kp * y + ki * np.eye(n)[nx] - kd * rate
+    m = np.zeros((n, n))
+    m[:nx] = np.hstack([a_d, np.zeros((nx, 3))]) + b_d @ v[None]
+    m[nx], m[nx + 1], m[nx + 2] = np.eye(n)[nx] - dt * y, rate, y
+    return np.linalg.eigvals(m)
+
+
+@pytest.mark.parametrize("name", [*LAGGED, "crazyflie2x", "crazyflie2p", "paper"])
+def test_every_airframes_pid_loop_is_damped_with_its_lag_and_filter(name):
+    """The PID of an airframe, as flown (motor lag at max(tau_up, tau_down), derivative filter, ZOH): every pole in
+    the unit circle, damped by zeta >= MIN_DAMPING_RATIO; channel_poles agrees with a state map built here."""
+    airframe, dt = Airframe.preset(name), 0.01
+    pid = AttitudeAltitudePID(airframe, dt)
+    damping = channel_damping(airframe.rigid_body())
+    for j, axis in enumerate(AXES):
+        gains = np.array([pid.pid.gains.kp[j], pid.pid.gains.ki[j], pid.pid.gains.kd[j]])
+        tau = max(airframe.tau_up, airframe.tau_down)
+        poles = channel_poles(*gains, damping=damping[j], dt=dt, motor_tau=tau)
+        flown = _flown_poles(gains, damping[j], airframe, dt)
+        np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(flown[np.abs(flown) > 1e-9]), atol=1e-7)
+        assert np.abs(poles).max() < 1 and damping_ratio(poles, dt) >= MIN_DAMPING_RATIO - 1e-12, (axis, poles)
+
+
+def test_the_default_bandwidths_are_unstable_with_a_25_ms_motor_lag():
+    """Why the airframes' bandwidths are lowered: at 12 rad/s the Firefly's roll loop with its 25-ms lag has a
+    pole outside the unit circle (flown, a limit cycle of about 0.04 rad bounded only by the output limits)."""
+    airframe = Airframe.preset("firefly")
+    damping = channel_damping(airframe.rigid_body())[1]
+    poles = channel_poles(*design_pid(damping, DEFAULT_BANDWIDTH["phi"], 0.01), damping=damping, dt=0.01,
+                          motor_tau=airframe.tau_down)  # fmt: skip
+    assert np.abs(poles).max() > 1 and damping_ratio(poles, 0.01) < 0
+
+
+@pytest.mark.parametrize("name", [*LAGGED, "crazyflie2x"])
+def test_a_roll_disturbance_dies_out_with_the_motor_lag(name):
+    """A 0.05 rad roll set-point for 1 s, then level: the error decays to below 1e-4 rad by 6 s (it grew into a
+    0.04-0.06 rad limit cycle at the default bandwidths on the lagged airframes)."""
+    config = SimulationConfig(airframe=name, duration=6.0)
+    r = simulate(config, lambda t: np.array([1.0, 0.05 if t < 1.0 else 0.0, 0.0, 0.0]))
+    assert r.terminated is None
+    late = r.t > 5.0
+    assert np.abs(r.y_true[late, 1:3]).max() < 1e-4
 
 
 def test_motor_lag_off_flies_ideal_motors():
