@@ -57,7 +57,7 @@ from quadsim.physics.airframe import Airframe
 from quadsim.physics.airframe_model import build_airframe_spec, rotor_actuator_names
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, ROTOR_ACTUATORS, build_model
 from quadsim.physics.params import QuadParams, stack_params
-from quadsim.physics.vehicle_arrays import VehicleArrays
+from quadsim.physics.vehicle_arrays import VehicleArrays, lagged_thrusts, motor_lag_period
 
 __all__ = ["BatchPlant", "build_plant_model", "model_layout"]
 
@@ -242,22 +242,21 @@ class BatchPlant(VehicleArrays):
         sel = slice(None) if ids is None else ids
         r = self.n_rotors
         command = self.ctrl[sel, :r].copy()
-        tau = np.where(command > self.act[sel, :r], self._tau_up[sel], self._tau_down[sel])
+        _, filter_tau, decay = motor_lag_period(
+            command, self.act[sel, :r], self._tau_up[sel], self._tau_down[sel], physics_dt=self.physics_dt
+        )
         if self._asymmetric:
-            floor = self.physics_dt / 2  # MuJoCo's filter: at least half a step (stable RK4 stages)
             if self._dynprm is not None:
-                self._dynprm[sel, :r, 0] = np.maximum(tau, floor)
+                self._dynprm[sel, :r, 0] = filter_tau
             else:
                 rows = np.arange(self.n)[sel]
-                for row, value in zip(rows.tolist(), np.maximum(tau, floor), strict=True):
+                for row, value in zip(rows.tolist(), filter_tau, strict=True):
                     self._vehicle_models[row].actuator_dynprm[:r, 0] = value
                 self.batch.set_models(self._vehicle_models)
-        with np.errstate(divide="ignore"):
-            decay = np.exp(-self.physics_dt / tau)  # 0 where tau = 0: an ideal motor in that direction
         for _ in range(nstep):
             start = self.act[sel, :r].copy()
             self.batch.step(ids, nstep=1)
-            self.act[sel, :r] = command + (start - command) * decay
+            self.act[sel, :r] = lagged_thrusts(command, start, decay)
             self._sync_gyroscopic(self.act[sel, :r].copy(), sel)
 
     # ------------------------------------------------------------------ one vehicle, for rendering

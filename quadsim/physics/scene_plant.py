@@ -29,12 +29,13 @@ Motor lag
 ---------
 Plus quads with ``QuadParams.motor_tau > 0`` keep their ``filterexact`` actuators, the flywheel refreshed after
 every physics step. Airframes with a motor time constant run the lag of
-:class:`~quadsim.physics.batch_plant.BatchPlant` (its module docstring), with the same equations: at the start of
-each period a time constant per vehicle and rotor, tau_up where the command c exceeds the acting thrust f_0, else
-tau_down (:func:`motor_lag_period`; with tau_up != tau_down it is written into the model's
-``actuator_dynprm``, at least half a physics step, as MuJoCo's ``filter`` needs), and after every physics step the
-exact first-order response ``f = c + (f_0 - c) exp(-dt / tau)`` (:func:`lagged_thrusts`), then the flywheel's
-momentum of those thrusts.
+:class:`~quadsim.physics.batch_plant.BatchPlant` (its module docstring), with the same functions
+(:func:`~quadsim.physics.vehicle_arrays.motor_lag_period`,
+:func:`~quadsim.physics.vehicle_arrays.lagged_thrusts`): at the start of each period a time constant per vehicle and
+rotor, tau_up where the command c exceeds the acting thrust f_0, else tau_down (with tau_up != tau_down it is written
+into the model's ``actuator_dynprm``, at least half a physics step, as MuJoCo's ``filter`` needs), and after every
+physics step the exact first-order response ``f = c + (f_0 - c) exp(-dt / tau)``, then the flywheel's momentum of
+those thrusts.
 """
 
 from __future__ import annotations
@@ -48,45 +49,12 @@ from quadsim.physics.airframe import Airframe
 from quadsim.physics.airframe_model import rotor_actuator_names
 from quadsim.physics.model import ROTOR_ACTUATORS
 from quadsim.physics.params import QuadParams, stack_params
-from quadsim.physics.vehicle_arrays import VehicleArrays
+from quadsim.physics.vehicle_arrays import VehicleArrays, lagged_thrusts, motor_lag_period
 
-__all__ = ["ScenePlant", "lagged_thrusts", "motor_lag_period", "step_scene"]
+__all__ = ["ScenePlant", "step_scene"]
 
 _W = mujoco.mjtWarning
 _INSTABILITY_WARNINGS = (_W.mjWARN_BADQPOS, _W.mjWARN_BADQVEL, _W.mjWARN_BADQACC)
-
-
-def motor_lag_period(
-    command: np.ndarray, thrust: np.ndarray, tau_up: np.ndarray, tau_down: np.ndarray, *, physics_dt: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The first-order motor lag's constants for one control period (module docstring, Motor lag).
-
-    Parameters
-    ----------
-    command, thrust
-        The rotor commands c and the thrusts acting at the period's start f_0 (N), any equal shapes.
-    tau_up, tau_down
-        Time constants (s) towards a higher and a lower command, broadcast to ``command``.
-    physics_dt
-        Physics step dt (s).
-
-    Returns
-    -------
-    tau, filter_tau, decay
-        tau = tau_up where c > f_0, else tau_down (s); ``filter_tau`` = max(tau, dt / 2) (s), the time constant of
-        MuJoCo's ``filter`` dynamics (at least half a step: stable RK4 stages); decay = exp(-dt / tau), 0 where
-        tau = 0 (an ideal motor in that direction).
-    """
-    tau = np.where(command > thrust, tau_up, tau_down)
-    with np.errstate(divide="ignore"):
-        decay = np.exp(-physics_dt / tau)
-    return tau, np.maximum(tau, physics_dt / 2), decay
-
-
-def lagged_thrusts(command: np.ndarray, start: np.ndarray, decay: np.ndarray) -> np.ndarray:
-    """The exact first-order response after one physics step (N): f = c + (f_0 - c) decay, decay = exp(-dt / tau)
-    (:func:`motor_lag_period`), from the thrusts ``start`` f_0 before the step towards the commands ``command`` c."""
-    return command + (start - command) * decay
 
 
 def _rows(array: np.ndarray, starts: list[int], width: int, what: str) -> np.ndarray:

@@ -23,7 +23,40 @@ from quadsim.physics.mixer import ROTOR_SPIN
 from quadsim.physics.params import ParamsStack, stack_params
 from quadsim.physics.rotations import euler_from_quat, quat_from_euler
 
-__all__ = ["VehicleArrays"]
+__all__ = ["VehicleArrays", "lagged_thrusts", "motor_lag_period"]
+
+
+def motor_lag_period(
+    command: np.ndarray, thrust: np.ndarray, tau_up: np.ndarray, tau_down: np.ndarray, *, physics_dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The first-order motor lag's constants for one control period (:mod:`quadsim.physics.batch_plant`, Motor lag).
+
+    Parameters
+    ----------
+    command, thrust
+        The rotor commands c and the thrusts acting at the period's start f_0 (N), any equal shapes.
+    tau_up, tau_down
+        Time constants (s) towards a higher and a lower command, broadcast to ``command``.
+    physics_dt
+        Physics step dt (s).
+
+    Returns
+    -------
+    tau, filter_tau, decay
+        tau = tau_up where c > f_0, else tau_down (s); ``filter_tau`` = max(tau, dt / 2) (s), the time constant of
+        MuJoCo's ``filter`` dynamics (at least half a step: stable RK4 stages); decay = exp(-dt / tau), 0 where
+        tau = 0 (an ideal motor in that direction).
+    """
+    tau = np.where(command > thrust, tau_up, tau_down)
+    with np.errstate(divide="ignore"):
+        decay = np.exp(-physics_dt / tau)
+    return tau, np.maximum(tau, physics_dt / 2), decay
+
+
+def lagged_thrusts(command: np.ndarray, start: np.ndarray, decay: np.ndarray) -> np.ndarray:
+    """The exact first-order response after one physics step (N): f = c + (f_0 - c) decay, decay = exp(-dt / tau)
+    (:func:`motor_lag_period`), from the thrusts ``start`` f_0 before the step towards the commands ``command`` c."""
+    return command + (start - command) * decay
 
 
 class VehicleArrays:
