@@ -214,3 +214,82 @@ def test_the_paper_reward_is_ten_in_the_band_else_one_and_a_crash_pays_less():
         assert r == (10.0 if abs(info["error"]) < 0.01 else 1.0)
     assert fly_infos[0][0] == 10.0  # hovering at its 1-m set-point
     assert end_infos[-1][1] and end < fly
+
+
+# ---------------------------------------------------------------------- the targets of the position tasks
+def _targets(task: str, trajectory: str = "figure8", *, n: int = 1, target_range: float = 0.5, period: float = 20.0):
+    from quadsim.envs.tasks import TaskTargets
+
+    home = np.tile([0.3, -0.2, 1.0], (n, 1))
+    return TaskTargets(task, home, target_range=target_range, period=period, trajectory=trajectory)
+
+
+def test_hover_targets_fill_their_box_about_the_start():
+    """hover: p* uniform in the box of half-width target_range about the start (z: half of it), v* = 0, psi* = 0;
+    fault_recovery holds the start itself."""
+    targets, rng = _targets("hover", n=4000, target_range=0.5), np.random.default_rng(0)
+    for i in range(4000):
+        targets.reset(i, rng)
+    p, v, psi = targets.at(np.zeros(4000))
+    rel = p - targets.home
+    half = np.array([0.5, 0.5, 0.25])
+    assert (np.abs(rel) <= half).all() and (np.abs(rel).max(axis=0) > 0.99 * half).all()
+    np.testing.assert_allclose(rel.mean(axis=0), 0.0, atol=0.02)
+    np.testing.assert_allclose(np.abs(rel).mean(axis=0), half / 2, rtol=0.05)  # uniform: E|x| = half / 2
+    assert not v.any() and not psi.any()
+    hold = _targets("fault_recovery", n=3)
+    for i in range(3):
+        hold.reset(i, rng)
+    p, v, psi = hold.at(np.full(3, 2.0))
+    assert (p == hold.home).all() and not v.any() and not psi.any()
+
+
+def test_the_figure_eight_is_its_formula():
+    """figure8: x = A sin(w t), y = (A / 2) sin(2 w t) about the start, w = 2 pi / period, v* its derivative."""
+    a, period = 0.5, 20.0
+    targets = _targets("trajectory", "figure8", n=5, target_range=a, period=period)
+    for i in range(5):
+        targets.reset(i, np.random.default_rng(i))
+    t = np.array([0.0, 1.3, 5.0, 9.7, 17.2])
+    w = 2 * np.pi / period
+    p, v, psi = targets.at(t)
+    expected = np.stack([a * np.sin(w * t), 0.5 * a * np.sin(2 * w * t), np.zeros(5)], axis=1)
+    np.testing.assert_allclose(p - targets.home, expected, atol=1e-15)
+    np.testing.assert_allclose(v, np.stack([a * w * np.cos(w * t), a * w * np.cos(2 * w * t), np.zeros(5)], axis=1))
+    assert not psi.any()
+
+
+def test_a_random_trajectory_starts_at_home_stays_in_its_box_and_v_is_its_derivative():
+    """random: per axis a sum of sinusoids starting at the start, bounded by target_range (z by half of it), v* the
+    time derivative of p*, and a new path for each episode's generator (not the figure eight)."""
+    a = 0.5
+    targets = _targets("trajectory", "random", n=2, target_range=a)
+    targets.reset(0, np.random.default_rng(1))
+    targets.reset(1, np.random.default_rng(2))
+    t = np.linspace(0.0, 60.0, 6001)
+    rel = np.stack([targets.at(np.full(2, s))[0] - targets.home for s in t])  # (T, 2, 3)
+    np.testing.assert_allclose(rel[0], 0.0, atol=1e-15)
+    assert (np.abs(rel) <= np.array([a, a, a / 2]) + 1e-12).all()
+    assert (np.abs(rel).max(axis=0) > 0.2 * np.array([a, a, a / 2])).all()  # every axis moves
+    assert np.abs(rel[:, 0] - rel[:, 1]).max() > 0.05  # two generators, two paths
+    figure8 = _targets("trajectory", "figure8", n=1, target_range=a)
+    assert np.abs(rel[:, 0] - np.stack([figure8.at(np.array([s]))[0][0] - figure8.home[0] for s in t])).max() > 0.05
+    h = 1e-6
+    for s in (0.7, 12.1, 33.3):
+        p_plus, p_minus = targets.at(np.full(2, s + h))[0], targets.at(np.full(2, s - h))[0]
+        np.testing.assert_allclose(targets.at(np.full(2, s))[1], (p_plus - p_minus) / (2 * h), atol=1e-7)
+
+
+def test_a_random_trajectory_moves_at_half_to_one_and_a_half_times_the_base_frequency():
+    """random: the sinusoids' frequencies are drawn in [0.5, 1.5] w (w = 2 pi / period): the path's spectrum (its
+    mean removed) lies in that band."""
+    period = 20.0
+    targets = _targets("trajectory", "random", n=1, period=period)
+    targets.reset(0, np.random.default_rng(3))
+    dt, t = 0.05, np.arange(0.0, 4000.0, 0.05)
+    rel = np.stack([targets.at(np.array([s]))[0][0] for s in t]) - targets.home[0]  # (T, 3)
+    power = np.abs(np.fft.rfft(rel - rel.mean(axis=0), axis=0)) ** 2
+    omega = 2 * np.pi * np.fft.rfftfreq(len(t), dt)
+    w = 2 * np.pi / period
+    band = (omega >= 0.45 * w) & (omega <= 1.55 * w)
+    assert (power[band].sum(axis=0) / power.sum(axis=0) > 0.95).all()
