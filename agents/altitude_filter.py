@@ -23,8 +23,8 @@ the filter's z_hat    0.21             0.0047           0
 ====================  ===============  ===============  ==================
 
 The last row gives the z PID its rate term from the filter's climb rate (:meth:`AltitudeFilter.climb_rate`,
-``SimulationConfig.altitude_rate``, off by default): a 4x quieter thrust for a slightly noisier height (README,
-"Altitude noise").
+``SimulationConfig.altitude_rate``, off by default): a 4x quieter thrust for a slightly noisier height
+(docs/explanation/control.md, "Altitude noise").
 
 The PI observer is fed the same estimate (:class:`quadsim.simulation.ClosedLoop`; its Kalman design assumes the
 filter's own error on z, :func:`altitude_estimate_std`). A 75 % loss of effectiveness on all four actuator channels

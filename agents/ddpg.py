@@ -323,7 +323,7 @@ class PolicyController:
     until the next agent step. On the axis it was trained on the scale is that axis' limit, as in the env; on
     another it is matched to the trained axis' dynamics (:func:`action_scale`, ``action_scaling="matched"``, the
     default): with the axis' own limit instead (``"limit"``) the yaw policy on roll falls into a +-0.04 rad limit
-    cycle, with the matched scale it settles (README, "Learning-oriented control"). The integral is not reset when
+    cycle, with the matched scale it settles (docs/explanation/learning.md). The integral is not reset when
     the set-point changes (the env has one set-point an episode).
 
     With ``observation="estimate"`` (a policy trained with ``QuadFault-v0(observation="estimate")``) y in that

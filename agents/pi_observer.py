@@ -141,7 +141,8 @@ NOISE_FLOOR = 1e-3
 #: 0.15 an 80 % one (seeds 0-4); 0.2 flies the 80 % loss through with its lowest point 0.23-0.29 m (seeds 0-4), 0.3
 #: with 0.42-0.46 m (seeds 0-2); faster, the thrust-fault estimate gets noisier (mean error on paper-3's 5 N bias
 #: 1.1 % at 0.01, 2.9-3.3 % at 0.3). The torque channels, seen through the
-#: attitude, are fast at 0.01 already (0.16 s to 5 % on roll) and keep it (README, "Altitude noise").
+#: attitude, are fast at 0.01 already (0.16 s to 5 % on roll) and keep it (docs/explanation/control.md, "Altitude
+#: noise").
 FAULT_RATE: dict[str, float] = {"T": 0.3}
 DEFAULT_FAULT_RATE = 1e-2
 #: The slow observer's fault walk in the two-rate design (:func:`noise_weighted_design`), whose fast observer has

@@ -9,7 +9,7 @@ looks instantaneous; derivative on the measured position filtered over 0.1 s) gi
 
     theta_ref = a_x / g,   phi_ref = -a_y / g,   each within +-``max_tilt`` (0.3 rad: |a| <= 2.9 m/s^2)
 
-The integral rejects a steady wind. Step responses on the MuJoCo plant: ``quadsim steps`` (README).
+The integral rejects a steady wind. Step responses on the MuJoCo plant: ``quadsim steps`` (docs/explanation/control.md).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from __future__ import annotations
 import gymnasium
 
 ENV_ID = "QuadFault-v0"
-#: The registered ids and their keyword defaults (README, "Environments").
+#: The registered ids and their keyword defaults (docs/reference/envs.md).
 ENV_IDS: dict[str, dict] = {
     # the paper's task: yaw by a virtual acceleration, the other axes by PID
     ENV_ID: {},

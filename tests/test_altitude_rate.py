@@ -154,7 +154,7 @@ def test_altitude_rate_quiets_the_thrust_and_changes_nothing_when_off() -> None:
 def test_altitude_rate_lowers_paper_1_thrust_fault_error() -> None:
     """Paper-1 (onsets 45 s early, 15 s, seed 0, Kalman observer, PID on every axis): the multiplicative thrust
     fault follows the thrust command's noise; quieter, the estimate's error falls (measured 0.100 N -> 0.058 N,
-    17 % -> 10 % of the fault; the rest is the observer's own noise, README "Altitude noise")."""
+    17 % -> 10 % of the fault; the rest is the observer's own noise, docs/explanation/control.md, "Altitude noise")."""
     config = SimulationConfig(
         duration=15.0, faults=preset("paper-1", time_shift=-45.0), sensor_noise_std=DEFAULT_SENSOR_NOISE_STD,
         observer_method="kalman",

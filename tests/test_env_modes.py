@@ -38,8 +38,8 @@ def test_registered_ids_pass_both_checkers(env_id):
     sb3_check_env(env.unwrapped, warn=True)
 
 
-#: The README's table of registered ids ("Beyond one axis"), written out: action mode and size, observation and
-#: size, task, default faults, observer / FTC, agent step (s) and episode (s, and so agent steps).
+#: The table of registered ids (docs/reference/envs.md, "Beyond one axis"), written out: action mode and size,
+#: observation and size, task, default faults, observer / FTC, agent step (s) and episode (s, and so agent steps).
 README_IDS = {
     "QuadFault-v0": {
         "action": "axis", "action_shape": (1,), "axis": "psi", "observation": "measurement", "obs_shape": (3,),
@@ -69,7 +69,7 @@ def test_every_registered_id_is_in_the_readme_table():
 
 @pytest.mark.parametrize("env_id", sorted(README_IDS))
 def test_registered_ids_have_the_readme_defaults(env_id):
-    """What ``gym.make(id)`` builds, against the README's table (not against ENV_IDS, which registers them)."""
+    """What ``gym.make(id)`` builds, against the docs' table (not against ENV_IDS, which registers them)."""
     want = README_IDS[env_id]
     env = gym.make(f"quadsim:{env_id}").unwrapped
     task, config = env.task, env.loop.configs[0]
@@ -289,10 +289,10 @@ def test_position_reward_terms_and_success():
 
 
 def test_fault_recovery_draws_rotor_faults_per_episode():
-    """fault_recovery off the axis mode draws one rotor fault per episode (README: one rotor losing 0-40 % of its
-    effectiveness at 1-3 s): over 60 seeds every draw is one loss of effectiveness of one rotor in those ranges, the
-    draws fill them (each rotor, losses near 0 and 40 %, onsets near 1 and 3 s), and they are seeded: the same seed
-    draws the same fault, an unseeded reset the next one of the stream."""
+    """fault_recovery off the axis mode draws one rotor fault per episode (docs/reference/envs.md: one rotor losing
+    0-40 % of its effectiveness at 1-3 s): over 60 seeds every draw is one loss of effectiveness of one rotor in those
+    ranges, the draws fill them (each rotor, losses near 0 and 40 %, onsets near 1 and 3 s), and they are seeded: the
+    same seed draws the same fault, an unseeded reset the next one of the stream."""
     env = QuadFaultEnv(action="rotors", task="fault_recovery", observation="state", agent_dt=0.01, episode_steps=20)
 
     def draw(seed=None):

@@ -95,7 +95,8 @@ def test_hover_holds_and_recovers_with_pid(params):
     assert np.max(np.abs(plant.euler)) <= 1e-4
 
 
-# Specs the default gains are chosen to meet (README, "PID"): overshoot (%), 2 % settling time (s).
+# Specs the default gains are chosen to meet (docs/explanation/control.md, "PID with feedback linearisation"): overshoot
+# (%), 2 % settling time (s).
 SPECS = {"z": (20.0, 3.0), "phi": (10.0, 1.0), "theta": (10.0, 1.0), "psi": (5.0, 2.0)}
 
 

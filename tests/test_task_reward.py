@@ -22,7 +22,8 @@ TERMS = ("alive", "position", "velocity", "rates", "action")
 
 
 def formula(position_error, velocity_error, body_rates, action) -> dict[str, float]:
-    """The position tasks' reward terms (README, "Beyond one axis"), written out independently of quadsim."""
+    """The position tasks' reward terms (docs/reference/envs.md, "Beyond one axis"), written out independently of
+    quadsim."""
     return {
         "alive": 2.0,
         "position": -math.tanh(float(np.linalg.norm(position_error)) / 0.5),

@@ -3,18 +3,16 @@
 Every run is a :func:`quadsim.simulation.simulate` flight of the MuJoCo plant at 10 ms RK4 / 10 ms control, from
 hover, set-point z = 1 m, phi = theta = 0, psi = 0.5 rad, with sensor noise on every output at the default levels
 of :data:`quadsim.simulation.disturbances.DEFAULT_SENSOR_NOISE_STD` (3 cm on z; so that the seeds differ). The
-controllers and the PI observer see the altitude filter's estimate of z (README, "Altitude noise"), the z PID takes
-its rate term from the filter's climb rate (``SimulationConfig.altitude_rate``;
+controllers and the PI observer see the altitude filter's estimate of z (docs/explanation/control.md, "Altitude noise"),
+the z PID takes its rate term from the filter's climb rate (``SimulationConfig.altitude_rate``;
 :attr:`ReproductionConfig.altitude_rate`, on by default here), and the observer is the noise-weighted Kalman design
-(``observer_method="kalman"``, :data:`OBSERVER_METHOD`: the two-rate design, a slow thrust walk that a fast one
-replaces after a jump and at large losses of effectiveness, which Fig. 4a needs caught at once).
-Scenario 3 is flown twice: on the paper's 8-state model (``paper-3``: its sensor biases cannot be estimated, the
-observer takes the actuator channels) and on the full 12-state model with a horizontal position fix and a
-magnetometer (``paper-3-full``, :data:`FULL_SENSORS`, with their default noise and the noise-weighted observer
-design: every fault estimated).
-The psi channel is flown by the
-trained policy when one is given (the paper: "for FTC implementation, the DRL is used to control y_4"), by PID
-otherwise. Runs are independent and spread over worker processes; each is deterministic in its seed.
+(``observer_method="kalman"``, :data:`OBSERVER_METHOD`: the two-rate design, a slow thrust walk that a fast one replaces
+after a jump and at large losses of effectiveness, which Fig. 4a needs caught at once). Scenario 3 is flown twice: on
+the paper's 8-state model (``paper-3``: its sensor biases cannot be estimated, the observer takes the actuator channels)
+and on the full 12-state model with a horizontal position fix and a magnetometer (``paper-3-full``,
+:data:`FULL_SENSORS`, with their default noise and the noise-weighted observer design: every fault estimated). The psi
+channel is flown by the trained policy when one is given (the paper: "for FTC implementation, the DRL is used to control
+y_4"), by PID otherwise. Runs are independent and spread over worker processes; each is deterministic in its seed.
 
 Figures
 -------
@@ -56,8 +54,8 @@ from quadsim.simulation.metrics import SETTLE, convergence_times, tracking_rmse
 __all__ = ["ReproductionConfig", "default_policy", "reproduce"]
 
 SCENARIOS = ("paper-1", "paper-2", "paper-3", "paper-3-full")
-#: paper-3's sensor biases cannot be estimated on the paper's model (README, "Faults"): the observer takes its
-#: actuator channels there; on the full model it takes every channel of the scenario.
+#: paper-3's sensor biases cannot be estimated on the paper's model (docs/tutorials/faults-observer-ftc.md): the
+#: observer takes its actuator channels there; on the full model it takes every channel of the scenario.
 OBSERVER_CHANNELS = {"paper-3": ("T", "tau_phi")}
 #: What paper-3-full measures beyond the paper's four outputs: the position fix and a magnetometer.
 FULL_SENSORS = ("z", "phi", "theta", "psi", "x", "y", "psi_mag")
@@ -70,8 +68,9 @@ PSI_SETPOINT = 0.5  # rad
 #: Sensor noise of every run (m, rad): the default levels on every output, z included (module docstring).
 NOISE = DEFAULT_SENSOR_NOISE_STD
 #: The PI observer's design in every run with one: weighted by the sensor noise. Pole placement, the paper model's
-#: default, is too fast for it: 4.9 % off paper-3's 5 N thrust bias, the one-rate Kalman design 3.0 % (README
-#: "Altitude noise"); the closed loop's Kalman design is now the two-rate one, 1.3 % here (REPRODUCTION.md).
+#: default, is too fast for it: 4.9 % off paper-3's 5 N thrust bias, the one-rate Kalman design 3.0 %
+#: (docs/explanation/control.md "Altitude noise"); the closed loop's Kalman design is now the two-rate one, 1.3 % here
+#: (REPRODUCTION.md).
 OBSERVER_METHOD = "kalman"
 STEP_AXES = ("phi", "theta", "psi")
 STEP_SIZE = {"phi": 0.2, "theta": 0.2, "psi": 0.5}  # rad
@@ -88,12 +87,12 @@ class ReproductionConfig:
     """What to run. ``time_shift`` moves the paper's fault onsets (50-80 s) for short runs (tests).
 
     ``altitude_rate`` (on by default here, off in ``SimulationConfig``): the z PID's rate term from the altitude
-    filter's climb rate instead of the differentiated height estimate (``SimulationConfig.altitude_rate``; README,
-    "Altitude noise"). The differentiated estimate puts the altitude noise into the thrust command, and with it into
-    the true multiplicative thrust fault (alpha - 1) u + beta, which no observer can then follow to 5 %
-    (REPRODUCTION.md, claim 1). ``altitude_rate=False`` flies the reproduction without it, the z PID as it is
-    everywhere else (``reproduce(out, ReproductionConfig(policy=..., altitude_rate=False))``, or ``quadsim
-    reproduce --no-altitude-rate``)."""
+    filter's climb rate instead of the differentiated height estimate (``SimulationConfig.altitude_rate``;
+    docs/explanation/control.md, "Altitude noise"). The differentiated estimate puts the altitude noise into the thrust
+    command, and with it into the true multiplicative thrust fault (alpha - 1) u + beta, which no observer can then
+    follow to 5 % (REPRODUCTION.md, claim 1). ``altitude_rate=False`` flies the reproduction without it, the z PID as it
+    is everywhere else (``reproduce(out, ReproductionConfig(policy=..., altitude_rate=False))``, or ``quadsim reproduce
+    --no-altitude-rate``)."""
 
     seeds: int = 5
     duration: float = 100.0

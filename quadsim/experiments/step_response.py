@@ -1,8 +1,8 @@
 """Closed-loop step responses of the PID channels on the MuJoCo plant (what the PID gains are judged by).
 
-``quadsim steps`` prints the table the README quotes: for each of z, phi, theta, psi a set-point step from hover,
-the others held, RK4 physics at the default step (10 ms), 10 ms control period, no faults or noise; and for x and
-y a step of the held position (:class:`~quadsim.agents.position_hold.PositionHold`, with the position fix) through
+``quadsim steps`` prints the table docs/explanation/control.md quotes: for each of z, phi, theta, psi a set-point step
+from hover, the others held, RK4 physics at the default step (10 ms), 10 ms control period, no faults or noise; and for
+x and y a step of the held position (:class:`~quadsim.agents.position_hold.PositionHold`, with the position fix) through
 the closed loop (:func:`~quadsim.simulation.simulate`).
 """
 
@@ -19,7 +19,7 @@ from quadsim.physics.plant import QuadPlant
 
 __all__ = ["DEFAULT_STEPS", "POSITION_STEPS", "StepMetrics", "position_step_response", "step_response"]
 
-#: Step sizes used for the README table (m for z, rad for the angles).
+#: Step sizes of that table (m for z, rad for the angles).
 DEFAULT_STEPS = {"z": 0.5, "phi": 0.2, "theta": 0.2, "psi": 0.5}
 #: Steps of the held position (m).
 POSITION_STEPS = {"x": 1.0, "y": 1.0}

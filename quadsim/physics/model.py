@@ -60,7 +60,7 @@ FLYWHEEL_MASS = 1e-6
 HOVER_HEIGHT = 1.0
 #: Default physics step (s): RK4 at 10 ms, one step per control period, the cheapest setting whose worst error
 #: against the paper's equations over the validation cases stays within 1e-5 m and 1e-5 rad over 3 s
-#: (``quadsim validate --sweep-dt``; README, "Choosing the physics step").
+#: (``quadsim validate --sweep-dt``; docs/explanation/model.md, "Choosing the physics step").
 DEFAULT_PHYSICS_DT = 0.01
 
 _INTEGRATORS = {

@@ -2,7 +2,7 @@
 
 Every constant the model, the reference equations, the mixer and the linear model use lives in
 :class:`QuadParams`. Each field carries its unit and its source in the dataclass metadata
-(``QuadParams.describe()`` prints the table the README shows).
+(``QuadParams.describe()`` prints the table of docs/explanation/model.md).
 
 Two presets are provided (see ``../shared/paper/NOTES.md``):
 

@@ -224,7 +224,7 @@ def cheapest_step(rows: list[dict]) -> dict | None:
 
 
 def sweep_table(rows: list[dict]) -> str:
-    """The sweep as a Markdown table (the README's)."""
+    """The sweep as a Markdown table (the one in docs/explanation/model.md)."""
     lines = [
         "| integrator | physics step | worst position error | worst attitude error | cost per simulated s | "
         "cost vs RK4 1 ms | within 1e-5 |",

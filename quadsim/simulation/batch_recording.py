@@ -41,8 +41,8 @@ batch's size multiplies; so the batch goes out as Arrow record batches of many e
 (``RecordingStream.send_record_batch``), with one temporal entity per vehicle and the 3D scene shared by all.
 What remains is the data: about half a microsecond per vehicle and control period at every period on the 2-core
 development machine (``quadsim bench recording --batch 256``, 256 paper-1 flights of 20 s, against their simulation; the
-README has the line); ``every=10`` costs half of that, since the blueprint, the static parts and the file's
-fsync do not thin.
+docs/explanation/performance.md has the line); ``every=10`` costs half of that, since the blueprint, the static parts
+and the file's fsync do not thin.
 """
 
 from __future__ import annotations
