@@ -48,7 +48,7 @@ from scipy.signal import cont2discrete
 from quadsim.control.feedback_linearization import channel_damping, generalised_input
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
-from quadsim.physics.rotations import wrap_angle
+from quadsim.physics.rotations import compiled
 
 __all__ = [
     "AXES",
@@ -256,14 +256,8 @@ class PID:
         self.gains = gains
         self.dt = float(dt)
         self.angle = np.asarray(angle, dtype=bool)
-        self._wraps = bool(self.angle.any())  # once, not twice per update
         self._alpha = dt / (np.asarray(gains.derivative_tau, dtype=float) + dt)
-        # dt as a 0-d array: NumPy 2 takes a Python float operand more slowly (about 0.3 us a call), same arithmetic
-        self._dt = np.array(self.dt)
         self.reset()
-
-    def _wrap(self, value: np.ndarray) -> np.ndarray:
-        return np.where(self.angle, wrap_angle(value), value) if self._wraps else value
 
     def reset(self, ids: np.ndarray | None = None) -> None:
         """Clear the integral and the derivative filter: of every element, or of rows ``ids`` of the leading axis.
@@ -273,59 +267,64 @@ class PID:
         if ids is None or self.integral is None:
             self.integral = self.rate = self._last = self._started = None
             self.saturated = np.zeros((), dtype=bool)
-            self._all_started = False
             return
         for state in (self.integral, self.rate, self._last, self._started, self.saturated):
             state[ids] = 0
-        self._all_started = False
-
-    def _differences(self, reference: np.ndarray, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(measured increment, error), each wrapped where ``angle``: y - y_last and r - y."""
-        shape = self._last.shape
-        if not (self._wraps and reference.shape == shape and measurement.shape == shape):
-            return self._wrap(measurement - self._last), self._wrap(reference - measurement)
-        # Both side by side in one (2, ...) array, wrapped by one set of calls: the same elementwise arithmetic as
-        # wrap_angle and np.where on each (the angle mask pre-broadcast: NumPy takes equal shapes faster than a
-        # broadcast), in half the NumPy calls.
-        pair = np.empty((2, *shape))
-        np.subtract(measurement, self._last, out=pair[0, ...])  # [0, ...]: a view, also of 0-d state
-        np.subtract(reference, measurement, out=pair[1, ...])
-        pair = np.where(self._pair_angle, wrap_angle(pair), pair)
-        return pair[0], pair[1]
 
     def update(self, reference, measurement, rate=None):
-        g = self.gains
+        """One control period: v = Kp e + Ki I - Kd d, clipped to the limits (class docstring; the arithmetic,
+        compiled over the elements, is :func:`quadsim.simulation.kernels.pid_update`)."""
         measurement = np.asarray(measurement, dtype=float)
         if self.integral is None:
-            shape = np.broadcast_shapes(measurement.shape, np.shape(g.kp), self.angle.shape)
-            self.integral, self.rate, self._last = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-            self._started = np.zeros(shape, dtype=bool)
-            self._pair_angle = np.broadcast_to(self.angle, (2, *shape)).copy()
-        increment, error = self._differences(np.asarray(reference, dtype=float), measurement)
-        raw = increment / self._dt
-        filtered = self.rate + self._alpha * (raw - self.rate)
-        # Once every element has a previous measurement, np.where(started, filtered, rate) is filtered: skip it.
-        self.rate = filtered if self._all_started else np.where(self._started, filtered, self.rate)
-        same = measurement.shape == self._last.shape
-        self._last = measurement.copy() if same else np.broadcast_to(measurement, self._last.shape).copy()
-        if not self._all_started:
-            self._started[...] = True
-            self._all_started = True
-        derivative = self.rate
-        if rate is not None:  # an estimated rate where one is given (finite), the differentiated measurement elsewhere
-            rate = np.asarray(rate, dtype=float)
-            derivative = np.where(np.isfinite(rate), rate, self.rate)
-        unclipped = g.kp * error + g.ki * self.integral - g.kd * derivative
-        out = np.minimum(np.maximum(unclipped, g.output_min), g.output_max)
-        self.saturated = out != unclipped
-        # Conditional integration: integrate unless the output is at a limit and the error pushes further (no output
-        # at a limit: every element integrates, and the hold mask is not needed).
-        grown = self.integral + error * self._dt
-        if np.count_nonzero(self.saturated):  # a direct C call: several times cheaper than .any() on a few elements
-            hold = self.saturated & ((error > 0) == (unclipped > out)) & (error != 0)
-            grown = np.where(hold, self.integral, grown)
-        self.integral = grown
+            self._allocate(measurement.shape)
+        shape = self.integral.shape
+        has_rate = rate is not None
+        out, saturated = np.empty(shape), np.empty(shape, dtype=bool)
+        compiled().pid_update(
+            _flat(reference, shape),
+            _flat(measurement, shape),
+            _flat(rate, shape) if has_rate else _NO_RATE,
+            has_rate,
+            *self._flat_gains,
+            self.dt,
+            self.integral.reshape(-1),
+            self.rate.reshape(-1),
+            self._last.reshape(-1),
+            self._started.reshape(-1),
+            out.reshape(-1),
+            saturated.reshape(-1),
+        )  # fmt: skip (the state's flat views, taken here: a copied PID's state stays its own)
+        self.saturated = saturated
         return out if out.ndim else float(out)
+
+    def _allocate(self, measurement_shape: tuple[int, ...]) -> None:
+        """The state (zeros, not started; C-contiguous, updated in place through flat views) in the shape of
+        measurements, gains and the angle mask broadcast, and the mask, gains, limits and filter constants broadcast
+        to it, flat, as the kernel takes them."""
+        g = self.gains
+        shape = np.broadcast_shapes(measurement_shape, np.shape(g.kp), self.angle.shape)
+        self.integral, self.rate, self._last = np.zeros(shape), np.zeros(shape), np.zeros(shape)
+        self._started = np.zeros(shape, dtype=bool)
+        self._flat_gains = tuple(
+            np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=dtype), shape)).reshape(-1)
+            for x, dtype in (
+                (self.angle, bool), (g.kp, float), (g.ki, float), (g.kd, float), (g.output_min, float),
+                (g.output_max, float), (self._alpha, float),
+            )
+        )  # fmt: skip
+
+
+#: The kernel's ``rate`` where the caller gives none (not read).
+_NO_RATE = np.empty(0)
+
+
+def _flat(value, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` (float64) broadcast to ``shape``, as a flat array (a view where it already has that shape and is
+    contiguous)."""
+    value = np.asarray(value, dtype=float)
+    if value.shape != shape:
+        value = np.broadcast_to(value, shape)
+    return np.ascontiguousarray(value).reshape(-1)
 
 
 class AttitudeAltitudePID:

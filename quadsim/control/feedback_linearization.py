@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadsim.physics.params import QuadParams
+from quadsim.physics.rotations import compiled
 
 __all__ = ["MIN_TILT_COSINE", "channel_damping", "coupled_torques", "generalised_input"]
 
@@ -60,4 +61,9 @@ def coupled_torques(v_eta: np.ndarray, inertia: np.ndarray, omega: np.ndarray) -
     eq (27) for an inertia tensor with products of inertia (module docstring)."""
     v_eta, inertia, omega = (np.asarray(a, dtype=float) for a in (v_eta, inertia, omega))
     j_omega = np.einsum("...ij,...j->...i", inertia, omega)
-    return np.einsum("...ij,...j->...i", inertia, v_eta) + np.cross(omega, j_omega)
+    tau = np.einsum("...ij,...j->...i", inertia, v_eta)
+    if omega.ndim != 2 or j_omega.shape != omega.shape:
+        return tau + np.cross(omega, j_omega)
+    gyroscopic = np.empty(omega.shape)
+    compiled().cross(omega, j_omega, gyroscopic)  # (N, 3) rows: np.cross's products and differences, compiled
+    return tau + gyroscopic

@@ -32,6 +32,19 @@ __all__ = [
 _PI, _TWO_PI = np.array(math.pi), np.array(2 * math.pi)
 
 
+_KERNELS = []
+
+
+def compiled():
+    """:mod:`quadsim.simulation.kernels`, imported at the first call (its package imports the loop, which imports
+    this module and the controllers: a module-level import would be circular)."""
+    if not _KERNELS:
+        from quadsim.simulation import kernels
+
+        _KERNELS.append(kernels)
+    return _KERNELS[0]
+
+
 def wrap_angle(angle):
     """Angle(s) (rad) wrapped to [-pi, pi): floats or arrays."""
     if isinstance(angle, np.ndarray) and angle.dtype == np.float64:
@@ -47,17 +60,6 @@ def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
 def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
     """scipy/Rerun (x, y, z, w) -> MuJoCo (w, x, y, z)."""
     return np.roll(np.asarray(q, dtype=float), 1, axis=-1)
-
-
-#: The ten products of quaternion entries (w, x, y, z) = (0, 1, 2, 3) that the closed form of :func:`euler_from_quat`
-#: needs, as (left, right) factor indices: wx, wz, xx, yy, wy, then yz, xy, yy, zz, zx, so that products[:5] +
-#: _EULER_SIGN * products[5:] is [wx + yz, wz + xy, xx + yy, yy + zz, wy - zx] in two ufunc calls (a - b is a + (-b)
-#: exactly in IEEE arithmetic, and so is the product with +-1: the bits of the sums written out, in fewer NumPy calls).
-_EULER_FACTORS = np.array([[0, 0, 1, 2, 0, 2, 1, 2, 3, 3], [1, 3, 1, 2, 2, 3, 2, 2, 3, 1]])
-_EULER_SIGN = np.array([1.0, 1.0, 1.0, 1.0, -1.0])
-#: 2, 1 and -1 as 0-d float64 arrays: NumPy 2 takes a Python float operand more slowly than a 0-d array (about
-#: 0.3 us per ufunc call); the arithmetic is the same for float64 arrays.
-_TWO, _ONE, _MINUS_ONE = np.array(2.0), np.array(1.0), np.array(-1.0)
 
 
 def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -87,15 +89,16 @@ def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.
             return angles
         out[...] = angles
         return out
-    # The same products, sums and ufuncs as the formulas above, elementwise, batched into few NumPy calls (the
-    # per-call overhead, not the arithmetic, is the cost at a few vehicles).
-    factors = q[..., _EULER_FACTORS]  # (..., 2, 10)
-    products = factors[..., 0, :] * factors[..., 1, :]
-    s = _TWO * (products[..., :5] + _EULER_SIGN * products[..., 5:])
+    # The same products, sums and libm calls as the formulas above, compiled over the rows (tests/test_kernels.py:
+    # the bits of NumPy's arctan2 and arcsin); NumPy's per-call overhead, not the arithmetic, cost at a few rows.
     if out is None:
         out = np.empty((*q.shape[:-1], 3))
-    np.arctan2(s[..., 0:2], _ONE - s[..., 2:4], out=out[..., 0::2])  # phi, psi
-    np.arcsin(np.minimum(np.maximum(s[..., 4], _MINUS_ONE), _ONE), out=out[..., 1])  # np.clip's bits, no wrapper
+    if q.ndim == 2 and out.ndim == 2:
+        compiled().euler_from_quat(q, out)
+        return out
+    rows = np.empty((math.prod(q.shape[:-1]), 3))
+    compiled().euler_from_quat(q.reshape(-1, 4), rows)
+    out[...] = rows.reshape(out.shape)
     return out
 
 

@@ -68,6 +68,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, wrap_angle
 from quadsim.physics.vehicle_arrays import VehicleArrays
+from quadsim.simulation import kernels
 from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import WindBatch, WindModel
 from quadsim.simulation.random_streams import NormalStreams
@@ -93,8 +94,6 @@ Reference = Callable[[float], np.ndarray]
 FLY_AWAY = 50.0
 #: Height (m) at or below which the vehicle has hit the floor.
 CRASH_HEIGHT = 0.05
-#: It and the flip threshold as 0-d arrays for the per-period tests (NumPy 2 takes them faster than Python floats).
-_CRASH_HEIGHT, _HALF = np.array(CRASH_HEIGHT), np.array(0.5)
 _ONE_PERIOD = np.array(1, dtype=np.int64)  # k += 1 as a 0-d int64: NumPy 2 adds it faster than a Python int
 #: Second entropy word of the wind's seed sequence, SeedSequence([seed, 1]): independent of the sensor noise.
 _WIND_STREAM = 1
@@ -1232,21 +1231,18 @@ class ClosedLoop:
 
     def _terminate(self, stepped: np.ndarray) -> None:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
-        qpos, qvel = self.plant.qpos, self.plant.qvel
-        non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1))
-        non_finite |= self.plant.failed()
-        crash = qpos[:, 2] <= _CRASH_HEIGHT
-        # body z . world z = 1 - 2 (x^2 + y^2) <= 0, quat (w, x, y, z); the row sum of two squares is x^2 + y^2 exactly
-        flip = np.square(qpos[:, 4:6]).sum(axis=1) >= _HALF
-        bad = non_finite | crash
-        bad |= flip
-        # Fly-away: some axis of the offset from the start beyond the limit, tested per axis (equal shapes) and reduced
-        # to vehicles only when one is (a NaN offset is a non-finite state, and stopped as that first)
-        beyond = np.abs(qpos[:, 0:3] - self._start) > self._fly_away3 if self._limited else None
+        # non-finite, crash, flip (body z . world z = 1 - 2 (x^2 + y^2) <= 0) and fly-away (some axis of the offset
+        # from the start beyond the limit), compiled over the vehicles: kernels.termination
+        n = stepped.shape[0]
+        non_finite, crash, flip, away = (np.empty(n, dtype=bool) for _ in range(4))
+        bad = kernels.termination(self.plant.qpos, self.plant.qvel, self._start, self._fly_away3, self._limited,
+                                  CRASH_HEIGHT, non_finite, crash, flip, away)  # fmt: skip
+        failed = self.plant.failed()
         # np.count_nonzero: a direct C call, several times cheaper than .any() on a few vehicles
-        if not np.count_nonzero(bad) and (beyond is None or not np.count_nonzero(beyond)):
+        if not bad and not np.count_nonzero(failed):
             return
-        away = beyond.any(axis=1) if beyond is not None else None
+        non_finite |= failed
+        away = away if self._limited else None
         for mask, reason in (
             (non_finite, "non-finite state"),
             (crash, "crash: hit the floor"),

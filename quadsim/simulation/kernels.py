@@ -1,0 +1,157 @@
+"""The compiled per-period arithmetic: Numba kernels over the (N, ...) arrays of the closed loop.
+
+One vehicle (N = 1) and a batch run the same kernel; each kernel does, element by element, the same IEEE operations
+in the same order as the NumPy sequence it replaces, so that every rollout stays bit-identical
+(``tests/test_kernels.py`` checks each against that NumPy sequence, and the transcendentals, ``atan2`` and ``asin``,
+against NumPy's ufuncs over many random inputs). What a kernel saves is NumPy's per-call overhead on arrays of a few
+rows, not arithmetic.
+
+Compiled with ``numba.njit(cache=True)``: the machine code is cached beside this file in ``__pycache__``, or, where
+the package directory is not writable (a read-only install), in Numba's per-user cache directory
+(``$NUMBA_CACHE_DIR`` when set, else ``~/.cache/numba`` style locations), which Numba picks by itself.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["cross", "euler_from_quat", "pid_update", "rate_torques", "termination"]
+
+
+@numba.njit(cache=True)
+def euler_from_quat(q: np.ndarray, out: np.ndarray) -> None:
+    """ZYX Euler angles (phi, theta, psi) (rad) of unit quaternions ``q`` (N, 4) (w, x, y, z), written into ``out``
+    (N, 3)::
+
+        phi   = atan2(2 (w x + y z), 1 - 2 (x^2 + y^2))
+        theta = asin(clip(2 (w y - z x), -1, 1))
+        psi   = atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))
+
+    (a NaN argument stays NaN through the clip, as with ``np.minimum`` / ``np.maximum``).
+    """
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        s = 2.0 * (w * y - z * x)
+        if s < -1.0:
+            s = -1.0
+        elif s > 1.0:
+            s = 1.0
+        out[i, 0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+        out[i, 1] = math.asin(s)
+        out[i, 2] = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@numba.njit(cache=True)
+def _wrap(angle: float) -> float:
+    """``angle`` (rad) wrapped to [-pi, pi): (angle + pi) mod 2 pi - pi, mod with the sign of the divisor (NumPy's
+    and Python's ``%``)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def pid_update(
+    reference, measurement, rate, has_rate, angle, kp, ki, kd, lo, hi, alpha, dt,
+    integral, filtered_rate, last, started, out, saturated,
+) -> None:  # fmt: skip
+    """One period of :class:`~quadsim.agents.pid.PID` on M channels (flat (M,) arrays; state updated in place).
+
+    Per channel, with wrap(.) to [-pi, pi) where ``angle``::
+
+        e = wrap(r - y),   dy = wrap(y - y_last),   d = d + alpha (dy / dt - d)   (only once y_last exists)
+        u = Kp e + Ki I - Kd d'    (d' = the given ``rate`` where ``has_rate`` and it is finite, else d)
+        v = min(max(u, v_min), v_max),   saturated = v != u
+        I = I + e dt   unless saturated and (e > 0) == (u > v) and e != 0   (conditional integration)
+
+    Units: v in m/s^2 or rad/s^2, e in m or rad, dt in s, alpha = dt / (tau_d + dt) (1).
+    """
+    for i in range(measurement.shape[0]):
+        y = measurement[i]
+        dy = y - last[i]
+        e = reference[i] - y
+        if angle[i]:
+            dy = _wrap(dy)
+            e = _wrap(e)
+        d = filtered_rate[i]
+        if started[i]:
+            d = d + alpha[i] * (dy / dt - d)
+            filtered_rate[i] = d
+        last[i] = y
+        started[i] = True
+        if has_rate and math.isfinite(rate[i]):
+            d = rate[i]
+        u = kp[i] * e + ki[i] * integral[i] - kd[i] * d
+        v = u
+        if v < lo[i]:
+            v = lo[i]
+        if v > hi[i]:
+            v = hi[i]
+        out[i] = v
+        sat = v != u
+        saturated[i] = sat
+        if not (sat and ((e > 0) == (u > v)) and e != 0):
+            integral[i] = integral[i] + e * dt
+
+
+@numba.njit(cache=True)
+def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out`` (N, 3) = a x b of (N, 3) arrays: (a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0), as ``np.cross``."""
+    for i in range(a.shape[0]):
+        a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
+        out[i, 0] = a1 * b2 - a2 * b1
+        out[i, 1] = a2 * b0 - a0 * b2
+        out[i, 2] = a0 * b1 - a1 * b0
+
+
+@numba.njit(cache=True)
+def rate_torques(v_rates: np.ndarray, inertia: np.ndarray, omega: np.ndarray, out: np.ndarray) -> None:
+    """The rate loop's torques of a diagonal inertia J = diag(``inertia``) (3,) (kg m^2), into ``out`` (N, 3)::
+
+        tau = J v + omega x (J omega)   (N m)
+
+    for angular accelerations ``v_rates`` (N, 3, rad/s^2) and body rates ``omega`` (N, 3, rad/s).
+    """
+    jx, jy, jz = inertia[0], inertia[1], inertia[2]
+    for i in range(omega.shape[0]):
+        w0, w1, w2 = omega[i, 0], omega[i, 1], omega[i, 2]
+        h0, h1, h2 = w0 * jx, w1 * jy, w2 * jz
+        out[i, 0] = jx * v_rates[i, 0] + (w1 * h2 - w2 * h1)
+        out[i, 1] = jy * v_rates[i, 1] + (w2 * h0 - w0 * h2)
+        out[i, 2] = jz * v_rates[i, 2] + (w0 * h1 - w1 * h0)
+
+
+@numba.njit(cache=True)
+def termination(qpos, qvel, start, fly_away3, limited, crash_height, non_finite, crash, flip, away) -> int:
+    """The termination tests of the N vehicles (boolean (N,) outputs), and how many vehicles fail any of them.
+
+    ::
+
+        non_finite:  sum(qpos) + sum(qvel) is not finite (row sums in index order, as NumPy's row sums of an
+                     (N, 7) and an (N, 6) array: an overflow gives the same verdict)
+        crash:       z <= crash_height (m)
+        flip:        x^2 + y^2 >= 1/2 of the quaternion (w, x, y, z) = qpos[3:7], i.e. body z . world z <= 0
+        away:        |p_j - start_j| > fly_away3_j (m) for some axis j (only where ``limited``)
+    """
+    count = 0
+    for i in range(qpos.shape[0]):
+        sp = qpos[i, 0]
+        for j in range(1, qpos.shape[1]):
+            sp += qpos[i, j]
+        sv = qvel[i, 0]
+        for j in range(1, qvel.shape[1]):
+            sv += qvel[i, j]
+        nf = not math.isfinite(sp + sv)
+        cr = qpos[i, 2] <= crash_height
+        fl = qpos[i, 4] * qpos[i, 4] + qpos[i, 5] * qpos[i, 5] >= 0.5
+        aw = False
+        if limited:
+            for j in range(3):
+                if abs(qpos[i, j] - start[i, j]) > fly_away3[i, j]:
+                    aw = True
+        non_finite[i], crash[i], flip[i], away[i] = nf, cr, fl, aw
+        if nf or cr or fl or aw:
+            count += 1
+    return count

@@ -1,0 +1,219 @@
+"""The compiled per-period kernels (quadsim.simulation.kernels) give NumPy's bits: each kernel against the NumPy
+sequence it replaces, over many random inputs (fixed seeds), edge values included; the transcendentals first."""
+
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadsim.physics.rotations import wrap_angle
+from quadsim.simulation import kernels
+
+M = 200_000
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> None:
+    """Bit-identical (NaNs where NaNs, signed zeros alike)."""
+    assert a.shape == b.shape
+    assert np.array_equal(np.ascontiguousarray(a).view(np.uint8), np.ascontiguousarray(b).view(np.uint8))
+
+
+def _unit_quats(rng: np.random.Generator, n: int) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[: n // 10, 1:3] = 0.0  # pure yaw: phi and theta at atan2(0, 1), asin(0)
+    q[n // 10 : n // 5, 0] = q[n // 10 : n // 5, 2] = np.sqrt(0.5)  # gimbal lock: asin at the clip, +-1
+    q[n // 10 : n // 5, 1] = q[n // 10 : n // 5, 3] = 0.0
+    return q
+
+
+def test_transcendentals_match_numpy_bit_for_bit() -> None:
+    """atan2 and asin in a kernel (libm through Numba) give the bits of np.arctan2 and np.arcsin."""
+    rng = np.random.default_rng(0)
+    y = np.concatenate([rng.normal(size=M), rng.uniform(-1, 1, M) * 1e-300, [0.0, -0.0, 1.0, -1.0, np.inf, np.nan]])
+    q = np.zeros((y.size, 4))  # phi = atan2(2 (w x + y z), 1 - 2 (x^2 + y^2)) = atan2(y, -1) (general (y, x): below)
+    out = np.empty((y.size, 3))
+    q[:, 0], q[:, 1] = 0.5 * y, 1.0
+    kernels.euler_from_quat(q, out)
+    w, x, zero = q[:, 0], q[:, 1], q[:, 2]
+    _same(out[:, 0], np.arctan2(2.0 * (w * x + zero * zero), 1.0 - 2.0 * (x * x + zero * zero)))
+    s = np.clip(np.concatenate([rng.uniform(-1, 1, M), rng.uniform(-1, 1, M) * 1e-8, [0.0, -0.0, 1.0, -1.0]]), -1, 1)
+    q = np.zeros((s.size, 4))
+    q[:, 0], q[:, 2] = 1.0, 0.5 * s  # theta = asin(2 (w y - z x)) = asin(s)
+    out = np.empty((s.size, 3))
+    kernels.euler_from_quat(q, out)
+    _same(out[:, 1], np.arcsin(s))
+
+
+def test_euler_from_quat_is_numpy_formula() -> None:
+    rng = np.random.default_rng(1)
+    q = _unit_quats(rng, M)
+    q[-1] = np.nan
+    w, x, y, z = q.T
+    expected = np.stack(
+        [
+            np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)),
+            np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0)),
+            np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)),
+        ],
+        axis=1,
+    )
+    out = np.empty((M, 3))
+    kernels.euler_from_quat(q, out)
+    _same(out, expected)
+    strided = np.zeros((M, 10))  # a view into a wider array, as the loop's measurement
+    kernels.euler_from_quat(np.ascontiguousarray(q), strided[:, 4:7])
+    _same(strided[:, 4:7], expected)
+
+
+def test_wrap_is_numpy_remainder() -> None:
+    """The PID's wrap (through a kernel run with every channel an angle) is wrap_angle's bits."""
+    rng = np.random.default_rng(2)
+    a = np.concatenate([rng.normal(scale=10, size=M), [math.pi, -math.pi, 0.0, -0.0, 3 * math.pi, 1e17, -1e-300]])
+    n = a.size
+    ones, zeros = np.ones(n), np.zeros(n)
+    e = np.empty(n)
+    started = np.zeros(n, dtype=bool)
+    integral = np.zeros(n)
+    # kp = 1, others 0, wide limits: out = e = wrap(r - y) with y = 0
+    kernels.pid_update(a, zeros, zeros, False, np.ones(n, bool), ones, zeros, zeros, -np.inf * ones,
+                       np.inf * ones, ones, 0.01, integral, np.zeros(n), np.zeros(n), started, e,
+                       np.zeros(n, bool))  # fmt: skip
+    _same(e, wrap_angle(a))
+
+
+def _numpy_pid(r, y, rate, angle, kp, ki, kd, lo, hi, alpha, dt, integral, d, last, started):
+    """The NumPy sequence of PID.update (elementwise)."""
+
+    def wrap(v):
+        return np.where(angle, wrap_angle(v), v)
+
+    inc, err = wrap(y - last), wrap(r - y)
+    filtered = d + alpha * (inc / dt - d)
+    d = np.where(started, filtered, d)
+    deriv = d if rate is None else np.where(np.isfinite(rate), rate, d)
+    u = kp * err + ki * integral - kd * deriv
+    out = np.minimum(np.maximum(u, lo), hi)
+    sat = out != u
+    hold = sat & ((err > 0) == (u > out)) & (err != 0)
+    integral = np.where(hold, integral, integral + err * dt)
+    return out, sat, integral, d, y.copy()
+
+
+@pytest.mark.parametrize("with_rate", [False, True])
+def test_pid_update_is_numpy_sequence(with_rate: bool) -> None:
+    """Over many random channels and periods (some saturating, some not started, NaN rates): the same bits."""
+    rng = np.random.default_rng(3)
+    n, dt = 5000, 0.01
+    angle = rng.random(n) < 0.5
+    kp, ki, kd = rng.uniform(0, 50, n), rng.uniform(0, 20, n), rng.uniform(0, 10, n)
+    hi = rng.uniform(0.5, 5, n)
+    lo = -hi
+    alpha = dt / (rng.uniform(0, 0.05, n) + dt)
+    state = [np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n, bool)]  # integral, rate, last, started
+    ref = [s.copy() for s in state]
+    for k in range(20):
+        r, y = rng.normal(scale=4, size=n), rng.normal(scale=4, size=n)
+        r[rng.random(n) < 0.05] = y[rng.random(n) < 0.05] = 0.0
+        rate = rng.normal(size=n) if with_rate else None
+        if with_rate:
+            rate[rng.random(n) < 0.3] = np.nan
+        if k == 10:  # some channels reset: not started again
+            for s in state + ref:
+                s[: n // 3] = 0
+        out, sat = np.empty(n), np.empty(n, bool)
+        kernels.pid_update(r, y, rate if with_rate else np.empty(0), with_rate, angle, kp, ki, kd, lo, hi, alpha,
+                           dt, *state, out, sat)  # fmt: skip
+        eout, esat, ref[0], ref[1], ref[2] = _numpy_pid(r, y, rate, angle, kp, ki, kd, lo, hi, alpha, dt, *ref)
+        ref[3][...] = True
+        _same(out, eout)
+        _same(sat, esat)
+        for s, e in zip(state, ref, strict=True):
+            _same(s, e)
+    assert 0 < np.count_nonzero(sat) < n  # both branches of the conditional integration were taken
+
+
+def test_cross_and_rate_torques_are_numpy() -> None:
+    rng = np.random.default_rng(4)
+    a, b, v = rng.normal(size=(3, M, 3)) * rng.uniform(1e-3, 1e3, size=(3, M, 1))
+    inertia = np.array([0.0347563, 0.0458929, 0.0977])
+    out = np.empty((M, 3))
+    kernels.cross(a, b, out)
+    _same(out, np.cross(a, b))
+    kernels.rate_torques(v, inertia, a, out)
+    tau = inertia * v
+    tau += np.cross(a, a * inertia)
+    _same(out, tau)
+
+
+def test_termination_is_numpy_tests() -> None:
+    rng = np.random.default_rng(5)
+    n = 20_000
+    qpos, qvel = rng.normal(scale=3, size=(n, 7)), rng.normal(size=(n, 6))
+    qpos[:, 3:7] /= np.linalg.norm(qpos[:, 3:7], axis=1, keepdims=True)
+    qpos[rng.random(n) < 0.01, rng.integers(0, 7)] = np.nan
+    qvel[rng.random(n) < 0.01, rng.integers(0, 6)] = np.inf
+    qpos[:10, :3] = [1e308, 1e308, -1e308]  # a row sum that overflows in index order and not in others
+    start = rng.normal(size=(n, 3))
+    fly3 = np.repeat(rng.uniform(2, 8, n)[:, None], 3, axis=1)
+    masks = [np.empty(n, bool) for _ in range(4)]
+    count = kernels.termination(qpos, qvel, start, fly3, True, 0.05, *masks)
+    with np.errstate(over="ignore"):
+        non_finite = ~np.isfinite(qpos.sum(axis=1) + qvel.sum(axis=1))
+    crash = qpos[:, 2] <= 0.05
+    flip = np.square(qpos[:, 4:6]).sum(axis=1) >= 0.5
+    away = (np.abs(qpos[:, 0:3] - start) > fly3).any(axis=1)
+    for got, want in zip(masks, (non_finite, crash, flip, away), strict=True):
+        _same(got, want)
+    assert count == np.count_nonzero(non_finite | crash | flip | away)
+    assert kernels.termination(qpos, qvel, start, fly3, False, 0.05, *masks) == np.count_nonzero(
+        non_finite | crash | flip
+    )
+    assert not masks[3].any()
+
+
+def _run_read_only(directory: Path, argv: list[str], **kwargs) -> subprocess.CompletedProcess:
+    """Run ``argv`` with ``directory`` read-only: by its mode, or, for root (whom modes do not stop), as a read-only
+    bind mount in a private mount namespace (skips where neither is possible)."""
+    if os.geteuid() != 0:
+        directory.chmod(0o555)
+        try:
+            return subprocess.run(argv, capture_output=True, text=True, timeout=600, **kwargs)
+        finally:
+            directory.chmod(0o755)
+    if shutil.which("unshare") is None:
+        pytest.skip("running as root without unshare: no way to make a directory read-only")
+    d = shlex.quote(str(directory))
+    script = f"mount --bind {d} {d} && mount -o remount,bind,ro {d} || exit 97; exec {shlex.join(argv)}"
+    run = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=600, **kwargs)
+    if run.returncode == 97 or "unshare failed" in run.stderr:
+        pytest.skip(f"running as root and no read-only bind mount here: {run.stderr.strip()}")
+    return run
+
+
+def test_kernels_load_from_a_read_only_install(tmp_path: Path) -> None:
+    """The kernels' module in a read-only directory (as in a read-only install) imports, compiles and runs: Numba,
+    unable to write its cache beside the module, caches in the user's cache directory instead (cold, then warm)."""
+    site, home = tmp_path / "site", tmp_path / "home"
+    site.mkdir()
+    shutil.copy(kernels.__file__, site / "kernels.py")
+    code = (
+        "import sys, numpy as np; sys.path.insert(0, sys.argv[1]); import kernels as k; "
+        "o = np.empty((1, 3)); k.euler_from_quat(np.array([[1.0, 0, 0, 0]]), o); print(o.tolist())"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
+    env |= {"HOME": str(home), "XDG_CACHE_HOME": str(home / ".cache"), "PYTHONDONTWRITEBYTECODE": "1"}
+    for _ in range(2):  # cold cache, then warm
+        run = _run_read_only(site, [sys.executable, "-c", code, str(site)], env=env, cwd=tmp_path)
+        assert run.returncode == 0, run.stderr
+        assert run.stdout.strip() == "[[0.0, 0.0, 0.0]]"
+    assert sorted(site.iterdir()) == [site / "kernels.py"]  # nothing written beside the module
+    assert list(home.rglob("kernels.euler_from_quat*.nbi"))  # the cache index in the user's cache directory
