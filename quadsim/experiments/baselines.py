@@ -6,8 +6,18 @@ whole vehicle; this module trains SB3's PPO or SAC on them over one batch of ``n
 (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`, the env's own defaults) and measures what counts there: the
 **success rate** (``info["is_success"]`` at the end of an episode, :mod:`quadsim.envs.tasks`).
 
-Settings (:data:`BASELINES`, per algorithm; ``--total-steps``, ``--n-envs``, ``--eval-episodes`` override)
---------------------------------------------------------------------------------------------------------
+Vehicle
+-------
+``--airframe A`` (``airframe=``) flies another vehicle than the env's default plus quad: a preset name
+(:data:`~quadsim.physics.airframe.AIRFRAME_PRESETS`, e.g. ``crazyflie2x``), the path of a TOML file, a mapping or
+an :class:`~quadsim.physics.airframe.Airframe`, passed to the env as its ``airframe=`` keyword, in training and in
+every evaluation. ``config.json`` and ``summary.json`` record it as ``"airframe"``: the preset's name, the
+airframe's fields (:meth:`~quadsim.physics.airframe.Airframe.to_dict`) where it is not a preset, or null for the
+env's default vehicle; either value, passed back as ``airframe=``, makes the env the policy was trained on.
+
+Settings (:data:`BASELINES`, per algorithm, and :data:`ENV_SETTINGS`, per env id; ``--total-steps``, ``--n-envs``,
+``--eval-episodes`` override)
+----------------------------------------------------------------------------------------------------------------
 ``ppo``
     1e6 env steps on 64 envs, rollouts of 128 steps per env (8192 transitions), minibatches of 2048, 10 epochs,
     learning rate 1e-3,
@@ -16,6 +26,10 @@ Settings (:data:`BASELINES`, per algorithm; ``--total-steps``, ``--n-envs``, ``-
 ``sac``
     1.5e5 env steps on 16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per
     vector step), learning rate 1e-3, gamma 0.99, [64, 64] ReLU networks.
+``ppo`` on ``QuadFaultHover-v0`` (:data:`ENV_SETTINGS`)
+    4e5 env steps, rollouts of 64 steps per env (4096 transitions), minibatches of 1024, an evaluation every 5e4:
+    twice the updates per env step. On ``airframe="crazyflie2x"`` (seeds 0, 1, 2) it reached 100 % success at 4e5,
+    2.5e5 and 2.5e5 env steps, where the settings above reached it at 6e5 (seed 0).
 
 Evaluation
 ----------
@@ -37,13 +51,22 @@ import logging
 import os
 import shlex
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["BASELINES", "BaselineConfig", "evaluate_success", "train_baseline"]
+__all__ = [
+    "BASELINES",
+    "ENV_SETTINGS",
+    "BaselineConfig",
+    "airframe_record",
+    "baseline_config",
+    "evaluate_success",
+    "train_baseline",
+]
 
 log = logging.getLogger(__name__)
 #: Seeds of the evaluation episodes start here (training envs are seeded from the run's seed, far below).
@@ -84,21 +107,55 @@ BASELINES = {
     "ppo": BaselineConfig(algo="ppo", n_envs=64),
     "sac": BaselineConfig(algo="sac", n_envs=16, batch_size=256, total_steps=150_000, eval_every=50_000),
 }
+#: What differs from :data:`BASELINES` on one env id, ``(env id, algo) -> fields`` (module docstring, "Settings").
+ENV_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
+    ("QuadFaultHover-v0", "ppo"): {"n_steps": 64, "batch_size": 1024, "total_steps": 400_000, "eval_every": 50_000},
+}
 
 
-def _vec_env(env_id: str, n: int, **kwargs: Any):
+def baseline_config(env_id: str, algo: str, **overrides: Any) -> BaselineConfig:
+    """The settings of ``algo`` on ``env_id``: :data:`BASELINES`, then :data:`ENV_SETTINGS`, then ``overrides``
+    (fields of :class:`BaselineConfig`; None leaves a field as it is)."""
+    if algo not in BASELINES:
+        raise ValueError(f"train --env: algo must be one of {sorted(BASELINES)}, got {algo!r}")
+    changes = ENV_SETTINGS.get((env_id, algo), {}) | {k: v for k, v in overrides.items() if v is not None}
+    return dataclasses.replace(BASELINES[algo], **changes)
+
+
+def _vec_env(env_id: str, n: int, *, airframe: Any = None, **kwargs: Any):
     from quadsim.envs import ENV_IDS
     from quadsim.envs.sb3_vec_env import QuadFaultVecEnv
 
     if env_id not in ENV_IDS:
         raise ValueError(f"train --env: env id must be one of {sorted(ENV_IDS)}, got {env_id!r}")
+    if airframe is not None:  # every registered id takes it (QuadFaultEnv's airframe=), which checks the value
+        kwargs["airframe"] = airframe
     return QuadFaultVecEnv(n, **(ENV_IDS[env_id] | kwargs))
 
 
-def evaluate_success(model: Any, env_id: str, *, episodes: int = 64, seed: int = EVAL_SEED) -> dict[str, float]:
-    """Fly one episode in each of ``episodes`` envs of ``env_id`` (seeds ``seed + i``) with ``model``'s
-    deterministic policy: success rate, mean return, mean final error (m or the axis's unit), crashes."""
-    env = _vec_env(env_id, episodes)
+def airframe_record(airframe: Any) -> str | dict[str, Any] | None:
+    """What ``config.json`` and ``summary.json`` record of the vehicle flown (module docstring): None for the env's
+    default, a preset's name where ``airframe`` is that preset unchanged, else its fields (``Airframe.to_dict``)."""
+    from quadsim.physics.airframe import AIRFRAME_PRESETS, Airframe
+
+    if airframe is None:
+        return None
+    if not isinstance(airframe, Airframe):
+        from quadsim.simulation.loop import SimulationConfig
+
+        airframe = SimulationConfig(airframe=dict(airframe) if isinstance(airframe, Mapping) else airframe).airframe
+    if airframe.name in AIRFRAME_PRESETS and Airframe.preset(airframe.name) == airframe:
+        return airframe.name
+    return airframe.to_dict()
+
+
+def evaluate_success(
+    model: Any, env_id: str, *, episodes: int = 64, seed: int = EVAL_SEED, airframe: Any = None
+) -> dict[str, float]:
+    """Fly one episode in each of ``episodes`` envs of ``env_id`` (seeds ``seed + i``) on ``airframe`` (None: the
+    env's default vehicle) with ``model``'s deterministic policy: success rate, mean return, mean final error (m or
+    the axis's unit), crashes."""
+    env = _vec_env(env_id, episodes, airframe=airframe)
     env.seed(seed)
     obs = env.reset()
     done_once = np.zeros(episodes, dtype=bool)
@@ -147,10 +204,12 @@ def train_baseline(
     total_steps: int | None = None,
     n_envs: int | None = None,
     eval_episodes: int | None = None,
+    airframe: Any = None,
     progress: bool = True,
     command: str | None = None,
 ) -> dict[str, Any]:
-    """Train ``algo`` on ``env_id`` (module docstring); returns the ``summary.json`` content."""
+    """Train ``algo`` on ``env_id`` flying ``airframe`` (None: the env's default vehicle; module docstring,
+    "Vehicle"); returns the ``summary.json`` content."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecMonitor
@@ -161,21 +220,22 @@ def train_baseline(
 
     if env_id not in ENV_IDS:
         raise ValueError(f"train --env: env id must be one of {sorted(ENV_IDS)}, got {env_id!r}")
-    if algo not in BASELINES:
-        raise ValueError(f"train --env: algo must be one of {sorted(BASELINES)}, got {algo!r}")
+    cfg = baseline_config(env_id, algo, total_steps=total_steps, n_envs=n_envs, eval_episodes=eval_episodes)
     torch.set_num_threads(1)  # small networks: one thread is fastest here (DESIGN.md)
-    cfg = BASELINES[algo]
-    given = (("total_steps", total_steps), ("n_envs", n_envs), ("eval_episodes", eval_episodes))
-    changes = {k: v for k, v in given if v is not None}
-    cfg = dataclasses.replace(cfg, **changes)
     out = Path(out)
+    batch = _vec_env(env_id, cfg.n_envs, airframe=airframe)  # a bad airframe fails here, before OUT is written
+    flown = batch.task.airframe  # resolved once (a TOML file is read here), flown by every evaluation too
+    vehicle = airframe_record(flown)
     out.mkdir(parents=True, exist_ok=True)
-    env = VecMonitor(_vec_env(env_id, cfg.n_envs), info_keywords=("is_success",))
+    env = VecMonitor(batch, info_keywords=("is_success",))
     env.seed(seed)
     model = _model(cfg, env, seed)
+    flag = "" if airframe is None else f" --airframe {shlex.quote(str(airframe))}"
     _atomic_json(out / "config.json", {
-        "env_id": env_id, "algo": algo, "seed": seed, "config": dataclasses.asdict(cfg), "versions": _versions(),
-        "command": command or f"quadsim train --env {env_id} --algo {algo} --out {shlex.quote(str(out))} --seed {seed}",
+        "env_id": env_id, "airframe": vehicle, "algo": algo, "seed": seed, "config": dataclasses.asdict(cfg),
+        "versions": _versions(),
+        "command": command
+        or f"quadsim train --env {env_id}{flag} --algo {algo} --out {shlex.quote(str(out))} --seed {seed}",
     })  # fmt: skip
     evaluations: list[dict[str, Any]] = []
     best: dict[str, Any] = {"score": None}
@@ -183,7 +243,7 @@ def train_baseline(
 
     def evaluate(steps: int) -> None:
         clock["train_s"] += time.perf_counter() - clock["start"]
-        result = evaluate_success(model, env_id, episodes=cfg.eval_episodes)
+        result = evaluate_success(model, env_id, episodes=cfg.eval_episodes, airframe=flown)
         result |= {"env_steps": steps, "wall_time_s": round(clock["train_s"], 2)}
         evaluations.append(result)
         log.info("%s at %d env steps: success %.2f, return %.1f", env_id, steps, result["success_rate"],
@@ -215,6 +275,7 @@ def train_baseline(
     _atomic_model(model, out / "final_model.zip")
     summary = {
         "env_id": env_id,
+        "airframe": vehicle,
         "algo": algo,
         "seed": seed,
         "env_steps": model.num_timesteps,

@@ -22,7 +22,7 @@ Configs (:data:`CONFIGS`)
     way. Evaluation flies the default loop (observer and FTC on).
 ``fast``
     What reached the yaw spec on this machine at 1-ms physics (seed 0: 16 000 env steps; at the 10-ms default
-    seed 0 did not within 24 000, README "Training to spec"): the same networks, critic rate, gamma and
+    seed 0 did not within 24 000, docs/explanation/learning.md, "Training to spec"): the same networks, critic rate, gamma and
     batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
     the 0.01-rad band too slowly on 1 of 9 evaluation set-points), 15-s episodes (150 agent steps: a 100-s episode
     spends 95 % of its steps at a settled set-point, so short episodes see ten times more set-point changes per env
@@ -44,7 +44,7 @@ Configs (:data:`CONFIGS`)
     the dense -|e| (the paper reward's band, its slope kept). With the dense reward alone the policies kept
     steady-state errors of 0.008-0.009 rad on some set-points (the slope there is 100 times smaller than at 1 rad)
     and crept into the band after 5 s; with the bonus, seeds 0, 1 and 2 settled to 0.001-0.003 rad on average and
-    met every target of ``quadsim evaluate --noise`` (README, "Learning-oriented control").
+    met every target of ``quadsim evaluate --noise`` (docs/explanation/learning.md).
 
 Evaluation during training
 --------------------------
@@ -181,10 +181,10 @@ CONFIGS: dict[str, TrainConfig] = {
     ),
 }
 #: ``batch``: ``fast`` with 8 envs stepped as one batch and 8 gradient steps per vector step (replay ratio 1, as
-#: ``fast``): the same learning per env step, the simulation 8 envs at a time (README, "Training to spec").
+#: ``fast``): the same learning per env step, the simulation 8 envs at a time (docs/explanation/learning.md, "Training to spec").
 CONFIGS["batch"] = dataclasses.replace(CONFIGS["fast"], name="batch", n_envs=8, gradient_steps=8)
 #: ``noise``: ``batch`` with the default sensor noise in training and in the in-training evaluation, and the
-#: :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate as the observation (README, "Learning-oriented
+#: :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate as the observation (docs/explanation/learning.md, "Learning-oriented
 #: control"): the policy for flights with sensor noise, on yaw as trained and on roll and pitch.
 CONFIGS["noise"] = dataclasses.replace(
     CONFIGS["batch"], name="noise", observation="estimate", sensor_noise=True, eval_noise=True
@@ -730,6 +730,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--eval-episodes", type=int, default=None, help="--env: episodes of each evaluation (default 64)"
     )
+    parser.add_argument(
+        "--airframe",
+        default=None,
+        help="--env: the vehicle flown in training and evaluation, passed as the env's airframe= (a preset of "
+        "quadsim.physics.airframe.AIRFRAME_PRESETS, e.g. crazyflie2x, or a .toml file; default the env's plus quad)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -741,13 +747,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--resume and --checkpoint-every apply to QuadFault-v0's training, not to --env baselines")
         summary = train_baseline(
             env_id=args.env, out=args.out, algo=args.algo or "ppo", seed=args.seed, total_steps=args.total_steps,
-            n_envs=args.n_envs, eval_episodes=args.eval_episodes, progress=not args.no_progress, command=command,
+            n_envs=args.n_envs, eval_episodes=args.eval_episodes, airframe=args.airframe,
+            progress=not args.no_progress, command=command,
         )  # fmt: skip
-        brief = {k: summary[k] for k in ("env_id", "algo", "env_steps", "wall_time_s")}
+        brief = {k: summary[k] for k in ("env_id", "airframe", "algo", "env_steps", "wall_time_s")}
         print(json.dumps(brief | {"best": summary["best"], "final": summary["final"]}))
         return 0
     if args.algo == "ppo":
         parser.error("--algo ppo trains the --env baselines; QuadFault-v0's axis task trains with ddpg, td3 or sac")
+    if args.airframe is not None:
+        parser.error("--airframe applies to the --env baselines; QuadFault-v0's axis training flies the paper's quad")
     summary = train(
         out=args.out,
         axis=args.axis,
