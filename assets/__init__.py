@@ -2,7 +2,8 @@
 :mod:`quadsim.physics.model`; the shipped policies, scenarios and campaigns (the benchmark's among them).
 
 The shipped policies' SHA-256 digests are kept beside them, in ``policies/sha256.json`` (:data:`POLICY_DIGESTS`):
-:func:`shipped_policy`, :func:`rotor_fault_policy` and :func:`quadsim.agents.ddpg.load_policy` check a file against
+:func:`shipped_policy`, :func:`rotor_fault_policy`, :func:`crazyflie_hover_policy` and
+:func:`quadsim.agents.ddpg.load_policy` check a file against
 it before it is loaded (a policy archive unpickles objects when it loads: BENCHMARK.md, "Submissions are code").
 """
 
@@ -11,7 +12,14 @@ import json as _json
 from importlib import resources as _resources
 from pathlib import Path as _Path
 
-__all__ = ["POLICY_DIGESTS", "PolicyDigestError", "check_policy_digest", "rotor_fault_policy", "shipped_policy"]
+__all__ = [
+    "POLICY_DIGESTS",
+    "PolicyDigestError",
+    "check_policy_digest",
+    "crazyflie_hover_policy",
+    "rotor_fault_policy",
+    "shipped_policy",
+]
 
 #: The file beside a folder of policies that lists their SHA-256 digests: ``{"NAME.zip": "hex digest", ...}``.
 POLICY_DIGESTS = "sha256.json"
@@ -70,3 +78,11 @@ def rotor_fault_policy() -> _Path:
     ``quadsim/assets/policies/rotors_ppo.zip`` (its training config and evaluation in the ``.json`` beside it),
     checked against its listed digest first (:func:`check_policy_digest`)."""
     return _checked(_Path(str(_resources.files(__name__).joinpath("policies", "rotors_ppo.zip"))))
+
+
+def crazyflie_hover_policy() -> _Path:
+    """Path of the shipped PPO policy of ``QuadFaultHover-v0`` flying the Crazyflie 2.x (``airframe="crazyflie2x"``:
+    collective thrust and body rates, to and at a point within 0.5 m), ``quadsim/assets/policies/hover_cf2x_ppo.zip``
+    (its training config, airframe and evaluation in the ``.json`` beside it), checked against its listed digest
+    first (:func:`check_policy_digest`)."""
+    return _checked(_Path(str(_resources.files(__name__).joinpath("policies", "hover_cf2x_ppo.zip"))))

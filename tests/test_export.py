@@ -32,7 +32,7 @@ from quadsim.physics.params import QuadParams
 from quadsim.simulation import ClosedLoop, SimulationConfig, simulate
 
 POLICIES = Path(__file__).resolve().parents[1] / "assets" / "policies"
-SHIPPED = ("psi_ddpg", "psi_ddpg_noise", "psi_td3", "psi_sac", "rotors_ppo")
+SHIPPED = ("psi_ddpg", "psi_ddpg_noise", "psi_td3", "psi_sac", "rotors_ppo", "hover_cf2x_ppo")
 TOLERANCE = 1e-5
 
 

@@ -68,6 +68,8 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/experiments/baselines.py",
         "quadsim/assets/policies/rotors_ppo.zip",
         "quadsim/assets/policies/rotors_ppo.json",
+        "quadsim/assets/policies/hover_cf2x_ppo.zip",
+        "quadsim/assets/policies/hover_cf2x_ppo.json",
     ):
         assert required in names, required
     # Every package of the source tree is in the wheel (pyproject.toml lists them one by one).
