@@ -357,3 +357,16 @@ def test_gains_command_writes_json_and_header(tmp_path, capsys):
 def test_bad_gains_input_names_the_field(kwargs, match):
     with pytest.raises(ValueError, match=match):
         controller_gains(**kwargs)
+
+
+def test_an_airframe_policy_metadata_describes_its_vehicle(exported):
+    """A policy trained with --airframe (its JSON says which): the metadata's action map is that vehicle's, the
+    collective about its m g between its rotors' summed limits and its inertia."""
+    meta = read_metadata(exported["hover_cf2x_ppo"])
+    frame = Airframe.preset("crazyflie2x")
+    scaling = meta["action_scaling"]
+    assert scaling["mode"] == "thrust_rates" and scaling["vehicle"] == "airframe crazyflie2x"
+    assert scaling["T_h"] == pytest.approx(frame.mass * frame.g)
+    assert scaling["T_max"] == pytest.approx(float(frame.thrust_max.sum()))
+    body = frame.rigid_body()
+    assert scaling["inertia_J"] == pytest.approx([body.Ixx, body.Iyy, body.Izz])

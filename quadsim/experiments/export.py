@@ -369,6 +369,8 @@ def _training_env(sidecar: Mapping[str, Any]) -> tuple[str | None, dict[str, Any
             "ftc": observer,
             "sensor_noise_std": list(DEFAULT_SENSOR_NOISE_STD if config.get("sensor_noise") else (0.0,) * 4),
         }
+    if sidecar.get("airframe") is not None:  # the vehicle the policy was trained on (quadsim train --airframe)
+        kwargs["airframe"] = sidecar["airframe"]
     return str(env_id), kwargs
 
 
@@ -380,9 +382,12 @@ def _action_scaling(task: Any) -> dict[str, Any]:
 
     mode = task.action_mode
     params = task.params
+    airframe = mode.airframe
     units = {"z": "m/s^2", "phi": "rad/s^2", "theta": "rad/s^2", "psi": "rad/s^2"}
-    out: dict[str, Any] = {"mode": mode.name, "vehicle": "QuadParams preset paper (the env's default params)"}
-    hover, low, high = mode.rotor
+    vehicle = "QuadParams preset paper (the env's default params)" if airframe is None else f"airframe {airframe.name}"
+    out: dict[str, Any] = {"mode": mode.name, "vehicle": vehicle}
+    # The plus quad's per-rotor numbers are one float each; an airframe's, one per rotor (quadsim.envs.action_modes).
+    hover, low, high = (np.asarray(x, dtype=float).tolist() if np.ndim(x) else float(x) for x in mode.rotor)
     piecewise = "f = f_h + a (f_max - f_h) for a >= 0, f_h + a (f_h - f_min) for a < 0 (a = 0 hovers)"
     if mode.name == "axis":
         axis = task.axis
@@ -401,18 +406,30 @@ def _action_scaling(task: Any) -> dict[str, Any]:
         out |= {"formula": "v = a * v_max on [z, phi, theta, psi], then eq (27)",
                 "v_max": mode.accel_limit.tolist(), "unit": [units[a] for a in AXES]}  # fmt: skip
     elif mode.name == "thrust_rates":
-        out |= {
-            "formula": "T = 4 f(a_0) with " + piecewise + "; omega* = a_1..3 * rate_limit, tracked by "
-            "tau = J (K (omega* - omega) + D omega) + omega x J omega every control period",
-            "f_h": hover, "f_min": low, "f_max": high, "thrust_unit": "N", "rate_limit": RATE_LIMIT.tolist(),
-            "rate_unit": "rad/s", "rate_gain_K": RATE_GAIN, "inertia_J": list(params.inertia),
-            "damping_D": mode.damping.tolist(),
+        rates = {
+            "rate_limit": RATE_LIMIT.tolist(), "rate_unit": "rad/s", "rate_gain_K": RATE_GAIN,
+            "inertia_J": [float(v) for v in params.inertia], "damping_D": mode.damping.tolist(),
         }  # fmt: skip
+        tracked = "omega* = a_1..3 * rate_limit, tracked by tau = J (K (omega* - omega) + D omega) + omega x J omega "
+        if airframe is None:
+            out |= {"formula": "T = 4 f(a_0) with " + piecewise + "; " + tracked + "every control period",
+                    "f_h": hover, "f_min": low, "f_max": high, "thrust_unit": "N"} | rates  # fmt: skip
+        else:  # the collective about m g, between the rotors' summed limits
+            t_h, t_min, t_max = (float(x) for x in mode.collective)
+            out |= {
+                "formula": "T = T_h + a_0 (T_max - T_h) for a_0 >= 0, T_h + a_0 (T_h - T_min) for a_0 < 0; " + tracked
+                + "every control period",
+                "T_h": t_h, "T_min": t_min, "T_max": t_max, "thrust_unit": "N",
+            } | rates  # fmt: skip
     elif mode.name == "rotors":
-        out |= {
-            "formula": "f_i = f(a_i) with " + piecewise + ", rotor i's thrust (N); u = M f (the mixer, eq 8)",
-            "f_h": hover, "f_min": low, "f_max": high, "thrust_unit": "N", "mixer_M": mode.mixer.matrix.tolist(),
-        }  # fmt: skip
+        rotor = "f_i = f(a_i) with " + piecewise + ", rotor i's thrust (N); "
+        if airframe is None:
+            out |= {"formula": rotor + "u = M f (the mixer, eq 8)", "f_h": hover, "f_min": low, "f_max": high,
+                    "thrust_unit": "N", "mixer_M": mode.mixer.matrix.tolist()}  # fmt: skip
+        else:
+            out |= {"formula": rotor + "u = B f (the airframe's effectiveness), allocated back to the rotors",
+                    "f_h": hover, "f_min": low, "f_max": high, "thrust_unit": "N",
+                    "effectiveness_B": airframe.effectiveness().tolist()}  # fmt: skip
     return out
 
 
