@@ -58,6 +58,7 @@ def test_wheel_contains_assets_and_subpackages(wheel):
         "quadsim/campaigns/runner.py",
         "quadsim/assets/campaigns/quadsim-ftc-v1.toml",
         "quadsim/assets/campaigns/quadsim-ftc-v1.1.toml",
+        "quadsim/assets/campaigns/firefly-rotor-off.toml",
         "quadsim/assets/policies/sha256.json",
         "quadsim/assets/policies/psi_td3.zip",
         "quadsim/assets/policies/psi_sac.zip",

@@ -22,13 +22,13 @@ Configs (:data:`CONFIGS`)
     way. Evaluation flies the default loop (observer and FTC on).
 ``fast``
     What reached the yaw spec on this machine at 1-ms physics (seed 0: 16 000 env steps; at the 10-ms default
-    seed 0 did not within 24 000, docs/explanation/learning.md, "Training to spec"): the same networks, critic rate, gamma and
-    batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept into
-    the 0.01-rad band too slowly on 1 of 9 evaluation set-points), 15-s episodes (150 agent steps: a 100-s episode
+    seed 0 did not within 24 000, docs/explanation/learning.md, "Training to spec"): the same networks, critic rate,
+    gamma and batch, but an actor rate of 1e-3 (with the paper's 1e-4 the best policy of a 30 000-step run still crept
+    into the 0.01-rad band too slowly on 1 of 9 evaluation set-points), 15-s episodes (150 agent steps: a 100-s episode
     spends 95 % of its steps at a settled set-point, so short episodes see ten times more set-point changes per env
     step), the ``dense`` reward (-|e| - 0.01 a^2) and a larger noise (sigma 0.3). At most 24 000 env steps; stops as
-    soon as the in-training evaluation meets the spec on its nine set-points spread over [-pi/2, pi/2] (five were
-    too few: a policy passing them kept a 0.011-rad offset near -1 rad).
+    soon as the in-training evaluation meets the spec on its nine set-points spread over [-pi/2, pi/2] (five were too
+    few: a policy passing them kept a 0.011-rad offset near -1 rad).
 ``batch``
     ``fast`` on 8 envs stepped as one batch (:class:`~quadsim.envs.sb3_vec_env.QuadFaultVecEnv`), 8 gradient
     steps per vector step: the replay ratio of ``fast`` (one update per transition), with the simulation's cost
@@ -181,11 +181,12 @@ CONFIGS: dict[str, TrainConfig] = {
     ),
 }
 #: ``batch``: ``fast`` with 8 envs stepped as one batch and 8 gradient steps per vector step (replay ratio 1, as
-#: ``fast``): the same learning per env step, the simulation 8 envs at a time (docs/explanation/learning.md, "Training to spec").
+#: ``fast``): the same learning per env step, the simulation 8 envs at a time (docs/explanation/learning.md, "Training
+#: to spec").
 CONFIGS["batch"] = dataclasses.replace(CONFIGS["fast"], name="batch", n_envs=8, gradient_steps=8)
 #: ``noise``: ``batch`` with the default sensor noise in training and in the in-training evaluation, and the
-#: :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate as the observation (docs/explanation/learning.md, "Learning-oriented
-#: control"): the policy for flights with sensor noise, on yaw as trained and on roll and pitch.
+#: :class:`~quadsim.envs.axis_task.AxisEstimator`'s estimate as the observation (docs/explanation/learning.md,
+#: "Learning-oriented control"): the policy for flights with sensor noise, on yaw as trained and on roll and pitch.
 CONFIGS["noise"] = dataclasses.replace(
     CONFIGS["batch"], name="noise", observation="estimate", sensor_noise=True, eval_noise=True
 )
