@@ -13,18 +13,26 @@ import quadsim  # noqa: F401  registers the envs
 from quadsim.envs.quad_fault import QuadFaultEnv
 from quadsim.faults import FaultSchedule
 from quadsim.faults.sampling import RotorFaultDistribution
-from quadsim.physics.airframe import Airframe
+from quadsim.physics.airframe import AIRFRAME_PRESETS, Airframe
 from quadsim.physics.params import QuadParams
 
 NO_FAULTS = FaultSchedule(())
 
 
-@pytest.mark.parametrize("env_id", ["QuadFault-v0", "QuadFaultHover-v0"])
-def test_crazyflie_envs_pass_both_checkers(env_id):
-    env = gym.make(f"quadsim:{env_id}", airframe="crazyflie2x", episode_steps=20)
+@pytest.mark.parametrize(
+    ("env_id", "airframe"),
+    [(env_id, name) for name in AIRFRAME_PRESETS for env_id in ("QuadFault-v0", "QuadFaultRotors-v0")]
+    + [("QuadFaultHover-v0", "crazyflie2x")],
+)
+def test_every_preset_passes_both_checkers(env_id, airframe):
+    """Every airframe preset through Gymnasium's and SB3's env checkers, on the paper's task and on the rotor-level
+    action (one entry per rotor)."""
+    env = gym.make(f"quadsim:{env_id}", airframe=airframe, episode_steps=20)
     check_env(env.unwrapped, skip_render_check=True)
     sb3_check_env(env.unwrapped, warn=True)
-    assert env.unwrapped.task.airframe == Airframe.preset("crazyflie2x")
+    assert env.unwrapped.task.airframe == Airframe.preset(airframe)
+    if env_id == "QuadFaultRotors-v0":
+        assert env.action_space.shape == (Airframe.preset(airframe).n_rotors,)
 
 
 def test_crazyflie_yaw_task_scales_the_action_by_its_own_authority():
