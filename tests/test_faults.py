@@ -261,3 +261,58 @@ def test_vectorised_bias_gain_path_matches_the_fault_model(alphas, betas, onsets
         expected = spec.alpha * u[i] + spec.beta if spec.is_active(t) else u[i]
         assert u_f[i] == pytest.approx(expected)
         assert f[i] == pytest.approx(expected - u[i])
+
+
+def _rich(seed: int) -> FaultSchedule:
+    """A sensor schedule with every kind of fault state: a captured stuck value, a noise stream (drawn in blocks of
+    256), a delay history and an intermittent bias."""
+    return FaultSchedule(
+        [
+            FaultSpec(target="z", kind="stuck", onset=0.05),
+            FaultSpec(target="phi", kind="noise", sigma=0.02),
+            FaultSpec(target="theta", kind="delay", onset=0.2, delay=0.05),
+            FaultSpec(target="psi", kind="intermittent", onset=0.1, period=0.3, duty=0.5, beta=0.1),
+        ],
+        seed=seed,
+    )
+
+
+def test_replacing_one_vehicles_faults_leaves_the_others_state_untouched() -> None:
+    """FaultBank.set_schedules on vehicle 1: vehicles 0 and 2 carry on exactly as in a bank never touched (their
+    held stuck value, the rest of their noise block and the next blocks, their delay history), and vehicle 1 flies
+    its new schedule from a fresh state."""
+    from quadsim.faults import FaultBank
+
+    new = FaultSchedule(
+        [FaultSpec(target="z", kind="bias_gain", beta=0.5), FaultSpec(target="phi", kind="noise", sigma=0.1)], seed=5
+    )
+    bank, twin = FaultBank([_rich(1), _rich(2), _rich(3)]), FaultBank([_rich(1), _rich(2), _rich(3)])
+    fresh = FaultBank([new])
+    rng = np.random.default_rng(0)
+    switch = 150
+    for k in range(600):  # past two noise blocks after the switch
+        t, y = np.full(3, 0.01 * k), rng.normal(size=(3, 4))
+        if k == switch:
+            bank.set_schedules([1], [new])
+        out, _ = bank.apply(ChannelGroup.SENSOR, t, y)
+        ref, _ = twin.apply(ChannelGroup.SENSOR, t, y)
+        np.testing.assert_array_equal(out[[0, 2]], ref[[0, 2]])
+        if k >= switch:  # the new schedule from its own seed, as a bank of it alone flies it
+            alone, _ = fresh.apply(ChannelGroup.SENSOR, t[:1], y[1:2])
+            np.testing.assert_array_equal(out[1], alone[0])
+
+
+@pytest.mark.parametrize(("onset", "period", "duty"), [(0.7, 0.4, 0.25), (0.35, 0.2, 0.6)])
+def test_an_intermittent_fault_is_on_for_the_duty_of_each_period_from_its_onset(onset, period, duty) -> None:
+    """Active exactly when t >= onset and ((t - onset) mod period) < duty * period (written out here, on a grid
+    that does not start at a whole period)."""
+    sched = FaultSchedule([FaultSpec(target="psi", kind="intermittent", onset=onset, period=period, duty=duty,
+                                     beta=0.1)])  # fmt: skip
+    for t in np.arange(0.0, 3.0, 0.013):
+        on = t >= onset and ((t - onset) % period) < duty * period - 1e-6
+        off = t < onset or ((t - onset) % period) > duty * period + 1e-6
+        _, f = sched.apply_sensor(float(t), np.zeros(4))
+        if on:
+            assert f[3] == pytest.approx(0.1), t
+        elif off:
+            assert f[3] == 0.0, t

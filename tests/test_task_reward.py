@@ -294,3 +294,18 @@ def test_a_random_trajectory_moves_at_half_to_one_and_a_half_times_the_base_freq
     w = 2 * np.pi / period
     band = (omega >= 0.45 * w) & (omega <= 1.55 * w)
     assert (power[band].sum(axis=0) / power.sum(axis=0) > 0.95).all()
+
+
+def test_random_trajectories_spread_their_frequencies_over_the_band():
+    """The frequencies are drawn, not fixed: over 12 episodes the strongest frequency of the x path spreads over
+    more than half of [0.5, 1.5] w."""
+    period, n = 20.0, 12
+    targets = _targets("trajectory", "random", n=n, period=period)
+    for i in range(n):
+        targets.reset(i, np.random.default_rng(100 + i))
+    dt, t = 0.05, np.arange(0.0, 2000.0, 0.05)
+    x = np.stack([targets.at(np.full(n, s))[0][:, 0] for s in t])  # (T, n)
+    power = np.abs(np.fft.rfft(x - x.mean(axis=0), axis=0)) ** 2
+    peak = 2 * np.pi * np.fft.rfftfreq(len(t), dt)[power.argmax(axis=0)]
+    w = 2 * np.pi / period
+    assert peak.max() - peak.min() > 0.5 * w
