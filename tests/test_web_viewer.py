@@ -132,6 +132,45 @@ def seen(word: str, text: str) -> bool:
     )
 
 
+@pytest.mark.parametrize("when", ["banner", "Ctrl-C stops it", "wait"])
+def test_a_ctrl_c_the_moment_the_banner_is_printed_still_exits_0_and_stops_the_viewer(monkeypatch, when):
+    """``quadsim view --web``'s Ctrl-C may come while the banner is being printed (a caller that reads the banner
+    and interrupts at once): exit status 0 and the viewer stopped, as for a Ctrl-C during the wait."""
+    import quadsim.simulation.web_viewer as web_viewer
+
+    stopped = []
+
+    class Process:
+        def wait(self):
+            if when == "wait":
+                raise KeyboardInterrupt
+            return 0
+
+    class Viewer:
+        process = Process()
+
+        def banner(self):
+            return "banner http://127.0.0.1:1"
+
+        def stop(self):
+            stopped.append(True)
+
+    class Terminal:
+        def write(self, text):
+            if when != "wait" and text.startswith(when):
+                raise KeyboardInterrupt
+
+        def flush(self):
+            pass
+
+    monkeypatch.setattr(web_viewer, "serve_web_viewer", lambda *a, **k: Viewer())
+    try:
+        status = web_viewer.serve_until_interrupted("f.rrd", out=Terminal())
+    except KeyboardInterrupt:  # escaped: the process would die of SIGINT (status -2), not exit 0
+        pytest.fail(f"a Ctrl-C during {when!r} escaped serve_until_interrupted")
+    assert status == 0 and stopped == [True]
+
+
 def test_seen_allows_one_misread_letter_and_no_more():
     assert seen("quadsim-live", "sources quadsim-tive blueprint") and seen("measured", "z measurd")
     assert not seen("quadsim-live", "quadsim-tibe") and not seen("quadsim-live", "quadsim")

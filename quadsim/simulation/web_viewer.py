@@ -302,9 +302,9 @@ def serve_until_interrupted(
     """
     out = sys.stdout if out is None else out
     viewer = serve_web_viewer(path, host=host, web_port=web_port, grpc_port=grpc_port)
-    print(viewer.banner(), file=out)
-    print("Ctrl-C stops it", file=out, flush=True)
-    try:
+    try:  # the banner inside: a Ctrl-C that comes the moment it is printed is caught too, not only one in wait()
+        print(viewer.banner(), file=out)
+        print("Ctrl-C stops it", file=out, flush=True)
         status = viewer.process.wait()
     except KeyboardInterrupt:
         return 0
