@@ -45,7 +45,7 @@ controllers = ["pid", "pid+ftc"]
 chunk_size = 1
 
 [flight]
-duration = 6.0
+duration = 20.0                         # long enough that a chunk is still flying when its node is killed
 
 [axes]
 seed = [0, 1, 2]
@@ -183,10 +183,12 @@ def test_a_cluster_that_loses_a_node_gives_the_uninterrupted_table(tmp_path) -> 
             assert time.monotonic() < deadline, f"no chunk ran on the second node:\n{log(tmp_path)}"
             time.sleep(0.1)
         assert second.processes() and not (set(second.processes()) & set(head.processes()))
-        left = second.kill()
+        # part-way: chunks still to fly when the node goes, one of them on it (the head may finish the others while
+        # the kill waits for the node's processes to end, so the count is taken before it)
         finished = chunks(out)
-        assert not left, f"processes of the killed node still alive {GONE_WITHIN_S} s later: {left}"
         assert finished < N_CHUNKS, "the node must be lost part-way"
+        left = second.kill()
+        assert not left, f"processes of the killed node still alive {GONE_WITHIN_S} s later: {left}"
         assert driver.wait(timeout=900) == 0, f"the campaign failed after losing a node:\n{log(tmp_path)}"
         assert same_table(load_results(out), uninterrupted)
     finally:
