@@ -45,10 +45,10 @@ import control
 import numpy as np
 from scipy.signal import cont2discrete
 
+from quadsim import kernels
 from quadsim.control.feedback_linearization import channel_damping, generalised_input
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
-from quadsim.physics.rotations import compiled
 
 __all__ = [
     "AXES",
@@ -273,14 +273,14 @@ class PID:
 
     def update(self, reference, measurement, rate=None):
         """One control period: v = Kp e + Ki I - Kd d, clipped to the limits (class docstring; the arithmetic,
-        compiled over the elements, is :func:`quadsim.simulation.kernels.pid_update`)."""
+        compiled over the elements, is :func:`quadsim.kernels.pid_update`)."""
         measurement = np.asarray(measurement, dtype=float)
         if self.integral is None:
             self._allocate(measurement.shape)
         shape = self.integral.shape
         has_rate = rate is not None
         out, saturated = np.empty(shape), np.empty(shape, dtype=bool)
-        compiled().pid_update(
+        kernels.pid_update(
             _flat(reference, shape),
             _flat(measurement, shape),
             _flat(rate, shape) if has_rate else _NO_RATE,

@@ -57,12 +57,12 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from quadsim import kernels
 from quadsim.agents.pid import AXES, default_limits
 from quadsim.control.feedback_linearization import channel_damping, coupled_torques
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import Mixer
 from quadsim.physics.params import QuadParams, RigidBodyParams
-from quadsim.physics.rotations import compiled
 
 __all__ = ["ACTIONS", "RATE_GAIN", "RATE_LIMIT", "ActionMode", "action_mode", "hover_map"]
 
@@ -133,7 +133,7 @@ class ActionMode:
         v_rates = RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega
         if self.inertia_matrix is None:  # tau = J v + omega x (J omega), J diagonal: compiled
             tau = np.empty(v_rates.shape)
-            compiled().rate_torques(v_rates, self.inertia, omega, tau)
+            kernels.rate_torques(v_rates, self.inertia, omega, tau)
         else:
             tau = coupled_torques(v_rates, self.inertia_matrix, omega)
         return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}

@@ -1,4 +1,4 @@
-"""The compiled per-period kernels (quadsim.simulation.kernels) give NumPy's bits: each kernel against the NumPy
+"""The compiled per-period kernels (quadsim.kernels) give NumPy's bits: each kernel against the NumPy
 sequence it replaces, over many random inputs (fixed seeds), edge values included; the transcendentals first."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadsim import kernels
 from quadsim.physics.rotations import wrap_angle
-from quadsim.simulation import kernels
 
 M = 200_000
 

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadsim import kernels
 from quadsim.physics.params import QuadParams
-from quadsim.physics.rotations import compiled
 
 __all__ = ["MIN_TILT_COSINE", "channel_damping", "coupled_torques", "generalised_input"]
 
@@ -65,5 +65,5 @@ def coupled_torques(v_eta: np.ndarray, inertia: np.ndarray, omega: np.ndarray) -
     if omega.ndim != 2 or j_omega.shape != omega.shape:
         return tau + np.cross(omega, j_omega)
     gyroscopic = np.empty(omega.shape)
-    compiled().cross(omega, j_omega, gyroscopic)  # (N, 3) rows: np.cross's products and differences, compiled
+    kernels.cross(omega, j_omega, gyroscopic)  # (N, 3) rows: np.cross's products and differences, compiled
     return tau + gyroscopic

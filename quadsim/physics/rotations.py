@@ -14,6 +14,8 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from quadsim import kernels
+
 __all__ = [
     "attitude_error",
     "euler_from_quat",
@@ -30,19 +32,6 @@ __all__ = [
 #: pi and 2 pi as 0-d float64 arrays, for :func:`wrap_angle` on float64 arrays (the same arithmetic as with the
 #: Python floats, which NumPy 2 takes more slowly: about 0.3 us per ufunc call, in the control loop).
 _PI, _TWO_PI = np.array(math.pi), np.array(2 * math.pi)
-
-
-_KERNELS = []
-
-
-def compiled():
-    """:mod:`quadsim.simulation.kernels`, imported at the first call (its package imports the loop, which imports
-    this module and the controllers: a module-level import would be circular)."""
-    if not _KERNELS:
-        from quadsim.simulation import kernels
-
-        _KERNELS.append(kernels)
-    return _KERNELS[0]
 
 
 def wrap_angle(angle):
@@ -94,10 +83,10 @@ def euler_from_quat(q_wxyz: np.ndarray, *, out: np.ndarray | None = None) -> np.
     if out is None:
         out = np.empty((*q.shape[:-1], 3))
     if q.ndim == 2 and out.ndim == 2:
-        compiled().euler_from_quat(q, out)
+        kernels.euler_from_quat(q, out)
         return out
     rows = np.empty((math.prod(q.shape[:-1]), 3))
-    compiled().euler_from_quat(q.reshape(-1, 4), rows)
+    kernels.euler_from_quat(q.reshape(-1, 4), rows)
     out[...] = rows.reshape(out.shape)
     return out
 

@@ -49,6 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadsim import kernels
 from quadsim.agents.altitude_filter import AltitudeFilter
 from quadsim.agents.ftc import FaultTolerantCompensator, basic_index
 from quadsim.agents.pi_observer import PIObserver, design_pi_observer, noise_weighted_design
@@ -68,7 +69,6 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.rotations import euler_from_quat, wrap_angle
 from quadsim.physics.vehicle_arrays import VehicleArrays
-from quadsim.simulation import kernels
 from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import WindBatch, WindModel
 from quadsim.simulation.random_streams import NormalStreams

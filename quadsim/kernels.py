@@ -6,6 +6,9 @@ in the same order as the NumPy sequence it replaces, so that every rollout stays
 against NumPy's ufuncs over many random inputs). What a kernel saves is NumPy's per-call overhead on arrays of a few
 rows, not arithmetic.
 
+The bottom layer of the package: it imports nothing of quadsim, so that the rotations, the control law, the
+controllers and the loop all import it at module level.
+
 Compiled with ``numba.njit(cache=True)``: the machine code is cached beside this file in ``__pycache__``, or, where
 the package directory is not writable (a read-only install), in Numba's per-user cache directory
 (``$NUMBA_CACHE_DIR`` when set, else ``~/.cache/numba`` style locations), which Numba picks by itself.
