@@ -39,6 +39,7 @@ import control
 import numpy as np
 import scipy.linalg
 
+from quadsim import kernels
 from quadsim.agents.altitude_filter import altitude_estimate_kick
 from quadsim.control.augmented import AugmentedSystem
 from quadsim.faults import Channel
@@ -389,7 +390,8 @@ class PIObserver:
     ``update(u, y)`` takes the *physical* input (u_trim + deviation: total thrust T in N, torques in N m) actually
     sent in period k, i.e. after compensation, and the measured output y_k (m, rad); it returns the a-priori
     estimates for period k + 1, which the compensator uses in that period. ``x_hat``/``f_hat`` hold them between
-    calls. The products are :func:`numpy.einsum` sums, the same for every vehicle whatever N.
+    calls. The products are compiled sums in index order (:func:`quadsim.kernels.observer_update`), the same for
+    every vehicle whatever N, on every machine.
 
     A two-rate design (``design.fast``) runs the fast observer beside it; ``serving_fast`` says, per vehicle,
     whether the last update returned the fast one's estimates (a jump, or a thrust effectiveness below the floor).
@@ -424,8 +426,8 @@ class PIObserver:
             self._thrust = self._no + sys.channels.index(Channel.T)  # f_hat_T in xi; u_T is u[..., 0]
         if sys.has_filter:
             M = sys.M
-            self._IM = np.eye(M.shape[0]) - M
-            self._M = M
+            self._IM = np.ascontiguousarray(np.eye(M.shape[0]) - M, dtype=float)
+            self._M = np.ascontiguousarray(M, dtype=float)
         self.reset(x0=x0)
 
     def reset(self, *, x0: np.ndarray | None = None, ids: np.ndarray | None = None) -> None:
@@ -471,24 +473,33 @@ class PIObserver:
         x_hat, f_hat
             Estimates for period k + 1 (plant state; faults in ``system.channels`` order).
         """
-        du = np.asarray(u, dtype=float) - self._u_trim
+        u = np.asarray(u, dtype=float)
         y = np.asarray(y, dtype=float)
+        rows = (-1, u.shape[-1])  # one vehicle's 1-D arrays as one row: the kernels take (N, ...) rows
+        u2, xi2 = u.reshape(rows), self._xi.reshape(-1, self._xi.shape[-1])
         if self.system.has_filter:
             y_o = self._z
-            self._z = np.einsum("ij,...j->...i", self._IM, self._z) + np.einsum("ij,...j->...i", self._M, y)
+            z = np.empty(y_o.shape)
+            kernels.output_filter(self._IM, self._M, y_o.reshape(-1, y_o.shape[-1]), y.reshape(-1, y.shape[-1]),
+                                  z.reshape(-1, z.shape[-1]))  # fmt: skip
+            self._z = z
         else:
             y_o = y
-        self._xi = np.einsum("ij,...j->...i", self._update, np.concatenate([self._xi, du, y_o], axis=-1))
+        y_o2 = y_o.reshape(-1, y_o.shape[-1])
+        xi = np.empty(self._xi.shape)
+        kernels.observer_update(self._update, xi2, u2, self._u_trim, y_o2, xi.reshape(xi2.shape))
+        self._xi = xi
         if self._fast_update is not None:
-            self._xi_fast = np.einsum(
-                "ij,...j->...i", self._fast_update, np.concatenate([self._xi_fast, du, y_o], axis=-1)
-            )
+            fast = np.empty(self._xi_fast.shape)
+            kernels.observer_update(self._fast_update, self._xi_fast.reshape(xi2.shape), u2, self._u_trim, y_o2,
+                                    fast.reshape(xi2.shape))  # fmt: skip
+            self._xi_fast = fast
             gap = np.abs(self._xi_fast[..., self._no :] - self._xi[..., self._no :])
             jump = np.any(gap > self._threshold, axis=-1)
             self._hold = np.where(jump, self.design.jump_hold + 1, np.maximum(self._hold - 1, 0))
             self.serving_fast = self._hold > 0
             if self._floor is not None:  # a large loss of effectiveness: the fast one keeps the loop stable
-                thrust = np.asarray(u, dtype=float)[..., 0]
+                thrust = u[..., 0]
                 self.serving_fast |= (thrust > 0) & (thrust + self._xi_fast[..., self._thrust] < self._floor * thrust)
             self._xi = np.where(self.serving_fast[..., None], self._xi_fast, self._xi)
         return self._xi[..., : self._n].copy(), self._xi[..., self._no :].copy()

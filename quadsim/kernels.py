@@ -21,7 +21,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["cross", "euler_from_quat", "pid_update", "rate_torques", "termination"]
+__all__ = ["cross", "euler_from_quat", "observer_update", "output_filter", "pid_update", "rate_torques", "termination"]
 
 
 @numba.njit(cache=True)
@@ -158,3 +158,44 @@ def termination(qpos, qvel, start, fly_away3, limited, crash_height, non_finite,
         if nf or cr or fl or aw:
             count += 1
     return count
+
+
+@numba.njit(cache=True)
+def observer_update(update, xi, u, u_trim, y_o, out) -> None:
+    """One period of the PI observer's combined update (eq 33), row by row, into ``out`` (N, n + r)::
+
+        xi_{k+1} = [Phi | Gamma | L_bar] [xi_k; u_k - u_trim; y_o,k]
+
+    for ``update`` = [Phi | Gamma | L_bar] (n + r, n + r + p + q), estimates ``xi`` (N, n + r), physical inputs
+    ``u`` (N, p; N, N m), their trim ``u_trim`` (p,) and observer outputs ``y_o`` (N, q; m, rad). Each sum runs over
+    the columns in index order from the first, in IEEE double without fused multiply-adds: the same bits for every
+    vehicle, any N, on every machine (NumPy's einsum adds in SIMD lanes whose width depends on the CPU). ``out``
+    must not be ``xi``.
+    """
+    nx, nu = xi.shape[1], u.shape[1]
+    for k in range(xi.shape[0]):
+        for i in range(update.shape[0]):
+            s = 0.0
+            for j in range(nx):
+                s += update[i, j] * xi[k, j]
+            for j in range(nu):
+                s += update[i, nx + j] * (u[k, j] - u_trim[j])
+            for j in range(y_o.shape[1]):
+                s += update[i, nx + nu + j] * y_o[k, j]
+            out[k, i] = s
+
+
+@numba.njit(cache=True)
+def output_filter(keep, gain, z, y, out) -> None:
+    """The observer's output filter, row by row, into ``out`` (N, q): z_{k+1} = (I - M) z_k + M y_k, for ``keep``
+    = I - M and ``gain`` = M (q, q), the filtered outputs ``z`` and the measurements ``y`` (N, q; m, rad); each
+    product summed in index order (as :func:`observer_update`), then the two added. ``out`` must not be ``z``."""
+    for k in range(z.shape[0]):
+        for i in range(keep.shape[0]):
+            a = 0.0
+            b = 0.0
+            for j in range(keep.shape[1]):
+                a += keep[i, j] * z[k, j]
+            for j in range(gain.shape[1]):
+                b += gain[i, j] * y[k, j]
+            out[k, i] = a + b

@@ -180,6 +180,43 @@ def test_termination_is_numpy_tests() -> None:
     assert not masks[3].any()
 
 
+def _sequential_product(matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """matrix @ x row by row, each sum in Python floats from the first column on (the order the kernels state)."""
+    out = np.empty((x.shape[0], matrix.shape[0]))
+    for k in range(x.shape[0]):
+        for i in range(matrix.shape[0]):
+            s = 0.0
+            for j in range(matrix.shape[1]):
+                s += float(matrix[i, j]) * float(x[k, j])
+            out[k, i] = s
+    return out
+
+
+@pytest.mark.parametrize(("nx", "nu", "ny"), [(20, 4, 4), (28, 4, 8), (12, 1, 1)])
+def test_observer_products_sum_in_index_order(nx: int, nu: int, ny: int) -> None:
+    """The observer's update [Phi | Gamma | L] [xi; u - u_trim; y] and its output filter (I - M) z + M y are sums
+    in index order (machine-independent bits), and within 1e-12 of NumPy's products."""
+    rng = np.random.default_rng(6)
+    n = 64
+    update = rng.normal(size=(nx, nx + nu + ny)) * rng.uniform(1e-3, 1e2, size=(nx, 1))
+    xi, u, y = (rng.normal(size=(n, k)) * 10.0 ** rng.uniform(-3, 2, size=(n, k)) for k in (nx, nu, ny))
+    u_trim = rng.normal(size=nu)
+    out = np.empty((n, nx))
+    kernels.observer_update(update, xi, u, u_trim, y, out)
+    stacked = np.hstack([xi, u - u_trim, y])
+    _same(out, _sequential_product(update, stacked))
+    np.testing.assert_allclose(
+        out, stacked @ update.T, rtol=1e-12, atol=1e-12 * np.abs(stacked @ np.abs(update).T).max()
+    )
+    gain = rng.uniform(0, 1, size=(ny, ny))
+    keep = np.eye(ny) - gain
+    z = rng.normal(size=(n, ny))
+    filtered = np.empty((n, ny))
+    kernels.output_filter(keep, gain, z, y, filtered)
+    _same(filtered, _sequential_product(keep, z) + _sequential_product(gain, y))
+    np.testing.assert_allclose(filtered, z @ keep.T + y @ gain.T, rtol=1e-12, atol=1e-12)
+
+
 def _run_read_only(directory: Path, argv: list[str], **kwargs) -> subprocess.CompletedProcess:
     """Run ``argv`` with ``directory`` read-only: by its mode, or, for root (whom modes do not stop), as a read-only
     bind mount in a private mount namespace (skips where neither is possible)."""
