@@ -21,7 +21,19 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["cross", "euler_from_quat", "observer_update", "output_filter", "pid_update", "rate_torques", "termination"]
+__all__ = [
+    "attitude_output",
+    "cross",
+    "euler_from_quat",
+    "generalised_input",
+    "gyroscopic_momentum",
+    "matrix_rows",
+    "observer_update",
+    "output_filter",
+    "pid_update",
+    "rate_torques",
+    "termination",
+]
 
 
 @numba.njit(cache=True)
@@ -199,3 +211,82 @@ def output_filter(keep, gain, z, y, out) -> None:
             for j in range(gain.shape[1]):
                 b += gain[i, j] * y[k, j]
             out[k, i] = a + b
+
+
+@numba.njit(cache=True)
+def gyroscopic_momentum(thrusts, spin, scale, rows, qvel, dof) -> None:
+    """The flywheel's hinge rate of vehicles ``rows`` (the rotors' net angular momentum, about body z), in place in
+    ``qvel`` (N, nv)::
+
+        Omega_Gamma = (sum_i sqrt(f_i) spin_i) scale,   qvel[dof] = Omega_Gamma - r
+
+    for rotor thrusts ``thrusts`` (len(rows), R; N, row k for vehicle rows[k]), ``spin`` (N, R) and ``scale`` (N,):
+    a plus quad's rotor spins (+-1) and 1 / sqrt(k), or an airframe's spin_i / sqrt(kf_i) and 1. The sum in rotor
+    order, as the one-vehicle plant's (sqrt f1 - sqrt f2 + sqrt f3 - sqrt f4) / sqrt(k); r = qvel[5] (rad/s).
+    """
+    for k in range(rows.shape[0]):
+        i = rows[k]
+        s = math.sqrt(thrusts[k, 0]) * spin[i, 0]
+        for j in range(1, thrusts.shape[1]):
+            s += math.sqrt(thrusts[k, j]) * spin[i, j]
+        qvel[i, dof] = s * scale[i] - qvel[i, 5]
+
+
+@numba.njit(cache=True)
+def generalised_input(v, eta, m, g, inertia, min_tilt, out) -> None:
+    """Eq (27) row by row into ``out`` (N, 4): u = [T (N), tau_phi, tau_theta, tau_psi (N m)]::
+
+        T = m (g + v_z) / max(cos(phi) cos(theta), min_tilt),   tau = (Ixx, Iyy, Izz) v_eta
+
+    for virtual accelerations ``v`` (N, 4; m/s^2, rad/s^2), attitudes ``eta`` (N, >= 2; rad), masses ``m`` (N,; kg),
+    gravity ``g`` (N,; m/s^2) and inertias ``inertia`` (N, 3; kg m^2); NaN tilts stay NaN (as ``np.maximum``).
+    """
+    for i in range(v.shape[0]):
+        tilt = math.cos(eta[i, 0]) * math.cos(eta[i, 1])
+        if tilt < min_tilt:
+            tilt = min_tilt
+        out[i, 0] = m[i] * (g[i] + v[i, 0]) / tilt
+        out[i, 1] = inertia[i, 0] * v[i, 1]
+        out[i, 2] = inertia[i, 1] * v[i, 2]
+        out[i, 3] = inertia[i, 2] * v[i, 3]
+
+
+@numba.njit(cache=True)
+def attitude_output(qpos, previous_psi, y) -> None:
+    """The paper's outputs [z, phi, theta, psi] (m, rad) of each vehicle into ``y[:, 0:4]``, from ``qpos`` (N, >= 7:
+    position, then the unit quaternion (w, x, y, z)), with a continuous yaw::
+
+        psi = psi_prev + wrap(psi - psi_prev)   where psi_prev (``previous_psi``, N) is not NaN
+
+    (``euler_from_quat`` wraps psi to (-pi, pi]; the observer and the yaw rate must not see the 2 pi jump when the
+    vehicle turns past +-pi). The arithmetic of :func:`euler_from_quat` and of ``wrap_angle``.
+    """
+    for i in range(qpos.shape[0]):
+        w, x, yq, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
+        s = 2.0 * (w * yq - z * x)
+        if s < -1.0:
+            s = -1.0
+        elif s > 1.0:
+            s = 1.0
+        y[i, 0] = qpos[i, 2]
+        y[i, 1] = math.atan2(2.0 * (w * x + yq * z), 1.0 - 2.0 * (x * x + yq * yq))
+        y[i, 2] = math.asin(s)
+        psi = math.atan2(2.0 * (w * z + x * yq), 1.0 - 2.0 * (yq * yq + z * z))
+        prev = previous_psi[i]
+        if not math.isnan(prev):
+            psi = prev + _wrap(psi - prev)
+        y[i, 3] = psi
+
+
+@numba.njit(cache=True)
+def matrix_rows(matrix, x, out) -> None:
+    """``out`` (N, R) = matrix_k x_k row by row, for ``matrix`` (1 or N, R, C) (one matrix for every row, or one
+    each) and ``x`` (N, C): each sum over the columns in index order from the first (the mixer's eq (8) and (26))."""
+    one = matrix.shape[0] == 1
+    for k in range(x.shape[0]):
+        a = matrix[0] if one else matrix[k]
+        for i in range(a.shape[0]):
+            s = a[i, 0] * x[k, 0]
+            for j in range(1, a.shape[1]):
+                s += a[i, j] * x[k, j]
+            out[k, i] = s

@@ -254,3 +254,68 @@ def test_kernels_load_from_a_read_only_install(tmp_path: Path) -> None:
         assert run.stdout.strip() == "[[0.0, 0.0, 0.0]]"
     assert sorted(site.iterdir()) == [site / "kernels.py"]  # nothing written beside the module
     assert list(home.rglob("kernels.euler_from_quat*.nbi"))  # the cache index in the user's cache directory
+
+
+def test_attitude_output_is_the_loops_numpy_sequence() -> None:
+    """[z, phi, theta, psi] with the continuous yaw: euler_from_quat, then psi_prev + wrap(psi - psi_prev) where
+    psi_prev is not NaN, bit for bit (quaternions past +-pi of yaw, gimbal lock, NaN rows)."""
+    rng = np.random.default_rng(7)
+    n = 50_000
+    qpos = np.empty((n, 8))
+    qpos[:, :3] = rng.normal(size=(n, 3))
+    qpos[:, 3:7] = _unit_quats(rng, n)
+    qpos[:, 7] = rng.normal(size=n)  # a flywheel's hinge angle after the quaternion
+    qpos[rng.random(n) < 0.01, 4] = np.nan
+    prev = rng.uniform(-10, 10, n)
+    prev[rng.random(n) < 0.2] = np.nan
+    y = np.full((n, 4), -1.0)
+    kernels.attitude_output(qpos, prev, y)
+    want = np.empty((n, 4))
+    want[:, 0] = qpos[:, 2]
+    kernels.euler_from_quat(qpos[:, 3:7], want[:, 1:4])
+    psi = want[:, 3]
+    np.copyto(psi, prev + wrap_angle(psi - prev), where=~np.isnan(prev))
+    _same(y, want)
+
+
+def test_generalised_input_and_gyroscopic_momentum_are_numpy() -> None:
+    """Eq (27) over the rows (with the tilt clamp and NaN tilts) as NumPy's, and the flywheel rate as the sum in
+    rotor order that the one-vehicle plant computes (NumPy's einsum of it within 1e-14 of the sum of |terms|)."""
+    rng = np.random.default_rng(8)
+    n = 20_000
+    v = rng.normal(scale=5, size=(n, 4))
+    eta = rng.uniform(-1.6, 1.6, size=(n, 3))
+    eta[rng.random(n) < 0.01, 0] = np.nan
+    m, g, inertia = rng.uniform(0.02, 3, n), np.full(n, 9.81), rng.uniform(1e-5, 0.1, size=(n, 3))
+    u = np.empty((n, 4))
+    kernels.generalised_input(v, eta, m, g, inertia, 0.1, u)
+    cos = np.cos(eta[:, 0:2])
+    tilt = np.maximum(cos[:, 0] * cos[:, 1], np.array(0.1))
+    _same(u[:, 0], m * (g + v[:, 0]) / tilt)
+    _same(u[:, 1:], inertia * v[:, 1:])
+    f = rng.uniform(0, 8, size=(n, 4))
+    spin, scale = np.tile([1.0, -1.0, 1.0, -1.0], (n, 1)), rng.uniform(100, 2000, n)
+    qvel = rng.normal(size=(n, 7))
+    rows = np.arange(0, n, 2)
+    before = qvel.copy()
+    kernels.gyroscopic_momentum(f[rows], spin, scale, rows, qvel, 6)
+    r = np.sqrt(f[rows])
+    plant = (((r[:, 0] - r[:, 1]) + r[:, 2]) - r[:, 3]) * scale[rows] - before[rows, 5]
+    _same(qvel[rows, 6], plant)
+    einsum = np.einsum("ni,ni->n", r, spin[rows]) * scale[rows] - before[rows, 5]
+    assert np.all(np.abs(qvel[rows, 6] - einsum) <= 1e-14 * r.sum(axis=1) * scale[rows])  # a reordered sum's error
+    _same(np.delete(qvel, rows, axis=0), np.delete(before, rows, axis=0))  # the other rows untouched
+    _same(qvel[:, :6], before[:, :6])
+
+
+def test_matrix_rows_sum_in_index_order_for_one_matrix_or_one_each() -> None:
+    rng = np.random.default_rng(9)
+    n = 500
+    x = rng.normal(size=(n, 4)) * 10.0 ** rng.uniform(-2, 2, size=(n, 4))
+    for matrix in (rng.normal(size=(1, 6, 4)), rng.normal(size=(n, 6, 4))):
+        out = np.empty((n, 6))
+        kernels.matrix_rows(matrix, x, out)
+        want = np.vstack([_sequential_product(matrix[k % len(matrix)], x[k : k + 1]) for k in range(n)])
+        _same(out, want)
+        scale = np.einsum("...ij,...j->...i", np.abs(matrix), np.abs(x))
+        assert np.all(np.abs(out - np.einsum("...ij,...j->...i", matrix, x)) <= 1e-15 * scale)

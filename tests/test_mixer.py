@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -70,3 +72,21 @@ def test_omega_gamma_sign(params):
     assert mixer.omega_gamma(f) > 0
     with pytest.raises(ValueError, match="rotor thrusts must be >= 0 N"):
         mixer.omega([-1.0, 1.0, 1.0, 1.0])
+
+
+def test_a_vehicles_thrusts_do_not_depend_on_the_batch(params):
+    """One vehicle's (4,) input, the same row among N, and N vehicles each with their own parameters: the same bits
+    for that vehicle (the closed loop flies one vehicle and a batch through the same sums)."""
+    from quadsim.physics.params import stack_params
+
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(7, 4)) * [10, 0.5, 0.5, 0.1]
+    one = Mixer(params)
+    batch = one.thrusts(u)
+    for k in range(7):
+        assert np.array_equal(one.thrusts(u[k]), batch[k])
+        assert np.array_equal(one.wrench(batch[k]), one.wrench(batch)[k])
+    other = dataclasses.replace(params, L=params.L * 1.5)
+    mixed = Mixer(stack_params([params, other] * 3 + [params], 7))
+    assert np.array_equal(mixed.thrusts(u)[0::2], batch[0::2])
+    assert not np.array_equal(mixed.thrusts(u)[1::2], batch[1::2])

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from quadsim import kernels
-from quadsim.physics.params import QuadParams
+from quadsim.physics.params import ParamsStack, QuadParams
 
 __all__ = ["MIN_TILT_COSINE", "channel_damping", "coupled_torques", "generalised_input"]
 
@@ -41,6 +41,10 @@ def generalised_input(v: np.ndarray, eta: np.ndarray, params) -> np.ndarray:
     (..., 3 or more; rad): one vehicle, or N with a :class:`~quadsim.physics.params.ParamsStack` of their parameters."""
     v = np.asarray(v, dtype=float)
     eta = np.asarray(eta, dtype=float)
+    if isinstance(params, ParamsStack) and v.shape == (len(params), 4) and eta.ndim == 2 and eta.shape[0] == len(v):
+        u = np.empty(v.shape)  # N vehicles: the same arithmetic compiled over the rows
+        kernels.generalised_input(v, eta, params.m, params.g, params.inertia, MIN_TILT_COSINE, u)
+        return u
     cos = np.cos(eta[..., 0:2])  # cos phi, cos theta in one call
     tilt = np.maximum(cos[..., 0] * cos[..., 1], _MIN_TILT_COSINE)
     shape = (*eta.shape[:-1], 4)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadsim import kernels
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import ROTOR_SPIN
 from quadsim.physics.params import ParamsStack, stack_params
@@ -100,7 +101,9 @@ class VehicleArrays:
         self._flywheel_dof: int | None = 6 if flywheel else None  # column of the flywheel hinge in qvel
         self._lagged = bool(np.any(params.motor_tau > 0))
         self._inv_sqrt_k = 1.0 / np.sqrt(params.k)
-        self._spin_root = None  # plus quads: Omega_Gamma of mixer.ROTOR_SPIN and one k per vehicle
+        #: Omega_Gamma = sum_i sqrt(f_i) spin_i scale: a plus quad's mixer.ROTOR_SPIN and 1 / sqrt(k)
+        self._spin, self._spin_scale = np.tile(ROTOR_SPIN.astype(float), (self.n, 1)), self._inv_sqrt_k
+        self._rows = np.arange(self.n)
         self.thrust_min = params.thrust_min[:, None]  # (N, 1) N
         self.thrust_max = params.thrust_max[:, None]
 
@@ -115,8 +118,9 @@ class VehicleArrays:
         self.n_rotors = rotors.pop()
         self._flywheel_dof = 6 if flywheel else None
         self._lagged = any(a.motor_lagged for a in airframes)
-        #: (N, R) spin_i / sqrt(kf_i) (rad/s per sqrt(N)): Omega_Gamma = sum_i sqrt(f_i) spin_i / sqrt(kf_i)
-        self._spin_root = np.array([a.spins / np.sqrt(a.kf_array) for a in airframes])
+        #: (N, R) spin_i / sqrt(kf_i) (rad/s per sqrt(N)) and 1: Omega_Gamma = sum_i sqrt(f_i) spin_i / sqrt(kf_i)
+        self._spin, self._spin_scale = np.array([a.spins / np.sqrt(a.kf_array) for a in airframes]), np.ones(self.n)
+        self._rows = np.arange(self.n)
         self.thrust_min = np.array([a.thrust_min for a in airframes])  # (N, R) N
         self.thrust_max = np.array([a.thrust_max for a in airframes])
 
@@ -216,15 +220,14 @@ class VehicleArrays:
 
         The flywheel's absolute spin rate is r + its hinge rate; it must equal
         Omega_Gamma = sum(spin_i w_i) = sum(spin_i sqrt f_i) / sqrt(k), the spins of :data:`mixer.ROTOR_SPIN` (an
-        airframe's: sum_i spin_i sqrt(f_i / kf_i)).
+        airframe's: sum_i spin_i sqrt(f_i / kf_i)), summed in rotor order
+        (:func:`quadsim.kernels.gyroscopic_momentum`).
         """
         if self._flywheel_dof is None:
             return
-        if self._spin_root is None:
-            omega_gamma = np.einsum("ni,i->n", np.sqrt(thrusts), ROTOR_SPIN) * self._inv_sqrt_k[sel]
-        else:  # an airframe's spins and per-rotor kf (quadsim.physics.airframe.Airframe.net_rotor_speed)
-            omega_gamma = np.einsum("ni,ni->n", np.sqrt(thrusts), self._spin_root[sel])
-        self.qvel[sel, self._flywheel_dof] = omega_gamma - self.qvel[sel, 5]
+        rows = self._rows if isinstance(sel, slice) and sel == slice(None) else np.arange(self.n)[sel]
+        thrusts = np.asarray(thrusts, dtype=float).reshape(len(rows), self.n_rotors)
+        kernels.gyroscopic_momentum(thrusts, self._spin, self._spin_scale, rows, self.qvel, self._flywheel_dof)
 
     def _forward(self, sel: np.ndarray) -> None:
         """Recompute the derived quantities of vehicles ``sel`` after their state was set."""

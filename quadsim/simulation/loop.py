@@ -67,7 +67,6 @@ from quadsim.physics.linear_model import MODELS, SENSORS, linear_model
 from quadsim.physics.mixer import Mixer
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
-from quadsim.physics.rotations import euler_from_quat, wrap_angle
 from quadsim.physics.vehicle_arrays import VehicleArrays
 from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import WindBatch, WindModel
@@ -906,12 +905,9 @@ class ClosedLoop:
         """Measure every vehicle, or update the cached measurement of vehicles ``rows`` (after their reset)."""
         qpos = self.plant.qpos
         y = np.empty((self.n, self.width))
-        y[:, 0] = qpos[:, 2]
-        euler_from_quat(qpos[:, 3:7], out=y[:, 1:4])
-        # Continuous yaw: euler_from_quat wraps psi to (-pi, pi]; the linear observer (and a yaw rate seen by the
-        # controllers) must not see the 2 pi jump when the vehicle turns past +-pi.
-        prev, psi = self._psi, y[:, 3]  # psi: a view of y's column
-        np.copyto(psi, prev + wrap_angle(psi - prev), where=~np.isnan(prev))  # NaN (after a reset): psi as measured
+        # z and the attitude, with a continuous yaw (the linear observer, and a yaw rate seen by the controllers,
+        # must not see the 2 pi jump when the vehicle turns past +-pi; after a reset psi_prev is NaN: as measured)
+        kernels.attitude_output(qpos, self._psi, y)
         if self.width > 4:  # the position fix in the heading frame, the barometer and the magnetometer
             dx, dy = qpos[:, 0] - self._start[:, 0], qpos[:, 1] - self._start[:, 1]
             c, s = np.cos(self._heading), np.sin(self._heading)
