@@ -113,6 +113,7 @@ class ActionMode:
             self.rotor = (airframe.hover_thrusts(), airframe.thrust_min, airframe.thrust_max)
             self.collective = (airframe.hover_thrust, float(airframe.thrust_min.sum()),
                                float(airframe.thrust_max.sum()))  # fmt: skip
+        self._collective = np.array(self.collective, dtype=float)
         #: True when the mode reads the state every period (the rate loop); the others are fixed over an agent step.
         self.per_period = name == "thrust_rates"
 
@@ -128,14 +129,14 @@ class ActionMode:
             f = hover_map(a, *self.rotor)
             u = self.mixer.wrench(f) if self.airframe is None else self.airframe.wrench(f)
             return None, {i: u[:, i] for i in range(4)}
-        thrust = hover_map(a[:, 0], *self.collective)
         omega = body_rates
+        if self.inertia_matrix is None:  # the whole command compiled (hover_map, the rate loop, rate_torques)
+            u = np.empty((len(a), 4))
+            kernels.thrust_rates(a, self._collective, RATE_LIMIT, RATE_GAIN, self.damping, self.inertia, omega, u)
+            return None, {i: u[:, i] for i in range(4)}
+        thrust = hover_map(a[:, 0], *self.collective)
         v_rates = RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega
-        if self.inertia_matrix is None:  # tau = J v + omega x (J omega), J diagonal: compiled
-            tau = np.empty(v_rates.shape)
-            kernels.rate_torques(v_rates, self.inertia, omega, tau)
-        else:
-            tau = coupled_torques(v_rates, self.inertia_matrix, omega)
+        tau = coupled_torques(v_rates, self.inertia_matrix, omega)  # tau = J v + omega x (J omega), J a tensor
         return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}
 
 

@@ -76,7 +76,7 @@ from quadsim.envs.observation_modes import (
     state_parts,
     state_values,
 )
-from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_reward
+from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_reward, row_norms
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
 from quadsim.physics.airframe import Airframe
@@ -740,7 +740,7 @@ class AxisTask:
             p_err, v_err = p_star - plant.qpos[:, 0:3], v_star - plant.qvel[:, 0:3]
             rates = plant.qvel[:, 3:6]
             p_err, v_err, rates = (np.where(np.isfinite(x), x, np.inf) for x in (p_err, v_err, rates))
-            distance = np.linalg.norm(p_err, axis=1)
+            distance = row_norms(p_err)
             in_tolerance = distance < self.success_band
             terms = position_reward(p_err, v_err, rates, clipped)
             self._error_sum += np.where(np.isfinite(distance), distance, 0.0)

@@ -37,7 +37,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward"]
+from quadsim import kernels
+
+__all__ = ["POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "row_norms"]
 
 TASKS = ("setpoint", "hover", "trajectory", "fault_recovery")
 #: The tasks whose target is a position (fault_recovery only off the axis mode).
@@ -98,6 +100,15 @@ class TaskTargets:
         return self.home + rel, vel, np.zeros(n)
 
 
+def row_norms(x: np.ndarray) -> np.ndarray:
+    """The Euclidean norm of each row of ``x`` (N, 3): ``np.linalg.norm(x, axis=1)``'s bits, compiled
+    (:func:`quadsim.kernels.row_norms`)."""
+    x = np.asarray(x, dtype=float)
+    out = np.empty(len(x))
+    kernels.row_norms(x, out)
+    return out
+
+
 def position_reward(
     position_error: np.ndarray, velocity_error: np.ndarray, body_rates: np.ndarray, action: np.ndarray
 ) -> dict[str, np.ndarray]:
@@ -106,8 +117,8 @@ def position_reward(
     n = len(position_error)
     return {
         "alive": np.full(n, 2.0),
-        "position": -np.tanh(np.linalg.norm(position_error, axis=1) / 0.5),
-        "velocity": -0.5 * np.tanh(np.linalg.norm(velocity_error, axis=1)),
-        "rates": -0.2 * np.tanh(np.linalg.norm(body_rates, axis=1) / 2.0),
+        "position": -np.tanh(row_norms(position_error) / 0.5),
+        "velocity": -0.5 * np.tanh(row_norms(velocity_error)),
+        "rates": -0.2 * np.tanh(row_norms(body_rates) / 2.0),
         "action": -0.1 * np.mean(action**2, axis=1),
     }

@@ -31,8 +31,9 @@ __all__ = [
     "observer_update",
     "output_filter",
     "pid_update",
-    "rate_torques",
+    "row_norms",
     "termination",
+    "thrust_rates",
 ]
 
 
@@ -119,23 +120,6 @@ def cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
         out[i, 0] = a1 * b2 - a2 * b1
         out[i, 1] = a2 * b0 - a0 * b2
         out[i, 2] = a0 * b1 - a1 * b0
-
-
-@numba.njit(cache=True)
-def rate_torques(v_rates: np.ndarray, inertia: np.ndarray, omega: np.ndarray, out: np.ndarray) -> None:
-    """The rate loop's torques of a diagonal inertia J = diag(``inertia``) (3,) (kg m^2), into ``out`` (N, 3)::
-
-        tau = J v + omega x (J omega)   (N m)
-
-    for angular accelerations ``v_rates`` (N, 3, rad/s^2) and body rates ``omega`` (N, 3, rad/s).
-    """
-    jx, jy, jz = inertia[0], inertia[1], inertia[2]
-    for i in range(omega.shape[0]):
-        w0, w1, w2 = omega[i, 0], omega[i, 1], omega[i, 2]
-        h0, h1, h2 = w0 * jx, w1 * jy, w2 * jz
-        out[i, 0] = jx * v_rates[i, 0] + (w1 * h2 - w2 * h1)
-        out[i, 1] = jy * v_rates[i, 1] + (w2 * h0 - w0 * h2)
-        out[i, 2] = jz * v_rates[i, 2] + (w0 * h1 - w1 * h0)
 
 
 @numba.njit(cache=True)
@@ -290,3 +274,42 @@ def matrix_rows(matrix, x, out) -> None:
             for j in range(1, a.shape[1]):
                 s += a[i, j] * x[k, j]
             out[k, i] = s
+
+
+@numba.njit(cache=True)
+def row_norms(x, out) -> None:
+    """``out`` (N,) = the Euclidean norm of each row of ``x`` (N, C), sqrt((x_0^2 + x_1^2) + ...) in index order
+    (``np.linalg.norm(x, axis=1)``'s sum of squares for rows of fewer than eight)."""
+    for i in range(x.shape[0]):
+        s = 0.0
+        for j in range(x.shape[1]):
+            s += x[i, j] * x[i, j]
+        out[i] = math.sqrt(s)
+
+
+@numba.njit(cache=True)
+def thrust_rates(a, collective, rate_limit, gain, damping, inertia, omega, out) -> None:
+    """The ``thrust_rates`` action mode's command, row by row into ``out`` (N, 4) = [T (N), tau (N m)], for clipped
+    actions ``a`` (N, 4) in [-1, 1], ``collective`` = (hover, low, high) thrust (N) and the gyro ``omega`` (N, 3;
+    rad/s)::
+
+        T = hover + a_0 (high - hover)  (a_0 >= 0),   hover + a_0 (hover - low)  (a_0 < 0)
+        v = K (a_1:4 r_max - omega) + d omega,   tau = J v + omega x (J omega)
+
+    with the rate limits r_max = ``rate_limit`` (3,; rad/s), the gain K = ``gain`` (1/s), the channels' damping
+    d = ``damping`` (3,; 1/s) and the diagonal inertia J = ``inertia`` (3,; kg m^2): the arithmetic of
+    ``hover_map`` and of the NumPy rate loop it replaced.
+    """
+    hover, low, high = collective[0], collective[1], collective[2]
+    jx, jy, jz = inertia[0], inertia[1], inertia[2]
+    for i in range(a.shape[0]):
+        a0 = a[i, 0]
+        out[i, 0] = hover + a0 * (high - hover) if a0 >= 0.0 else hover + a0 * (hover - low)
+        w0, w1, w2 = omega[i, 0], omega[i, 1], omega[i, 2]
+        v0 = gain * (a[i, 1] * rate_limit[0] - w0) + damping[0] * w0
+        v1 = gain * (a[i, 2] * rate_limit[1] - w1) + damping[1] * w1
+        v2 = gain * (a[i, 3] * rate_limit[2] - w2) + damping[2] * w2
+        h0, h1, h2 = w0 * jx, w1 * jy, w2 * jz
+        out[i, 1] = jx * v0 + (w1 * h2 - w2 * h1)
+        out[i, 2] = jy * v1 + (w2 * h0 - w0 * h2)
+        out[i, 3] = jz * v2 + (w0 * h1 - w1 * h0)

@@ -141,17 +141,27 @@ def test_pid_update_is_numpy_sequence(with_rate: bool) -> None:
     assert 0 < np.count_nonzero(sat) < n  # both branches of the conditional integration were taken
 
 
-def test_cross_and_rate_torques_are_numpy() -> None:
+def test_cross_and_the_thrust_rates_command_are_numpy() -> None:
+    """np.cross, and the thrust_rates mode's command: hover_map's two sides, the rate loop and
+    tau = J v + omega x (J omega) as the NumPy sequence."""
     rng = np.random.default_rng(4)
-    a, b, v = rng.normal(size=(3, M, 3)) * rng.uniform(1e-3, 1e3, size=(3, M, 1))
+    a, b = rng.normal(size=(2, M, 3)) * rng.uniform(1e-3, 1e3, size=(2, M, 1))
     inertia = np.array([0.0347563, 0.0458929, 0.0977])
     out = np.empty((M, 3))
     kernels.cross(a, b, out)
     _same(out, np.cross(a, b))
-    kernels.rate_torques(v, inertia, a, out)
-    tau = inertia * v
+    actions = rng.uniform(-1, 1, size=(M, 4))
+    actions[:100, 0] = 0.0
+    collective, limit, gain, damping = (6.5, 0.5, 12.0), np.array([4.0, 4.0, 2.0]), 20.0, np.array([0.1, 0.2, 0.3])
+    u = np.empty((M, 4))
+    kernels.thrust_rates(actions, np.array(collective), limit, gain, damping, inertia, a, u)
+    hover, low, high = collective
+    a0 = actions[:, 0]
+    _same(u[:, 0], np.where(a0 >= 0.0, hover + a0 * (high - hover), hover + a0 * (hover - low)))
+    v_rates = gain * (actions[:, 1:] * limit - a) + damping * a
+    tau = inertia * v_rates
     tau += np.cross(a, a * inertia)
-    _same(out, tau)
+    _same(u[:, 1:], tau)
 
 
 def test_termination_is_numpy_tests() -> None:
