@@ -46,6 +46,7 @@ bench: $(BIN)/.installed
 	$(BIN)/quadsim bench recording
 	$(BIN)/quadsim bench live_rerun
 	$(BIN)/quadsim bench campaign
+	$(BIN)/quadsim bench compile
 
 # The documentation site (mkdocs.yml, docs/) into $(OUT)/site, strictly: a broken link or reference, a page missing
 # from the navigation or a docstring Griffe cannot parse fails the build. Its pictures come from commands:

@@ -39,6 +39,7 @@ log = logging.getLogger("quadsim")
 
 BENCHMARKS = (
     "physics", "observer", "closed_loop", "batch", "vector_env", "recording", "live_rerun", "training", "campaign",
+    "compile",
 )  # fmt: skip
 #: Subcommands whose argument parsing lives in their own module's ``main(argv)``.
 DELEGATED = {
