@@ -185,3 +185,18 @@ def test_the_band_is_relative_to_the_value_at_the_end_of_the_window():
     assert convergence_times(rollout_of(f_true, f_hat), schedule) == {("T", onset): math.inf}
     f_hat[late, 0] = 1.015
     assert convergence_times(rollout_of(f_true, f_hat), schedule) == {("T", onset): pytest.approx(1.5, abs=1e-9)}
+
+
+def test_smoothing_over_two_periods_already_averages():
+    """The shortest smoothing, two periods (smooth = 2 dt): a 3 % spike one period long averages to 1.5 %, inside
+    the 2 % band, so the estimate converges once its transient (0.3 s, 100 % off) has left the window, at 0.31 s,
+    not after its last spike (1.51 s) as unsmoothed."""
+    n, onset, value = 400, 1.0, 1.0
+    f_true, f_hat = np.zeros((n, 4)), np.zeros((n, 4))
+    f_true[index(onset) :, 0] = value
+    f_hat[index(onset + 0.3) :, 0] = value
+    f_hat[[index(onset + s) for s in (0.5, 1.0, 1.5)], 0] = 1.03 * value
+    schedule = FaultSchedule([bias("T", onset, value)])
+    rollout = rollout_of(f_true, f_hat)
+    assert convergence_times(rollout, schedule)[("T", onset)] == pytest.approx(1.51, abs=1e-9)
+    assert convergence_times(rollout, schedule, smooth=2 * DT)[("T", onset)] == pytest.approx(0.31, abs=1e-9)
