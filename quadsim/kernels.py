@@ -32,6 +32,7 @@ __all__ = [
     "output_filter",
     "pid_update",
     "row_norms",
+    "saturate",
     "termination",
     "thrust_rates",
 ]
@@ -313,3 +314,22 @@ def thrust_rates(a, collective, rate_limit, gain, damping, inertia, omega, out) 
         out[i, 1] = jx * v0 + (w1 * h2 - w2 * h1)
         out[i, 2] = jy * v1 + (w2 * h0 - w0 * h2)
         out[i, 3] = jz * v2 + (w0 * h1 - w1 * h0)
+
+
+@numba.njit(cache=True)
+def saturate(x, lo, hi, out) -> int:
+    """``out`` (N, R) = min(max(x, lo), hi) element by element for rotor thrusts ``x`` (N, R) and limits ``lo``,
+    ``hi`` (N, R) (N); returns how many elements of ``out`` are NaN. NumPy's ``np.minimum(np.maximum(x, lo), hi)``
+    bit for bit: a NaN stays NaN, and of two equal values (+0 and -0) the limit is taken."""
+    nans = 0
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            v = x[i, j]
+            if not (v > lo[i, j] or math.isnan(v)):
+                v = lo[i, j]
+            if not (v < hi[i, j] or math.isnan(v)):
+                v = hi[i, j]
+            out[i, j] = v
+            if math.isnan(v):
+                nans += 1
+    return nans

@@ -329,3 +329,25 @@ def test_matrix_rows_sum_in_index_order_for_one_matrix_or_one_each() -> None:
         _same(out, want)
         scale = np.einsum("...ij,...j->...i", np.abs(matrix), np.abs(x))
         assert np.all(np.abs(out - np.einsum("...ij,...j->...i", matrix, x)) <= 1e-15 * scale)
+
+
+def test_saturate_is_numpys_clip_and_counts_the_nans() -> None:
+    """min(max(f, lo), hi) as np.minimum(np.maximum(...)): NaNs kept, signed zeros as NumPy picks them (limits of
+    0 N and -0 N), the NaNs of the result counted."""
+    rng = np.random.default_rng(10)
+    for n, r in ((1, 4), (3, 6), (20_000, 4)):
+        f = rng.normal(size=(n, r))
+        f[rng.random(f.shape) < 0.05] = np.nan
+        f[rng.random(f.shape) < 0.1] = -0.0
+        f[rng.random(f.shape) < 0.1] = 0.0
+        lo = np.zeros((n, r))
+        lo[rng.random(lo.shape) < 0.3] = -0.0
+        hi = np.full((n, r), 0.5)
+        hi[rng.random(hi.shape) < 0.2] = 0.0
+        hi[rng.random(hi.shape) < 0.2] = -0.0
+        out = np.empty((n, r))
+        nans = kernels.saturate(f, lo, hi, out)
+        want = np.minimum(np.maximum(f, lo), hi)
+        _same(out, want)
+        assert nans == np.count_nonzero(np.isnan(want))
+    assert nans > 0  # the large case had NaNs to count

@@ -1045,19 +1045,19 @@ class ClosedLoop:
             u_f, f_a = u, self._no_fault
         else:
             u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, self._time(), u, t_max=t_max)
-        lo, hi = self._thrust_lo, self._thrust_hi  # the rotors of the flown vehicle saturate
+        # the rotors of the flown vehicle saturate: min(max(f, f_min), f_max) (compiled; with the count of NaNs)
         if self._allocators is None:  # plus quads, no reallocation: eq (26), today's arithmetic
             requested = self.mixer.thrusts(u_f)
-            clipped = np.minimum(np.maximum(requested, lo), hi)
+            clipped, nans = self._saturate(requested)
         else:
             requested, clipped = self._allocate(u_f)
-            clipped = np.minimum(np.maximum(clipped, lo), hi)
+            clipped, nans = self._saturate(clipped)
         if self.faults.idle(ChannelGroup.ROTOR, t_max):
             faulty = thrusts = clipped
         else:
             faulty, _ = self.faults.apply(ChannelGroup.ROTOR, self._time(), clipped, t_max=t_max)
             # A rotor fault (e.g. stuck at a value) may leave the limits: clip again and report it with the mixer's.
-            thrusts = np.minimum(np.maximum(faulty, lo), hi)
+            thrusts, nans = self._saturate(faulty)
         wind = self.wind.sample() if self.wind.windy else self._still_air
         if self.wind.windy:
             plant.set_external_force(self._drag * wind)  # wind_force(w, params) of quadsim.simulation.disturbances
@@ -1082,7 +1082,7 @@ class ClosedLoop:
         # A vehicle whose command went non-finite stops here; the others are stepped. The thrusts are NaN or within
         # the rotor limits (clipped above): one count of NaNs in the usual case, the per-vehicle test only when some
         # row has one.
-        if np.count_nonzero(np.isnan(thrusts)):
+        if nans:
             self.stop(~np.isfinite(thrusts.sum(axis=1)), "non-finite state")
         step = self._flying.copy()
         ids = None if self._all_flying else np.nonzero(step)[0]
@@ -1093,6 +1093,12 @@ class ClosedLoop:
         climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
         self._pending = (ids, step, u, y_f, y_c, climb)
         return record
+
+    def _saturate(self, thrusts: np.ndarray) -> tuple[np.ndarray, int]:
+        """(min(max(f, f_min), f_max), how many of them are NaN) for rotor thrusts ``thrusts`` (N, R) (N)."""
+        out = np.empty((self.n, self.n_rotors))
+        nans = kernels.saturate(np.asarray(thrusts, dtype=float), self._thrust_lo, self._thrust_hi, out)
+        return out, nans
 
     def advance(self) -> None:
         """The physics of the period begun by :meth:`begin_period`: ``control_dt / physics_dt`` plant steps of the
