@@ -9,7 +9,7 @@ For each N (default 1, 16, 64, 256), measured in the same run, interleaved over 
     the same N vehicles and simulated time of bare physics: one persistent :class:`mujoco.batch.Batch` of the
     full model at the same step and thread count, a ``ctrl`` write and ``step(nstep)`` per 10-ms period.
 
-Per N: ``ratio`` = loop / physics (goal <= 1.3 at N = 256) and the aggregate real-time factor, vehicles x simulated
+Per N: ``ratio`` = loop / physics (goal <= 1.1 at N = 256) and the aggregate real-time factor, vehicles x simulated
 seconds per wall second (goal >= 570 at N = 256 on the 2-core development machine). ``--airframe NAME`` flies that
 airframe in both. Prints one JSON line.
 """
@@ -64,7 +64,7 @@ def run(
         "rounds": rounds,
         "physics_dt_s": configs[0].physics_dt,
         "nthread": nthread,
-        "goal_ratio_at_256": 1.3,
+        "goal_ratio_at_256": 1.1,
         "goal_aggregate_real_time_factor_at_256": 570,
         "sizes": rows,
     }

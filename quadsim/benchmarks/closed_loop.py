@@ -12,9 +12,13 @@ Measured in the same run, interleaved over rounds (median reported):
     :func:`quadsim.benchmarks.bare.bare_single`).
 ``env``
     ``QuadFault-v0`` steps (yaw agent, 10 control periods each) with a fixed action.
+``hover``
+    ``QuadFaultHover-v0`` steps (``thrust_rates`` actions, 2 control periods each, where the env's own per-step
+    work weighs most) with the hover action.
 
-``ratio`` = flight / physics (goal <= 1.3); ``env_ratio`` = env time per agent step / physics time of its 10
-periods; real-time factors = simulated seconds per wall second. ``--airframe NAME`` flies that airframe (its
+``ratio`` = flight / physics (goal <= 2); ``env_ratio`` = env time per agent step / physics time of its 10
+periods (goal <= 2); ``hover_ratio`` the same for a hover step's 2 periods (goal <= 3); real-time factors =
+simulated seconds per wall second. ``--airframe NAME`` flies that airframe (its
 model, its rotors, its motor lag) in all three. Prints one JSON line.
 """
 
@@ -46,13 +50,25 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500, airfr
     env = gym.make("quadsim:QuadFault-v0", **vehicle).unwrapped
     action = np.array([0.1], dtype=np.float32)
 
+    hover = gym.make("quadsim:QuadFaultHover-v0", **vehicle).unwrapped
+    hover_action = np.zeros(hover.action_space.shape, dtype=np.float32)
+    if hover.task.loop.plant.physics_dt != config.physics_dt:  # its ratio is to the same physics per period
+        raise RuntimeError(f"QuadFaultHover-v0 steps its physics at {hover.task.loop.plant.physics_dt} s, the "
+                           f"flight at {config.physics_dt} s")  # fmt: skip
+
     def env_loop():
         env.reset(seed=0)
         for _ in range(env_steps):
             env.step(action)
 
+    def hover_loop():
+        hover.reset(seed=0)
+        for _ in range(env_steps):
+            if any(hover.step(hover_action)[2:4]):
+                hover.reset()
+
     flight = lambda: simulate(config, record=())  # noqa: E731
-    med = interleaved_medians({"physics": physics, "flight": flight, "env": env_loop}, rounds)
+    med = interleaved_medians({"physics": physics, "flight": flight, "env": env_loop, "hover": hover_loop}, rounds)
     physics_per_period = med["physics"] / periods
     env_per_step = med["env"] / env_steps
     return {
@@ -65,7 +81,7 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500, airfr
         "physics_s": round(med["physics"], 4),
         "flight_s": round(med["flight"], 4),
         "ratio": round(med["flight"] / med["physics"], 3),
-        "goal_ratio": 1.3,
+        "goal_ratio": 2.0,
         "physics_dt_s": config.physics_dt,
         "flight_real_time_factor": round(duration / med["flight"], 1),
         "physics_real_time_factor": round(duration / med["physics"], 1),
@@ -74,6 +90,11 @@ def run(*, duration: float = 100.0, rounds: int = 3, env_steps: int = 500, airfr
         "physics_us_per_period": round(physics_per_period * 1e6, 1),
         "env_steps_per_s": round(1.0 / env_per_step, 1),
         "env_ratio": round(env_per_step / (physics_per_period * env.control_periods), 3),
+        "goal_env_ratio": 2.0,
+        "hover_us_per_step": round(med["hover"] / env_steps * 1e6, 1),
+        "hover_steps_per_s": round(env_steps / med["hover"], 1),
+        "hover_ratio": round(med["hover"] / env_steps / (physics_per_period * hover.control_periods), 3),
+        "goal_hover_ratio": 3.0,
     }
 
 

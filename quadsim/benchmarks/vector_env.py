@@ -4,7 +4,7 @@ For each N, measured in the same run, interleaved over rounds (median reported):
 ``gymnasium.make_vec("quadsim:QuadFault-v0", num_envs=N, vectorization_mode="vector_entry_point")`` with random
 actions (observer and FTC on, as the env's defaults); ``physics``, the same N vehicles and simulated time of bare
 ``mujoco.batch`` physics. Reports env steps per second (N x steps / wall), the aggregate real-time factor and the
-ratio env / physics. ``--airframe NAME`` flies that airframe in both. Prints one JSON line.
+ratio env / physics (goal <= 1.1 at N = 256). ``--airframe NAME`` flies that airframe in both. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -51,7 +51,8 @@ def run(
         })  # fmt: skip
         env.close()
     name = airframe if airframe is not None else "paper"
-    return {"benchmark": "vector_env", "airframe": name, "steps": steps, "rounds": rounds, "sizes": rows}
+    return {"benchmark": "vector_env", "airframe": name, "steps": steps, "rounds": rounds, "sizes": rows,
+            "goal_ratio_at_256": 1.1}  # fmt: skip
 
 
 def _rss_kb() -> int:
