@@ -24,14 +24,7 @@ from quadsim.simulation.recording import RecordingFileError, check_rrd, save_rrd
 POLICY = shipped_policy("ddpg")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def rerun_home(tmp_path_factory):
-    """Rerun (its SDK and CLI) writes its config and data under a temp folder, not the user's."""
-    home = tmp_path_factory.mktemp("rerun_home")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
-        mp.setenv("XDG_DATA_HOME", str(home / "data"))
-        yield
+pytestmark = pytest.mark.usefixtures("rerun_home")
 
 
 @pytest.fixture(scope="module")

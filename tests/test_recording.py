@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -27,15 +26,7 @@ from rerun_checks import TIMELINE, entities, layout, read_rows, read_series, rea
 RERUN = Path(sys.executable).with_name("rerun")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def rerun_home(tmp_path_factory) -> Iterator[dict[str, str]]:
-    """Point the SDK's and the CLI's config and data folders at a temp dir (they write analytics settings there)."""
-    home = tmp_path_factory.mktemp("rerun_home")
-    env = {"XDG_CONFIG_HOME": str(home / "config"), "XDG_DATA_HOME": str(home / "data")}
-    with pytest.MonkeyPatch.context() as mp:
-        for key, value in env.items():
-            mp.setenv(key, value)
-        yield env
+pytestmark = pytest.mark.usefixtures("rerun_home")
 
 
 @pytest.fixture(scope="module")

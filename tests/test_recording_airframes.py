@@ -3,8 +3,6 @@ read back through Rerun's reader (rerun_checks)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 import numpy as np
 import pytest
 import rerun as rr
@@ -16,15 +14,7 @@ from quadsim.simulation.recording import save_rrd
 
 from rerun_checks import entities, read_series, read_static
 
-
-@pytest.fixture(scope="module", autouse=True)
-def rerun_home(tmp_path_factory) -> Iterator[None]:
-    """The SDK's config and data folders in a temp dir (it writes analytics settings there)."""
-    home = tmp_path_factory.mktemp("rerun_home")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
-        mp.setenv("XDG_DATA_HOME", str(home / "data"))
-        yield
+pytestmark = pytest.mark.usefixtures("rerun_home")
 
 
 @pytest.fixture(scope="module")
