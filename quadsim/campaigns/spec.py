@@ -91,7 +91,7 @@ from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
 from quadsim.simulation.loop import FLY_AWAY, REALLOCATE, SimulationConfig
-from quadsim.simulation.scenario import _airframe as _scenario_airframe
+from quadsim.simulation.scenario import vehicle_airframe
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
 __all__ = [
@@ -440,7 +440,7 @@ def _airframe_of(where: str, value: Any, flight: Mapping[str, Any], base_dir: st
     ``where`` (and ``flight.preset`` / ``flight.overrides``, which an airframe replaces) otherwise."""
     clash = {k: flight[k] for k in ("preset", "overrides") if k in flight}
     try:
-        source = _scenario_airframe({"airframe": value, **clash}, base_dir)
+        source = vehicle_airframe({"airframe": value, **clash}, base_dir)
     except ValueError as exc:  # the scenario's key paths, as this file's
         raise ValueError(str(exc).replace("vehicle.airframe", where).replace("vehicle.", "flight.")) from None
     return prefixed(where, lambda: SimulationConfig(airframe=source).airframe)

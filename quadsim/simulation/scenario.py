@@ -72,7 +72,7 @@ from quadsim.simulation.disturbances import DEFAULT_AUX_NOISE_STD, DEFAULT_SENSO
 from quadsim.simulation.loop import AUX_SENSORS, MAX_SUBSTEPS, PAPER_SENSORS, SimulationConfig
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
 
-__all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario"]
+__all__ = ["Scenario", "available_scenarios", "load_scenario", "parse_scenario", "vehicle_airframe"]
 
 _SCHEMA: dict[str, Any] = {
     "name": str,
@@ -162,7 +162,7 @@ def _with_key_path(build: Callable[[], SimulationConfig]) -> SimulationConfig:
         raise ValueError(f"{key}: {exc}") from None
 
 
-def _airframe(vehicle: Mapping[str, Any], base_dir: str | Path | None) -> str | dict | None:
+def vehicle_airframe(vehicle: Mapping[str, Any], base_dir: str | Path | None) -> str | dict | None:
     """``[vehicle] airframe``: None, a preset name, a TOML path (resolved against ``base_dir``) or a table of
     Airframe fields (SimulationConfig checks it); ValueError naming the key otherwise."""
     if "airframe" not in vehicle:
@@ -195,7 +195,7 @@ def parse_scenario(data: Mapping[str, Any], *, name: str = "scenario", base_dir:
     """
     check_keys(data, _SCHEMA, "")
     vehicle = data.get("vehicle", {})
-    airframe = _airframe(vehicle, base_dir)
+    airframe = vehicle_airframe(vehicle, base_dir)
     params = prefixed(
         "vehicle", lambda: QuadParams.preset(vehicle.get("preset", "paper"), **vehicle.get("overrides", {}))
     )
