@@ -157,6 +157,11 @@ def test_rmse_windows_are_half_open() -> None:
     assert metrics.tracking_rmse(rollout(error), 1.0)[0] == pytest.approx(0.2 * math.sqrt(101 / 200))
     assert metrics.tracking_rmse(rollout(error), 3.5).shape == (4,)
     assert np.isnan(metrics.tracking_rmse(rollout(error), 3.5)).all()  # after the flight: nothing to average
+    at_t0 = np.zeros(300)
+    at_t0[100] = 1.0  # the sample at t0 = 1 s alone: 1 of the 100 samples of [1, 2 s)
+    ro = rollout(np.tile(at_t0[:, None], (1, 4)), f_hat=at_t0)
+    assert metrics.estimation_rmse(ro, 0, 1.0, 2.0) == pytest.approx(0.1)
+    assert metrics.tracking_rmse(ro, 1.0, 2.0)[0] == pytest.approx(0.1)
 
 
 def test_peak_deviation_counts_from_t0_on() -> None:
