@@ -200,3 +200,18 @@ def test_smoothing_over_two_periods_already_averages():
     rollout = rollout_of(f_true, f_hat)
     assert convergence_times(rollout, schedule)[("T", onset)] == pytest.approx(1.51, abs=1e-9)
     assert convergence_times(rollout, schedule, smooth=2 * DT)[("T", onset)] == pytest.approx(0.31, abs=1e-9)
+
+
+def test_a_window_ends_before_the_next_onset():
+    """T: 1 N from 1 s, 3 N from 2 s (a second fault); the estimate follows one period late. The first window is
+    [1 s, 2 s): the sample at 2 s, where the estimate still shows 1 N, belongs to the second fault (converged 0.01 s
+    after its onset), not to the first (converged at once)."""
+    n = 400
+    f_true = np.zeros((n, 4))
+    f_true[index(1.0) :, 0] = 1.0
+    f_true[index(2.0) :, 0] = 3.0
+    f_hat = f_true.copy()
+    f_hat[index(2.0), 0] = 1.0
+    schedule = FaultSchedule([bias("T", 1.0, 1.0, end=2.0), bias("T", 2.0, 3.0)])
+    times = convergence_times(rollout_of(f_true, f_hat), schedule)
+    assert times == {("T", 1.0): 0.0, ("T", 2.0): pytest.approx(0.01, abs=1e-9)}
