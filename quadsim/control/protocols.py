@@ -10,7 +10,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "Estimator", "accepts_rates"]
+__all__ = ["Controller", "Estimator", "accepts_gyro", "accepts_rates"]
 
 
 @runtime_checkable
@@ -42,7 +42,9 @@ class Controller(Protocol):
     Optional: a ``virtual_acceleration`` with a keyword parameter named ``rates`` also receives the loop's estimated
     rates (N, 4) of [z, phi, theta, psi] (m/s, rad/s), NaN where the loop has none; today the altitude filter's
     climb rate on z where the altitude is noisy and ``SimulationConfig.altitude_rate`` is set, NaN elsewhere
-    (:func:`accepts_rates` detects it; controllers without the parameter are called as before).
+    (:func:`accepts_rates` detects it; controllers without the parameter are called as before). Likewise a keyword
+    parameter named ``gyro`` receives the IMU's body rates (N, 3) (p, q, r; rad/s) of the period (:func:`accepts_gyro`;
+    e.g. :class:`quadsim.agents.indi.INDIAttitude`, which differentiates them).
     """
 
     def reset(self, ids: np.ndarray | None = None) -> None:
@@ -59,9 +61,19 @@ class Controller(Protocol):
 def accepts_rates(controller: object) -> bool:
     """Whether ``controller.virtual_acceleration`` takes the optional ``rates`` keyword of :class:`Controller`
     (a parameter of that name, keyword-passable); False where its signature cannot be read."""
+    return _accepts(controller, "rates")
+
+
+def accepts_gyro(controller: object) -> bool:
+    """Whether ``controller.virtual_acceleration`` takes the optional ``gyro`` keyword of :class:`Controller`
+    (a parameter of that name, keyword-passable); False where its signature cannot be read."""
+    return _accepts(controller, "gyro")
+
+
+def _accepts(controller: object, name: str) -> bool:
     try:
         parameters = inspect.signature(controller.virtual_acceleration).parameters
     except (AttributeError, TypeError, ValueError):
         return False
-    rates = parameters.get("rates")
-    return rates is not None and rates.kind in (rates.POSITIONAL_OR_KEYWORD, rates.KEYWORD_ONLY)
+    parameter = parameters.get(name)
+    return parameter is not None and parameter.kind in (parameter.POSITIONAL_OR_KEYWORD, parameter.KEYWORD_ONLY)

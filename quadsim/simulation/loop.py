@@ -57,7 +57,7 @@ from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
 from quadsim.control.feedback_linearization import coupled_torques, generalised_input
-from quadsim.control.protocols import accepts_rates
+from quadsim.control.protocols import accepts_gyro, accepts_rates
 from quadsim.faults import Channel, ChannelGroup, FaultKind, FaultSchedule
 from quadsim.faults.bank import FaultBank
 from quadsim.physics.airframe import Airframe
@@ -689,6 +689,7 @@ class ClosedLoop:
         # protocol)
         self._climb = np.array([c.altitude_rate for c in configs]) & (z_noise > 0)
         self._rates = bool(self._climb.any()) and accepts_rates(self.controller)  # others are called as before
+        self._gyro = accepts_gyro(self.controller)  # the body rates, to a controller that takes them
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -1020,6 +1021,8 @@ class ClosedLoop:
         if self._rates:  # z's rate term from the filter's climb rate; NaN: the controller differentiates y there
             rates = {"rates": np.full((n, 4), np.nan)}
             rates["rates"][self._climb, 0] = self.altitude.climb_rate()[self._climb]
+        if self._gyro:  # the IMU's gyro: the body rates of the state the period starts from
+            rates["gyro"] = plant.qvel[:, 3:6].copy()
         v = np.asarray(self.controller.virtual_acceleration(r, y_c4, **rates), dtype=float).reshape(n, 4)
         if override:
             v = v.copy()
