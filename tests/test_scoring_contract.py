@@ -25,6 +25,9 @@ duration = 6.0
 seed = [0]
 
 [[faults]]
+kind = "none"
+
+[[faults]]
 name = "thrust-bias"
 kind = "bias_gain"
 target = "T"
@@ -37,9 +40,9 @@ K = 600  # 6 s at the spec's 10-ms control period
 T = np.arange(K) * 0.01
 
 
-def spec_and_run(controller: str = "pid+ftc"):
+def spec_and_run(controller: str = "pid+ftc", family: str = "thrust-bias"):
     spec = parse_campaign(tomllib.loads(SPEC))
-    return spec, next(r for r in spec.runs if r.controller == controller)
+    return spec, next(r for r in spec.runs if r.controller == controller and r.family == family)
 
 
 def flight(**signals) -> SimpleNamespace:
@@ -95,6 +98,27 @@ def test_detection_watches_the_faulty_channel_with_its_own_threshold() -> None:
     f_hat[T >= 0.5 - 1e-9, 1] = 0.5
     assert score(spec, run, flight(f_hat=f_hat))["detection_delay_s"] == pytest.approx(0.02)
     f_hat[:, 0] = 0.35  # below T's threshold, though above every torque channel's
+    assert math.isnan(score(spec, run, flight(f_hat=f_hat))["detection_delay_s"])
+
+
+def test_a_healthy_flight_is_scored_from_its_start() -> None:
+    """A healthy flight has t0 = 0: its "after" columns are its whole flight, its "before" ones empty (NaN), and its
+    detection delay is the time of its first false alarm on any estimated channel, each against its own threshold:
+    tau_phi's estimate of 0.5 N m from 0.5 s crosses 0.03 N m with 2 of the 20 periods (at 0.51 s); T's 0.35 N all
+    along stays below T's 0.4 N."""
+    spec, run = spec_and_run(family="none")
+    y = np.zeros((K, 4))
+    y[T < 0.5 - 1e-9, 0] = 0.3
+    f_hat = np.zeros((K, 4))
+    f_hat[:, 0] = 0.35
+    f_hat[T >= 0.5 - 1e-9, 1] = 0.5
+    row = score(spec, run, flight(y_true=y, f_hat=f_hat))
+    assert row["rmse_after_z"] == pytest.approx(0.3 * math.sqrt(50 / 600)) and row["peak_z"] == pytest.approx(0.3)
+    assert math.isnan(row["rmse_before_z"])
+    assert row["recovery_time_s"] == pytest.approx(0.5)
+    assert row["detection_delay_s"] == pytest.approx(0.51)
+    assert math.isnan(row["estimation_rmse"])
+    f_hat[:, 1] = 0.0
     assert math.isnan(score(spec, run, flight(f_hat=f_hat))["detection_delay_s"])
 
 
