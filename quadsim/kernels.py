@@ -27,6 +27,7 @@ __all__ = [
     "euler_from_quat",
     "generalised_input",
     "gyroscopic_momentum",
+    "matrix_product",
     "matrix_rows",
     "observer_update",
     "output_filter",
@@ -333,3 +334,19 @@ def saturate(x, lo, hi, out) -> int:
             if math.isnan(v):
                 nans += 1
     return nans
+
+
+def matrix_product(matrix: np.ndarray, x: np.ndarray, stacked: np.ndarray | None = None) -> np.ndarray:
+    """``matrix`` (R, C) or (N, R, C) times ``x`` (C,) or (N, C), row by row by :func:`matrix_rows` (one vehicle's
+    numbers the same alone or among N; ``stacked``: the matrix as matrix_rows takes it, (1 or N, R, C) C-contiguous,
+    when the caller keeps one); other shapes broadcast by ``np.einsum("...ij,...j->...i")``."""
+    x = np.asarray(x, dtype=float)
+    rows = x.reshape(-1, x.shape[-1]) if x.ndim else x
+    stack = matrix.shape[0] if matrix.ndim == 3 else 1
+    if x.ndim not in (1, 2) or matrix.ndim not in (2, 3) or stack not in (1, len(rows)) or x.ndim < matrix.ndim - 1:
+        return np.einsum("...ij,...j->...i", matrix, x)
+    if stacked is None:
+        stacked = np.ascontiguousarray(matrix.reshape(-1, *matrix.shape[-2:]), dtype=float)
+    out = np.empty((len(rows), matrix.shape[-2]))
+    matrix_rows(stacked, rows, out)
+    return out.reshape(*x.shape[:-1], matrix.shape[-2])

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from quadsim import kernels
 from quadsim.physics.params import PRESETS as QUAD_PRESETS
 from quadsim.physics.params import QuadParams, RigidBodyParams
 
@@ -338,7 +339,7 @@ class Airframe:
 
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
         """[T, tau_x, tau_y, tau_z] (N, N m) of rotor thrusts (..., N) (N): ``B f``, batched over leading axes."""
-        return np.einsum("ij,...j->...i", self.effectiveness(), np.asarray(thrusts, dtype=float))
+        return kernels.matrix_product(self.effectiveness(), thrusts)  # the Mixer's sums (one vehicle alone or among N)
 
     def hover_thrusts(self) -> np.ndarray:
         """(N,) rotor thrusts (N) that hold the hover wrench [m g, 0, 0, 0] with the least sum of squares.

@@ -116,10 +116,10 @@ class Mixer:
             (0, 1),
             (-2, -1),
         )
-        #: The two matrices as the kernel takes them, (1 or N, 4, 4) C-contiguous, by the id of the public one.
-        self._contiguous = {
-            id(a): np.ascontiguousarray(a.reshape(-1, *a.shape[-2:]), dtype=float) for a in (self.matrix, self.inverse)
-        }
+        #: (public matrix, the same as the kernel takes it: (1 or N, 4, 4) C-contiguous) of the two matrices.
+        self._contiguous = [
+            (a, np.ascontiguousarray(a.reshape(-1, *a.shape[-2:]), dtype=float)) for a in (self.matrix, self.inverse)
+        ]
         #: Rotor thrust limits (N): numbers, or (N, 1) per vehicle.
         if stacked:
             self.thrust_min, self.thrust_max = params.thrust_min[:, None], params.thrust_max[:, None]
@@ -127,18 +127,10 @@ class Mixer:
             self.thrust_min, self.thrust_max = one.thrust_min, one.thrust_max
 
     def _apply(self, matrix: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """``matrix`` (..., R, C) times ``x`` (..., C), row by row: one vehicle's (C,) or N vehicles' (N, C) under
-        one matrix or one each, as compiled sums in index order (:func:`quadsim.kernels.matrix_rows`: the same sum for
-        every row whatever the batch size, a vehicle's numbers do not depend on N); other shapes broadcast by
-        einsum."""
-        x = np.asarray(x, dtype=float)
-        rows = x.reshape(-1, x.shape[-1]) if x.ndim else x
-        stack = matrix.shape[0] if matrix.ndim == 3 else 1
-        if x.ndim in (1, 2) and matrix.ndim in (2, 3) and stack in (1, len(rows)) and x.ndim >= matrix.ndim - 1:
-            out = np.empty((len(rows), matrix.shape[-2]))
-            kernels.matrix_rows(self._contiguous[id(matrix)], rows, out)
-            return out.reshape(*x.shape[:-1], matrix.shape[-2])
-        return np.einsum("...ij,...j->...i", matrix, x)
+        """``matrix`` times ``x`` row by row (:func:`quadsim.kernels.matrix_product`: compiled sums in index order,
+        the same for every row whatever the batch size, so a vehicle's numbers do not depend on N)."""
+        stacked = next((c for a, c in self._contiguous if a is matrix), None)
+        return kernels.matrix_product(matrix, x, stacked)
 
     def wrench(self, thrusts: np.ndarray) -> np.ndarray:
         """Generalised input [T (N), tau_phi, tau_theta, tau_psi (N m)] from rotor thrusts (N), eq (8)."""
