@@ -690,6 +690,7 @@ class ClosedLoop:
         self._climb = np.array([c.altitude_rate for c in configs]) & (z_noise > 0)
         self._rates = bool(self._climb.any()) and accepts_rates(self.controller)  # others are called as before
         self._gyro = accepts_gyro(self.controller)  # the body rates, to a controller that takes them
+        self._termination_masks = np.empty((4, n), dtype=bool)  # non-finite, crash, flip, away: _terminate's
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -1238,15 +1239,15 @@ class ClosedLoop:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         # non-finite, crash, flip (body z . world z = 1 - 2 (x^2 + y^2) <= 0) and fly-away (some axis of the offset
         # from the start beyond the limit), compiled over the vehicles: kernels.termination
-        n = stepped.shape[0]
-        non_finite, crash, flip, away = (np.empty(n, dtype=bool) for _ in range(4))
+        masks = self._termination_masks  # (4, N) bool, written by the kernel each period
+        non_finite, crash, flip, away = masks
         bad = kernels.termination(self.plant.qpos, self.plant.qvel, self._start, self._fly_away3, self._limited,
                                   CRASH_HEIGHT, non_finite, crash, flip, away)  # fmt: skip
         failed = self.plant.failed()
         # np.count_nonzero: a direct C call, several times cheaper than .any() on a few vehicles
         if not bad and not np.count_nonzero(failed):
             return
-        non_finite |= failed
+        non_finite = non_finite | failed
         away = away if self._limited else None
         for mask, reason in (
             (non_finite, "non-finite state"),
