@@ -321,6 +321,8 @@ _NO_RATE = np.empty(0)
 def _flat(value, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` (float64) broadcast to ``shape``, as a flat array (a view where it already has that shape and is
     contiguous)."""
+    if type(value) is np.ndarray and value.shape == shape and value.dtype == np.float64 and value.flags.c_contiguous:
+        return value.reshape(-1)  # the loop's (N, 4) rows: a view, without the conversions below
     value = np.asarray(value, dtype=float)
     if value.shape != shape:
         value = np.broadcast_to(value, shape)
