@@ -133,3 +133,17 @@ def test_the_analysed_loop_is_the_controllers_law() -> None:
         state = matrix @ state
         np.testing.assert_allclose(x, state[:2], rtol=1e-9, atol=1e-12)
     assert abs(x[0]) < 1e-3  # and it converged
+
+
+@pytest.mark.parametrize(("name", "physics_dt"), [("crazyflie2x", None), ("firefly", 0.005)])
+def test_it_flies_the_airframes_through_their_allocation(name, physics_dt) -> None:
+    """The same law on a Crazyflie 2.x (X frame) and the Firefly hexacopter with its motor lag: the gains from the
+    airframe's rigid body and rotor authority, the steps held within 5 mrad after 2 s."""
+    from quadsim.physics.airframe import Airframe
+
+    config = SimulationConfig(airframe=name, duration=3.0, **({} if physics_dt is None else {"physics_dt": physics_dt}))
+    controller = INDIAttitude(Airframe.load(name), config.control_dt, n=1)
+    rollout = simulate(config, np.array([1.0, 0.1, -0.1, 0.3]), controller=controller)
+    assert rollout.terminated is None
+    late = rollout.t >= 2.0
+    assert np.abs(rollout.euler[late] - [0.1, -0.1, 0.3]).max() < 5e-3
