@@ -51,15 +51,19 @@ def euler_from_quat(q: np.ndarray, out: np.ndarray) -> None:
     (a NaN argument stays NaN through the clip, as with ``np.minimum`` / ``np.maximum``).
     """
     for i in range(q.shape[0]):
-        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
-        s = 2.0 * (w * y - z * x)
-        if s < -1.0:
-            s = -1.0
-        elif s > 1.0:
-            s = 1.0
-        out[i, 0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-        out[i, 1] = math.asin(s)
-        out[i, 2] = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        out[i, 0], out[i, 1], out[i, 2] = _euler(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+
+
+@numba.njit(cache=True)
+def _euler(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """(phi, theta, psi) of one unit quaternion: the formulas of :func:`euler_from_quat`."""
+    s = 2.0 * (w * y - z * x)
+    if s < -1.0:
+        s = -1.0
+    elif s > 1.0:
+        s = 1.0
+    phi = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    return phi, math.asin(s), math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 @numba.njit(cache=True)
@@ -248,16 +252,8 @@ def attitude_output(qpos, previous_psi, y) -> None:
     vehicle turns past +-pi). The arithmetic of :func:`euler_from_quat` and of ``wrap_angle``.
     """
     for i in range(qpos.shape[0]):
-        w, x, yq, z = qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6]
-        s = 2.0 * (w * yq - z * x)
-        if s < -1.0:
-            s = -1.0
-        elif s > 1.0:
-            s = 1.0
-        y[i, 0] = qpos[i, 2]
-        y[i, 1] = math.atan2(2.0 * (w * x + yq * z), 1.0 - 2.0 * (x * x + yq * yq))
-        y[i, 2] = math.asin(s)
-        psi = math.atan2(2.0 * (w * z + x * yq), 1.0 - 2.0 * (yq * yq + z * z))
+        phi, theta, psi = _euler(qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6])
+        y[i, 0], y[i, 1], y[i, 2] = qpos[i, 2], phi, theta
         prev = previous_psi[i]
         if not math.isnan(prev):
             psi = prev + _wrap(psi - prev)
