@@ -41,6 +41,7 @@ import scipy.linalg
 
 from quadsim import kernels
 from quadsim.agents.altitude_filter import altitude_estimate_kick
+from quadsim.cache import cached_array
 from quadsim.control.augmented import AugmentedSystem
 from quadsim.faults import Channel
 from quadsim.physics.linear_model import FULL_STATE_NAMES, STATE_NAMES
@@ -265,7 +266,11 @@ def design_pi_observer(
         with warnings.catch_warnings():
             # YT cannot improve the robustness of a decoupled MIMO system; the poles are checked below.
             warnings.filterwarnings("ignore", message="Convergence was not reached", category=UserWarning)
-            L_bar = np.asarray(control.place(A_bar.T, C_bar.T, poles)).T
+            # 1.5 s of YT iterations for the paper's design: kept on disk across processes, the same bits (cache.py)
+            L_bar = cached_array(
+                "observer-place", (A_bar, C_bar, poles), lambda: np.asarray(control.place(A_bar.T, C_bar.T, poles)),
+                shape=(C_bar.shape[0], A_bar.shape[0]), versions=_DESIGN_LIBRARIES,
+            ).T  # fmt: skip
         placed = np.linalg.eigvals(A_bar - L_bar @ C_bar)
         mismatch = max(np.min(np.abs(placed - q)) for q in poles)
         if mismatch > 1e-6:
@@ -369,6 +374,10 @@ def noise_weighted_design(
     hold = int(np.ceil(np.log(0.01) / np.log(fast.spectral_radius)))  # the fast transient down to 1 %
     floor = effectiveness_floor if Channel.T in system.actuator_channels else None
     return dataclasses.replace(slow, fast=fast, jump_threshold=threshold, jump_hold=hold, effectiveness_floor=floor)
+
+
+#: The libraries whose arithmetic a cached pole placement comes from (their versions key it).
+_DESIGN_LIBRARIES = (f"numpy {np.__version__}", f"scipy {scipy.__version__}", f"control {control.__version__}")
 
 
 class PIObserver:

@@ -27,3 +27,12 @@ def rerun_home(tmp_path_factory) -> Iterator[dict[str, str]]:
         for key, value in env.items():
             mp.setenv(key, value)
         yield env
+
+
+@pytest.fixture(scope="session", autouse=True)
+def design_cache(tmp_path_factory) -> Iterator[None]:
+    """The suite's own disk cache of designs (quadsim.cache), not the user's: filled by the first test that designs,
+    read by the rest and by the processes they start."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("QUADSIM_CACHE_DIR", str(tmp_path_factory.mktemp("quadsim_cache")))
+        yield
