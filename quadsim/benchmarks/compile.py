@@ -4,15 +4,16 @@ warm cache of the compiled kernels (:mod:`quadsim.kernels`), against the same pr
 Each measurement is a new Python process, timed from its start to the end of its first env step:
 
 ``cold``
-    a kernel cache that is empty (``NUMBA_CACHE_DIR`` set to a new temporary directory, which Numba then uses in
-    place of the ``__pycache__`` beside the package): every kernel the step needs is compiled, as on the first
-    run of a fresh install;
+    caches that are empty (``NUMBA_CACHE_DIR`` set to a new temporary directory, which Numba then uses in place of
+    the ``__pycache__`` beside the package, and ``QUADSIM_CACHE_DIR`` for the observer's design,
+    :mod:`quadsim.cache`): every kernel the step needs is compiled and the observer designed, as on the first run
+    of a fresh install;
 ``warm``
-    the same cache directory again: the kernels load from it, as on every later run;
+    the same cache directories again: the kernels and the design load from them, as on every later run;
 ``bare``
     ``import mujoco`` and one ``mj_step`` of a one-body model: the floor of any MuJoCo program's start.
 
-``cold_s - warm_s`` is the compile time; ``warm_s / bare_s`` what starting quadsim costs over starting MuJoCo.
+``cold_s - warm_s`` is what the caches save; ``warm_s / bare_s`` what starting quadsim costs over starting MuJoCo.
 ``--env ID`` picks the env (default ``QuadFaultHover-v0``). Prints one JSON line.
 """
 
@@ -58,7 +59,7 @@ def run(*, env_id: str = "QuadFaultHover-v0", rounds: int = 3) -> dict:
     code = _ENV_STEP.format(env=f"quadsim:{env_id}")
     for _ in range(rounds):
         with tempfile.TemporaryDirectory(prefix="quadsim-numba-") as cache:
-            env = os.environ | {"NUMBA_CACHE_DIR": cache}
+            env = os.environ | {"NUMBA_CACHE_DIR": cache, "QUADSIM_CACHE_DIR": os.path.join(cache, "quadsim")}
             cold.append(_time_process(code, env))
             warm.append(_time_process(code, env))
             bare.append(_time_process(_BARE, env))
