@@ -215,3 +215,53 @@ def test_a_window_ends_before_the_next_onset():
     schedule = FaultSchedule([bias("T", 1.0, 1.0, end=2.0), bias("T", 2.0, 3.0)])
     times = convergence_times(rollout_of(f_true, f_hat), schedule)
     assert times == {("T", 1.0): 0.0, ("T", 2.0): pytest.approx(0.01, abs=1e-9)}
+
+
+def test_the_band_is_inclusive_and_a_zero_fault_needs_an_exact_estimate():
+    """|f_hat - f| <= tolerance |f| is within: an error exactly at the band's edge (binary-exact: 1/16 of 1 N at a
+    tolerance of 1/16) has converged. A fault that is 0 at the end of its window has a band of width 0: an exact
+    estimate is within it from the onset, one off by anything is not."""
+    n, onset = 300, 1.0
+    f_true = np.zeros((n, 4))
+    f_true[index(onset) :, 0] = 1.0
+    f_hat = f_true.copy()
+    f_hat[index(onset) :, 0] = 1.0625
+    schedule = FaultSchedule([bias("T", onset, 1.0)])
+    assert convergence_times(rollout_of(f_true, f_hat), schedule, tolerance=0.0625) == {("T", onset): 0.0}
+    f_hat[-1, 0] = 1.0625 + 2**-20
+    assert convergence_times(rollout_of(f_true, f_hat), schedule, tolerance=0.0625) == {("T", onset): math.inf}
+    zero = np.zeros((n, 4))
+    nil = FaultSchedule([bias("tau_phi", onset, 0.0)])
+    assert convergence_times(rollout_of(zero, zero.copy()), nil) == {("tau_phi", onset): 0.0}
+    off = zero.copy()
+    off[:, 1] = 1e-6
+    assert convergence_times(rollout_of(zero, off), nil) == {("tau_phi", onset): math.inf}
+
+
+def test_the_band_uses_the_window_s_very_last_sample():
+    """The fault doubles at the last sample of the window (1 N to 2 N): the band is 2 % of 2 N there, so an estimate
+    3 % of 1 N off (0.03 N, inside 0.04 N) has converged once its 0.5-s transient is over."""
+    n, onset = 300, 1.0
+    f_true = np.zeros((n, 4))
+    f_true[index(onset) :, 0] = 1.0
+    f_true[-1, 0] = 2.0
+    f_hat = f_true.copy()
+    f_hat[index(onset) : -1, 0] = 1.03
+    f_hat[index(onset) : index(onset + 0.5), 0] = 0.0
+    times = convergence_times(rollout_of(f_true, f_hat), FaultSchedule([bias("T", onset, 1.0)]))
+    assert times == {("T", onset): pytest.approx(0.5, abs=1e-9)}
+
+
+def test_a_rollout_read_back_from_its_file_is_judged_the_same(tmp_path):
+    """Rollout.save then Rollout.load (channel names read back from the file) gives the same convergence times."""
+    n, onset = 300, 1.0
+    f_true = np.zeros((n, 4))
+    f_true[index(onset) :, 1] = 0.3
+    f_hat = f_true.copy()
+    f_hat[index(onset) : index(onset + 0.4), 1] = 0.0
+    schedule = FaultSchedule([bias("tau_phi", onset, 0.3), bias("tau_psi", 1.5, 0.1)])
+    rollout = rollout_of(f_true, f_hat)
+    rollout.save(tmp_path / "run.npz")
+    loaded = Rollout.load(tmp_path / "run.npz")
+    assert convergence_times(loaded, schedule) == convergence_times(rollout, schedule)
+    assert convergence_times(loaded, schedule)[("tau_phi", onset)] == pytest.approx(0.4, abs=1e-9)
