@@ -220,6 +220,10 @@ def test_detection_from_t0_itself_and_the_first_full_window() -> None:
     short = rollout(np.zeros((2, 4)), np.array([5.0, 5.0]))
     assert math.isnan(metrics.detection_delay(short, 0.0, [0], np.array([0.2]), 0.2))
     assert metrics.detection_delay(short, 0.0, [0], np.array([0.2])) == 0.0  # each period alone
+    # a flight that ended in its first period (a crash at once) is scored too, its period unknown
+    one = rollout(np.zeros((1, 4)), np.array([5.0]))
+    assert metrics.detection_delay(one, 0.0, [0], np.array([0.2])) == 0.0
+    assert math.isnan(metrics.detection_delay(one, 0.0, [0], np.array([6.0])))
 
 
 # ---------------------------------------------------------------------- summarize (the summary of `quadsim run`)
@@ -257,7 +261,7 @@ def test_summary_of_a_two_fault_flight() -> None:
     f_true[-1, 1] = 0.25
     f_hat[:, 1] = np.linspace(0.0, 0.1, k)  # far from tau_phi's fault to the end
     saturation = np.zeros((k, 4))
-    saturation[10, 0], saturation[20, 3], saturation[30] = 0.1, -0.1, [0.1, 0.0, -0.1, 0.2]
+    saturation[10, 0], saturation[20, 3], saturation[30] = 0.1, -0.1, [0.1, 0.05, -0.1, 0.2]  # 4 rotors
     schedule = FaultSchedule(
         [FaultSpec(target="T", kind="bias_gain", onset=1.0, beta=1.0),
          FaultSpec(target="tau_phi", kind="bias_gain", onset=2.0, beta=0.2)], name="two"
