@@ -116,3 +116,4 @@ nav:
           - quadsim.campaigns: reference/api/campaigns.md
           - quadsim.experiments: reference/api/experiments.md
           - quadsim.suite: reference/api/suite.md
+          - quadsim (top level): reference/api/core.md
