@@ -265,3 +265,9 @@ def test_a_rollout_read_back_from_its_file_is_judged_the_same(tmp_path):
     loaded = Rollout.load(tmp_path / "run.npz")
     assert convergence_times(loaded, schedule) == convergence_times(rollout, schedule)
     assert convergence_times(loaded, schedule)[("tau_phi", onset)] == pytest.approx(0.4, abs=1e-9)
+
+
+def test_tolerance_and_smooth_are_keyword_only():
+    f = np.zeros((10, 4))
+    with pytest.raises(TypeError):
+        convergence_times(rollout_of(f, f), FaultSchedule(()), 0.05)
