@@ -10,7 +10,7 @@ import pytest
 from stable_baselines3 import PPO, SAC
 
 from quadsim.cli import main
-from quadsim.experiments.baselines import BaselineConfig, evaluate_success
+from quadsim.experiments.baselines import BaselineConfig, baseline_config, evaluate_success
 
 
 @pytest.mark.parametrize(
@@ -73,3 +73,17 @@ class _Zero:
 
     def predict(self, obs, deterministic=True):
         return np.zeros((len(obs), 4), dtype=np.float32), None
+
+
+def test_ppo_minibatches_follow_the_rollout_on_other_env_counts():
+    """The recipe's minibatches per epoch on any --n-envs (the hover recipe: 4 of 1 024 from 64 x 64 transitions),
+    never a minibatch larger than the rollout, which is an error naming the bound."""
+    recipe = baseline_config("QuadFaultHover-v0", "ppo")
+    assert (recipe.n_envs, recipe.n_steps, recipe.batch_size) == (64, 64, 1024)
+    for n_envs, batch in ((4, 64), (16, 256), (128, 2048)):
+        cfg = baseline_config("QuadFaultHover-v0", "ppo", n_envs=n_envs)
+        assert cfg.batch_size == batch and cfg.n_steps * cfg.n_envs // cfg.batch_size == 4
+    assert baseline_config("QuadFault-v0", "ppo", n_envs=8).batch_size == 256  # 8 x 128 in 4 minibatches
+    assert baseline_config("QuadFault-v0", "ppo", n_envs=8, batch_size=512).batch_size == 512  # as given
+    with pytest.raises(ValueError, match=r"batch_size must be at most n_steps \* n_envs = 1024"):
+        baseline_config("QuadFault-v0", "ppo", n_envs=8, batch_size=2048)

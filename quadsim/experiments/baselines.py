@@ -16,7 +16,8 @@ airframe's fields (:meth:`~quadsim.physics.airframe.Airframe.to_dict`) where it 
 env's default vehicle; either value, passed back as ``airframe=``, makes the env the policy was trained on.
 
 Settings (:data:`BASELINES`, per algorithm, and :data:`ENV_SETTINGS`, per env id; ``--total-steps``, ``--n-envs``,
-``--eval-episodes`` override)
+``--eval-episodes`` override; with another ``--n-envs`` PPO's minibatch follows its rollout, keeping the recipe's
+number of minibatches per epoch)
 ----------------------------------------------------------------------------------------------------------------
 ``ppo``
     1e6 env steps on 64 envs, rollouts of 128 steps per env (8192 transitions), minibatches of 2048, 10 epochs,
@@ -118,8 +119,17 @@ def baseline_config(env_id: str, algo: str, **overrides: Any) -> BaselineConfig:
     (fields of :class:`BaselineConfig`; None leaves a field as it is)."""
     if algo not in BASELINES:
         raise ValueError(f"train --env: algo must be one of {sorted(BASELINES)}, got {algo!r}")
-    changes = ENV_SETTINGS.get((env_id, algo), {}) | {k: v for k, v in overrides.items() if v is not None}
-    return dataclasses.replace(BASELINES[algo], **changes)
+    recipe = dataclasses.replace(BASELINES[algo], **ENV_SETTINGS.get((env_id, algo), {}))
+    given = {k: v for k, v in overrides.items() if v is not None}
+    cfg = dataclasses.replace(recipe, **given)
+    if algo == "ppo" and "batch_size" not in given and cfg.n_envs != recipe.n_envs:
+        # PPO's minibatch follows the rollout: the recipe's number of minibatches per epoch on other --n-envs
+        per_epoch = max(1, recipe.n_steps * recipe.n_envs // recipe.batch_size)
+        cfg = dataclasses.replace(cfg, batch_size=max(1, cfg.n_steps * cfg.n_envs // per_epoch))
+    if algo == "ppo" and cfg.batch_size > cfg.n_steps * cfg.n_envs:
+        raise ValueError(f"train: PPO's batch_size must be at most n_steps * n_envs = {cfg.n_steps * cfg.n_envs} "
+                         f"(its rollout), got {cfg.batch_size}")  # fmt: skip
+    return cfg
 
 
 def _vec_env(env_id: str, n: int, *, airframe: Any = None, **kwargs: Any):
