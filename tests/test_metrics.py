@@ -289,3 +289,17 @@ def test_summary_of_a_two_fault_flight() -> None:
     assert metrics.summarize(summary_rollout(y, f_true, f_hat, saturation, terminated=None), at_start)[
         "rmse_before_faults"
     ] == dict.fromkeys(("z", "phi", "theta", "psi"))
+
+
+def test_a_two_period_detection_window_already_averages_and_an_off_grid_t0_never_left_is_zero() -> None:
+    """A 0.02-s window (two periods at 10 ms) averages |f_hat|: 0.3 every other period is 0.15 on average, below 0.2;
+    a flight in the band all along after an onset between two samples has a recovery time of 0, not the offset of
+    the next sample."""
+    k = 400
+    f = np.zeros(k)
+    f[::2] = 0.3
+    ro = rollout(np.zeros((k, 4)), f)
+    assert math.isnan(metrics.detection_delay(ro, 0.5, [0], np.array([0.2]), window=0.02))
+    assert metrics.detection_delay(ro, 0.5, [0], np.array([0.2])) == 0.0
+    band = np.array([0.1, 0.05, 0.05, 0.05])
+    assert metrics.recovery_time(rollout(np.zeros((2000, 4))), 5.005, band) == 0.0
