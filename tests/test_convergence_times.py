@@ -271,3 +271,16 @@ def test_tolerance_and_smooth_are_keyword_only():
     f = np.zeros((10, 4))
     with pytest.raises(TypeError):
         convergence_times(rollout_of(f, f), FaultSchedule(()), 0.05)
+
+
+def test_a_window_ends_at_the_next_onset_not_a_later_one():
+    """Onsets at 1 s (T), 2 s (tau_phi) and 3 s (tau_psi): T's window is [1 s, 2 s), so T's estimate drifting off
+    at 2.5 s (after another fault began) does not undo its convergence 0.5 s after its onset."""
+    n = 400
+    f_true = np.zeros((n, 4))
+    f_true[index(1.0) :, 0] = 1.0
+    f_hat = f_true.copy()
+    f_hat[index(1.0) : index(1.5), 0] = 0.0
+    f_hat[index(2.5) :, 0] = 1.1
+    schedule = FaultSchedule([bias("T", 1.0, 1.0), bias("tau_phi", 2.0, 0.0), bias("tau_psi", 3.0, 0.0)])
+    assert convergence_times(rollout_of(f_true, f_hat), schedule)[("T", 1.0)] == pytest.approx(0.5, abs=1e-9)
