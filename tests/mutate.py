@@ -33,7 +33,10 @@ PYTEST = f"{sys.executable} -m pytest -x -q -p no:cacheprovider"
 #: name -> (module file, the tests that guard it)
 TARGETS: dict[str, tuple[str, tuple[str, ...]]] = {
     "metrics": ("quadsim/simulation/metrics.py", ("tests/test_metrics.py", "tests/test_convergence_times.py")),
-    "scoring": ("quadsim/campaigns/scoring.py", ("tests/test_campaigns.py", "tests/test_metrics.py")),
+    "scoring": (
+        "quadsim/campaigns/scoring.py",
+        ("tests/test_campaigns.py", "tests/test_metrics.py", "tests/test_scoring_contract.py"),
+    ),
     "tasks": ("envs/tasks.py", ("tests/test_task_reward.py", "tests/test_env_modes.py")),
     "bank": ("quadsim/faults/bank.py", ("tests/test_faults.py",)),
     "ftc": ("agents/ftc.py", ("tests/test_ftc.py", "tests/test_ftc_contract.py")),
