@@ -316,3 +316,36 @@ def test_an_intermittent_fault_is_on_for_the_duty_of_each_period_from_its_onset(
             assert f[3] == pytest.approx(0.1), t
         elif off:
             assert f[3] == 0.0, t
+
+
+@pytest.mark.parametrize("order", ["gain_first", "drift_first"])
+def test_faults_stacked_on_one_channel_compose_in_list_order(order) -> None:
+    """A gain and a drift on T of one vehicle act one after the other in the schedule's order (at 2.5 s,
+    s_f = 0.5 s + 0.5 or (s + 0.5) 0.5), each from its own onset; the other vehicle's T and this vehicle's other
+    channels are untouched; f = s_f - s."""
+    from quadsim.faults import FaultBank
+
+    gain = FaultSpec(target="T", kind="bias_gain", alpha=0.5, onset=1.0)
+    drift = FaultSpec(target="T", kind="drift", rate=1.0, onset=2.0)  # 1 N/s
+    specs = [gain, drift] if order == "gain_first" else [drift, gain]
+    bank = FaultBank([FaultSchedule(specs), FaultSchedule([])])
+    u = np.array([[6.0, 0.1, -0.2, 0.3], [6.0, 0.1, -0.2, 0.3]])
+    both = 0.5 * 6.0 + 0.5 if order == "gain_first" else (6.0 + 0.5) * 0.5
+    for t, want in ((0.5, 6.0), (1.5, 3.0), (2.5, both)):
+        out, f = bank.apply(ChannelGroup.ACTUATOR, np.full(2, t), u)
+        assert out[0, 0] == pytest.approx(want, abs=1e-12) and f[0, 0] == pytest.approx(want - 6.0, abs=1e-12), t
+        np.testing.assert_array_equal(out[0, 1:], u[0, 1:])
+        np.testing.assert_array_equal(out[1], u[1])
+
+
+def test_a_delay_fault_has_the_channel_from_onset_minus_delay() -> None:
+    """A 0.3-s delay from 1.0 s on a ramp s(t) = t sampled every 10 ms: from the onset the channel carries
+    s(t - 0.3), the history reaching back before the onset (the bank records from onset - delay on)."""
+    from quadsim.faults import FaultBank
+
+    bank = FaultBank([FaultSchedule([FaultSpec(target="z", kind="delay", onset=1.0, delay=0.3)])])
+    for k in range(200):
+        t = round(0.01 * k, 10)
+        out, _ = bank.apply(ChannelGroup.SENSOR, np.array([t]), np.array([[t, 0.0, 0.0, 0.0]]))
+        want = t if t < 1.0 else round(t - 0.3, 10)
+        assert out[0, 0] == pytest.approx(want, abs=1e-9), t
