@@ -349,3 +349,24 @@ def test_a_delay_fault_has_the_channel_from_onset_minus_delay() -> None:
         out, _ = bank.apply(ChannelGroup.SENSOR, np.array([t]), np.array([[t, 0.0, 0.0, 0.0]]))
         want = t if t < 1.0 else round(t - 0.3, 10)
         assert out[0, 0] == pytest.approx(want, abs=1e-9), t
+
+
+def test_each_signal_carries_only_the_faults_of_its_group() -> None:
+    """An actuator bias on T, a sensor bias on phi and a loss on rotor 3 of one vehicle (indices 0, 1, 2 of their
+    signals): u gets only the first, y only the second, the rotor thrusts only the third."""
+    from quadsim.faults import FaultBank
+
+    bank = FaultBank([FaultSchedule([
+        FaultSpec(target="T", kind="bias_gain", beta=1.0),
+        FaultSpec(target="phi", kind="bias_gain", beta=0.25),
+        FaultSpec(target="rotor3", kind="loss_of_effectiveness", effectiveness=0.5),
+    ])])  # fmt: skip
+    signal = np.full((1, 4), 2.0)
+    for group, want in (
+        (ChannelGroup.ACTUATOR, [3.0, 2.0, 2.0, 2.0]),
+        (ChannelGroup.SENSOR, [2.0, 2.25, 2.0, 2.0]),
+        (ChannelGroup.ROTOR, [2.0, 2.0, 1.0, 2.0]),
+    ):
+        out, f = bank.apply(group, np.array([1.0]), signal)
+        np.testing.assert_array_equal(out[0], want)
+        np.testing.assert_array_equal(f[0], np.array(want) - 2.0)
