@@ -59,7 +59,7 @@ def cached_array(
     path = cache_dir() / kind / f"{_digest(kind, inputs, versions)}.npy"
     try:
         stored = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError):
+    except Exception:  # missing, cut short, a broken header (NumPy's header parser may raise anything): recompute
         stored = None
     if stored is not None and stored.shape == shape and stored.dtype == np.float64 and np.all(np.isfinite(stored)):
         return stored

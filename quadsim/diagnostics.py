@@ -17,7 +17,7 @@ __all__ = ["KEY_DEPENDENCIES", "dependency_versions", "info_lines", "rendering_s
 #: Distributions whose version decides how quadsim behaves (name on the registry).
 KEY_DEPENDENCIES = (
     "mujoco", "numpy", "scipy", "gymnasium", "stable-baselines3", "torch", "dm-control", "PyOpenGL", "rerun-sdk",
-    "pyarrow", "ray", "control", "shimmy",
+    "pyarrow", "ray", "control", "shimmy", "numba",
 )  # fmt: skip
 
 
