@@ -46,7 +46,7 @@ def test_the_second_call_reads_the_first_ones_bits(cache) -> None:
     assert len(calls) == 3  # other inputs, another library version: computed again
 
 
-@pytest.mark.parametrize("bad", [b"not an npy file", b""])
+@pytest.mark.parametrize("bad", [b"not an npy file", b"", b'\x93NUMPY\x01\x00\x10\x00{"descr": <f8 }  \n'])
 def test_a_corrupt_file_is_computed_again_and_replaced(cache, bad) -> None:
     value = np.ones((2, 3))
     compute, calls = _counted(value)
