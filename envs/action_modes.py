@@ -59,7 +59,8 @@ from gymnasium import spaces
 
 from quadsim import kernels
 from quadsim.agents.pid import AXES, default_limits
-from quadsim.control.feedback_linearization import channel_damping, coupled_torques
+from quadsim.control.feedback_linearization import channel_damping
+from quadsim.control.rate_loop import RATE_GAIN, RateLoop
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.mixer import Mixer
 from quadsim.physics.params import QuadParams, RigidBodyParams
@@ -69,8 +70,6 @@ __all__ = ["ACTIONS", "RATE_GAIN", "RATE_LIMIT", "ActionMode", "action_mode", "h
 ACTIONS = ("axis", "virtual_accel", "thrust_rates", "rotors")
 #: Body-rate set-points at a = +-1 of ``thrust_rates`` (roll, pitch, yaw; rad/s).
 RATE_LIMIT = np.array([4.0, 4.0, 2.0])
-#: Bandwidth K of the inner rate loop of ``thrust_rates`` (1/s); K dt = 0.2 at the 10-ms control period.
-RATE_GAIN = 20.0
 
 
 def hover_map(a: np.ndarray, hover: float, low: float, high: float) -> np.ndarray:
@@ -103,6 +102,7 @@ class ActionMode:
         #: The inertia tensor J (kg m^2) where it has products of inertia (the rate loop's coupled torques), else None.
         self.inertia_matrix = body.inertia_matrix if getattr(body, "has_products", False) else None
         self.damping = channel_damping(body)[1:]
+        self.rate_loop = RateLoop([body])  # the rate loop of thrust_rates (quadsim.control.rate_loop), any N rows
         self.airframe = airframe
         if airframe is None:
             self.mixer = Mixer(params)
@@ -130,13 +130,12 @@ class ActionMode:
             u = self.mixer.wrench(f) if self.airframe is None else self.airframe.wrench(f)
             return None, {i: u[:, i] for i in range(4)}
         omega = body_rates
-        if self.inertia_matrix is None:  # the whole command compiled (hover_map, the rate loop, rate_torques)
+        if self.inertia_matrix is None:  # the whole command compiled (hover_map and the rate loop)
             u = np.empty((len(a), 4))
             kernels.thrust_rates(a, self._collective, RATE_LIMIT, RATE_GAIN, self.damping, self.inertia, omega, u)
             return None, {i: u[:, i] for i in range(4)}
         thrust = hover_map(a[:, 0], *self.collective)
-        v_rates = RATE_GAIN * (a[:, 1:] * RATE_LIMIT - omega) + self.damping * omega
-        tau = coupled_torques(v_rates, self.inertia_matrix, omega)  # tau = J v + omega x (J omega), J a tensor
+        tau = self.rate_loop.torques(a[:, 1:] * RATE_LIMIT, omega)  # tau = J v + omega x (J omega), J a tensor
         return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "observer_update",
     "output_filter",
     "pid_update",
+    "rate_torques",
     "row_norms",
     "saturate",
     "termination",
@@ -299,18 +300,40 @@ def thrust_rates(a, collective, rate_limit, gain, damping, inertia, omega, out) 
     ``hover_map`` and of the NumPy rate loop it replaced.
     """
     hover, low, high = collective[0], collective[1], collective[2]
-    jx, jy, jz = inertia[0], inertia[1], inertia[2]
     for i in range(a.shape[0]):
         a0 = a[i, 0]
         out[i, 0] = hover + a0 * (high - hover) if a0 >= 0.0 else hover + a0 * (hover - low)
-        w0, w1, w2 = omega[i, 0], omega[i, 1], omega[i, 2]
-        v0 = gain * (a[i, 1] * rate_limit[0] - w0) + damping[0] * w0
-        v1 = gain * (a[i, 2] * rate_limit[1] - w1) + damping[1] * w1
-        v2 = gain * (a[i, 3] * rate_limit[2] - w2) + damping[2] * w2
-        h0, h1, h2 = w0 * jx, w1 * jy, w2 * jz
-        out[i, 1] = jx * v0 + (w1 * h2 - w2 * h1)
-        out[i, 2] = jy * v1 + (w2 * h0 - w0 * h2)
-        out[i, 3] = jz * v2 + (w0 * h1 - w1 * h0)
+        _rate_row(a[i, 1] * rate_limit[0], a[i, 2] * rate_limit[1], a[i, 3] * rate_limit[2], omega, i, gain,
+                  damping, inertia, out)  # fmt: skip
+
+
+@numba.njit(cache=True)
+def rate_torques(omega_star, omega, gain, damping, inertia, out) -> None:
+    """The body-rate loop's torques, row by row into ``out`` (N, 4) columns 1..3 (N m), for the rate set-points
+    ``omega_star`` (N, 3; rad/s) and the gyro ``omega`` (N, 3; rad/s)::
+
+        v = K (omega* - omega) + d omega,   tau = J v + omega x (J omega)
+
+    with the gain K = ``gain`` (1/s), each row's channel damping d = ``damping`` (N, 3; 1/s) and diagonal inertia
+    J = ``inertia`` (N, 3; kg m^2): the arithmetic of :func:`thrust_rates`' rate loop
+    (:class:`quadsim.control.rate_loop.RateLoop`)."""
+    for i in range(omega.shape[0]):
+        _rate_row(omega_star[i, 0], omega_star[i, 1], omega_star[i, 2], omega, i, gain, damping[i], inertia[i], out)
+
+
+@numba.njit(cache=True)
+def _rate_row(s0, s1, s2, omega, i, gain, damping, inertia, out) -> None:
+    """Row i of the rate loop: ``out[i, 1:4]`` = J (K (s - omega_i) + d omega_i) + omega_i x (J omega_i) for the
+    set-points (s0, s1, s2) (rad/s), the damping ``damping`` (3,) and the diagonal inertia ``inertia`` (3,)."""
+    jx, jy, jz = inertia[0], inertia[1], inertia[2]
+    w0, w1, w2 = omega[i, 0], omega[i, 1], omega[i, 2]
+    v0 = gain * (s0 - w0) + damping[0] * w0
+    v1 = gain * (s1 - w1) + damping[1] * w1
+    v2 = gain * (s2 - w2) + damping[2] * w2
+    h0, h1, h2 = w0 * jx, w1 * jy, w2 * jz
+    out[i, 1] = jx * v0 + (w1 * h2 - w2 * h1)
+    out[i, 2] = jy * v1 + (w2 * h0 - w0 * h2)
+    out[i, 3] = jz * v2 + (w0 * h1 - w1 * h0)
 
 
 @numba.njit(cache=True)

@@ -57,7 +57,8 @@ from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
 from quadsim.control.feedback_linearization import coupled_torques, generalised_input
-from quadsim.control.protocols import accepts_gyro, accepts_rates
+from quadsim.control.protocols import accepts, command_level
+from quadsim.control.rate_loop import RateLoop
 from quadsim.faults import Channel, ChannelGroup, FaultKind, FaultSchedule
 from quadsim.faults.bank import FaultBank
 from quadsim.physics.airframe import Airframe
@@ -688,8 +689,15 @@ class ClosedLoop:
         # ... and its climb rate for the z PID's rate term (altitude_rate), to controllers taking `rates` (Controller
         # protocol)
         self._climb = np.array([c.altitude_rate for c in configs]) & (z_noise > 0)
-        self._rates = bool(self._climb.any()) and accepts_rates(self.controller)  # others are called as before
-        self._gyro = accepts_gyro(self.controller)  # the body rates, to a controller that takes them
+        #: What the controller commands (quadsim.control.protocols.COMMAND_LEVELS): virtual accelerations through
+        #: eq (27), collective thrust and body rates through the rate loop, or the rotor thrusts.
+        self.command_level = command_level(self.controller)
+        self._rates = bool(self._climb.any()) and accepts(self.controller, "rates")  # others are called as before
+        self._gyro = accepts(self.controller, "gyro")  # the body rates, to a controller that takes them
+        self._state_in = accepts(self.controller, "state")  # the true state (N, 13), to one that takes it
+        self._faults_in = accepts(self.controller, "fault_estimates")  # the observer's actuator estimates (N, 4)
+        #: The rate loop of a thrust_rates controller (quadsim.control.rate_loop), None for the other levels.
+        self.rate_loop = RateLoop([c.body for c in configs]) if self.command_level == "thrust_rates" else None
         self._termination_masks = np.empty((4, n), dtype=bool)  # non-finite, crash, flip, away: _terminate's
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
@@ -780,6 +788,7 @@ class ClosedLoop:
         self._psi = np.zeros(n)
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._pending: tuple | None = None  # what end_period needs of the period begun
+        self._effectiveness: np.ndarray | None = None  # (N, 4, R): _command_input's B of rotor-level controllers
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -1024,15 +1033,27 @@ class ClosedLoop:
             rates["rates"][self._climb, 0] = self.altitude.climb_rate()[self._climb]
         if self._gyro:  # the IMU's gyro: the body rates of the state the period starts from
             rates["gyro"] = plant.qvel[:, 3:6].copy()
-        v = np.asarray(self.controller.virtual_acceleration(r, y_c4, **rates), dtype=float).reshape(n, 4)
-        if override:
-            v = v.copy()
-            for i, value in override.items():
-                v[:, i] = value
-        u_cmd = generalised_input(v, y_c4[:, 1:], self.params)
-        if self._any_coupled:  # products of inertia: tau = J v + omega x J omega (the IMU's gyro)
-            rows = self._coupled
-            u_cmd[rows, 1:] = coupled_torques(v[rows, 1:], self._inertia[rows], plant.qvel[rows, 3:6])
+        if self._state_in:  # the true state [p, q (wxyz), v, omega] the period starts from
+            rates["state"] = np.concatenate([plant.qpos[:, 0:7], plant.qvel[:, 0:6]], axis=1)
+        if self._faults_in:  # the observer's estimates of [T, tau_phi, tau_theta, tau_psi]
+            rates["fault_estimates"] = self.f_hat[:, :4].copy()
+        if self.command_level == "virtual_acceleration":
+            v = np.asarray(self.controller.virtual_acceleration(r, y_c4, **rates), dtype=float).reshape(n, 4)
+            if override:
+                v = v.copy()
+                for i, value in override.items():
+                    v[:, i] = value
+            u_cmd = generalised_input(v, y_c4[:, 1:], self.params)
+            if self._any_coupled:  # products of inertia: tau = J v + omega x J omega (the IMU's gyro)
+                rows = self._coupled
+                u_cmd[rows, 1:] = coupled_torques(v[rows, 1:], self._inertia[rows], plant.qvel[rows, 3:6])
+        else:
+            if override:
+                raise ValueError(
+                    f"ClosedLoop.step: override sets virtual accelerations, which a controller of command_level "
+                    f"{self.command_level!r} does not make; use command= (channels of u) instead"
+                )
+            u_cmd = self._command_input(self.controller.command(r, y_c4, **rates))
         if command:
             u_cmd = u_cmd.copy()
             for i, value in command.items():
@@ -1097,6 +1118,32 @@ class ClosedLoop:
         climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
         self._pending = (ids, step, u, y_f, y_c, climb)
         return record
+
+    def _command_input(self, c) -> np.ndarray:
+        """u = [T, tau] (N, 4) of a command-level controller's command ``c``: [T, omega*] through the rate loop
+        (thrust_rates), or u = B f of rotor thrusts f (rotors; the mixer's eq 8 on plus quads)."""
+        width = 4 if self.command_level == "thrust_rates" else self.n_rotors
+        what = "[T (N), p*, q*, r* (rad/s)]" if self.command_level == "thrust_rates" else "rotor thrusts (N)"
+        try:
+            c = np.asarray(c, dtype=float)
+        except (TypeError, ValueError):
+            c = None
+        if c is None or c.shape != (self.n, width):
+            got = "something that is not an array of numbers" if c is None else f"shape {c.shape}"
+            raise ValueError(
+                f"{type(self.controller).__name__}.command (command_level {self.command_level!r}) must return "
+                f"({self.n}, {width}) {what}, got {got}"
+            )
+        if self.command_level == "thrust_rates":
+            u = np.empty((self.n, 4))
+            u[:, 0] = c[:, 0]
+            u[:, 1:] = self.rate_loop.torques(c[:, 1:], self.plant.qvel[:, 3:6])
+            return u
+        if self.quad_path:
+            return self.mixer.wrench(c)
+        if self._effectiveness is None:  # (N, 4, R) of each vehicle's design airframe, made on first use
+            self._effectiveness = np.ascontiguousarray([cfg.design.effectiveness() for cfg in self.configs])
+        return kernels.matrix_product(self._effectiveness, c, self._effectiveness)
 
     def _saturate(self, thrusts: np.ndarray) -> tuple[np.ndarray, int]:
         """(min(max(f, f_min), f_max), how many of them are NaN) for rotor thrusts ``thrusts`` (N, R) (N)."""
