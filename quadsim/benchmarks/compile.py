@@ -13,7 +13,8 @@ Each measurement is a new Python process, timed from its start to the end of its
 ``bare``
     ``import mujoco`` and one ``mj_step`` of a one-body model: the floor of any MuJoCo program's start.
 
-``cold_s - warm_s`` is what the caches save; ``warm_s / bare_s`` what starting quadsim costs over starting MuJoCo.
+``cache_saving_s`` = ``cold_s - warm_s`` is what both caches save (compiling the kernels and designing the
+observer); ``warm_s / bare_s`` what starting quadsim costs over starting MuJoCo.
 ``--env ID`` picks the env (default ``QuadFaultHover-v0``). Prints one JSON line.
 """
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -63,8 +65,7 @@ def run(*, env_id: str = "QuadFaultHover-v0", rounds: int = 3) -> dict:
             cold.append(_time_process(code, env))
             warm.append(_time_process(code, env))
             bare.append(_time_process(_BARE, env))
-    median = lambda xs: sorted(xs)[len(xs) // 2]  # noqa: E731
-    cold_s, warm_s, bare_s = median(cold), median(warm), median(bare)
+    cold_s, warm_s, bare_s = (statistics.median(xs) for xs in (cold, warm, bare))
     return {
         "benchmark": "compile",
         "env": env_id,
@@ -72,7 +73,7 @@ def run(*, env_id: str = "QuadFaultHover-v0", rounds: int = 3) -> dict:
         "cold_s": round(cold_s, 3),
         "warm_s": round(warm_s, 3),
         "bare_s": round(bare_s, 3),
-        "compile_s": round(cold_s - warm_s, 3),
+        "cache_saving_s": round(cold_s - warm_s, 3),
         "warm_ratio": round(warm_s / bare_s, 3),
     }
 
