@@ -20,7 +20,10 @@
 - in a campaign with airframes, the score table per airframe too, and ``controllability.json``
   (:func:`controllability_table`): per airframe and lost rotor (a ``rotor_off`` fault, and ``none`` for the healthy
   flights), the hover controllability of :mod:`quadsim.physics.controllability` with and without yaw beside the
-  survival and recovered rates with and without reallocation, which ``report.md`` shows as a table.
+  survival and recovered rates with and without reallocation, which ``report.md`` shows as a table;
+- ``isolation.json`` (:func:`isolation_table`): per fault family and controller with an observer (and over all
+  runs, ``"all"``), how often the estimate isolated the fault's channel or rotor, wrongly, how fast, and how often
+  it isolated anything while no fault acted; ``report.md`` shows it as a table.
 """
 
 from __future__ import annotations
@@ -41,11 +44,14 @@ __all__ = [
     "BOOTSTRAP_RESAMPLES",
     "BOOTSTRAP_SEED",
     "CI_LEVEL",
+    "ISOLATION_TABLE_COLUMNS",
     "SCORE_COLUMNS",
     "SEPARATION_COLUMNS",
     "controllability_table",
     "controllability_text",
     "controller_intervals",
+    "isolation_table",
+    "isolation_text",
     "markdown_table",
     "score_table",
     "separation_table",
@@ -59,6 +65,12 @@ SCORE_COLUMNS = (
     "recovered_rate", "median_detection_delay_s", "detected_rate", "false_alarm_rate",
 )  # fmt: skip
 
+
+#: The isolation table's columns after the group's and the controller's (:func:`isolation_table`).
+ISOLATION_TABLE_COLUMNS = (
+    "runs", "isolation_rate", "wrong_isolation_rate", "median_isolation_delay_s", "false_isolation_rate",
+    "false_before_onset_rate",
+)  # fmt: skip
 
 _MAX_LEVELS = 12  # more distinct magnitudes than this (sampled ones) are binned in the survival figure
 
@@ -119,6 +131,67 @@ def score_table(table: pa.Table, by: str = "fault_family") -> list[dict[str, Any
             if mask.any():
                 rows.append({by: group, "controller": controller, **_scores(cols, mask)})
     return rows
+
+
+def isolation_table(table: pa.Table, by: str = "fault_family") -> list[dict[str, Any]]:
+    """Isolation scores per (``by`` value, controller) and per controller over all runs (``by`` = "all"), of the
+    runs with an observer (:mod:`quadsim.campaigns.scoring`'s isolation columns; a controller without one has no
+    row):
+
+    ``runs`` (with an observer, healthy ones included); ``isolation_rate``: the share of the faulty runs isolated to
+    the fault's target (``isolation_correct``), ``wrong_isolation_rate`` the share isolated to another channel or
+    rotor; ``median_isolation_delay_s``, the median time (s) from the onset to the correct isolations;
+    ``false_isolation_rate``, the share of the healthy flights isolated to anything (``false_isolation``); and
+    ``false_before_onset_rate``, that of the faulty runs isolated to anything before their onset. NaN where a
+    column has no run (the faulty columns of the healthy flights, the healthy column of a fault family). A table
+    without the isolation columns (scored before them) has no rows.
+    """
+    if "isolation_correct" not in table.column_names:
+        return []
+    cols = _columns(table)
+    observed = cols["observer"].astype(bool)
+    has_fault = cols["fault_kind"] != "none"
+    correct = np.array([v is True for v in cols["isolation_correct"].tolist()])
+    isolated = cols["isolated_target"] != ""
+    false = np.array([v is True for v in cols["false_isolation"].tolist()])
+    delay = cols["isolation_delay_s"].astype(float)
+
+    def rate(hit: np.ndarray, of: np.ndarray) -> float:
+        return float(hit[of].mean()) if of.any() else math.nan
+
+    rows = []
+    names = dict.fromkeys(cols["controller"].tolist())
+    controllers = [c for c in names if (observed & (cols["controller"] == c)).any()]
+    for group in [*dict.fromkeys(cols[by].tolist()), "all"]:
+        for controller in controllers:
+            mask = observed & (cols["controller"] == controller)
+            if group != "all":
+                mask &= cols[by] == group
+            if not mask.any():
+                continue
+            faulty, healthy = mask & has_fault, mask & ~has_fault
+            rows.append({
+                by: group, "controller": controller, "runs": int(mask.sum()),
+                "isolation_rate": rate(correct, faulty), "wrong_isolation_rate": rate(isolated & ~correct, faulty),
+                "median_isolation_delay_s": _median(delay[faulty & correct]),
+                "false_isolation_rate": rate(false, healthy), "false_before_onset_rate": rate(false, faulty),
+            })  # fmt: skip
+    return rows
+
+
+def isolation_text(rows: Sequence[dict[str, Any]], by: str = "fault_family") -> str:
+    """:func:`isolation_table` as Markdown: what its columns are, then the table."""
+    how = (
+        "Per fault family and controller with an observer: the share of the faulty runs whose estimate isolated "
+        "the fault's channel or rotor (`isolation_rate`; per period, the estimated channel or rotor whose direction, "
+        "each channel scaled by its detection threshold, explains the most of the estimate over the detection "
+        "window under an alarm, held for 0.3 s of periods in a row; a rotor's direction is its column of the "
+        "effectiveness matrix), or another one (`wrong_isolation_rate`: a sensor fault the observer does not "
+        "estimate can only be isolated wrongly), the median time from the onset to a correct isolation (s, the "
+        "hold included), and the share of the healthy flights isolated to anything (`false_isolation_rate`), and of "
+        "the faulty ones before their onset (`false_before_onset_rate`)."
+    )
+    return how + "\n\n" + markdown_table(rows, [by, "controller", *ISOLATION_TABLE_COLUMNS])
 
 
 # ---------------------------------------------------------------------- what separates the controllers
@@ -630,6 +703,9 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
         ]
     if controllability:
         text += ["## Controllability and survival", "", controllability_text(controllability), ""]
+    isolation = isolation_table(table)
+    if isolation:
+        text += ["## Fault isolation", "", isolation_text(isolation), ""]
     text += [
         "## Figures",
         "",
@@ -649,6 +725,8 @@ def write_report(out: str | Path, *, heatmap: tuple[str, str] = ("fault_magnitud
     ]
     (out / "scores.json").write_text(json.dumps(scores, indent=2))
     (out / "separation.json").write_text(json.dumps([_json_row(r) for r in separation], indent=2))
+    if isolation:
+        (out / "isolation.json").write_text(json.dumps([_json_row(r) for r in isolation], indent=2))
     if controllability:
         (out / "controllability.json").write_text(json.dumps([_json_row(r) for r in controllability], indent=2))
     return path

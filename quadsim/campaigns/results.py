@@ -26,7 +26,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
-from quadsim.campaigns.scoring import METRIC_COLUMNS
+from quadsim.campaigns.scoring import ISOLATION_COLUMNS, METRIC_COLUMNS
 from quadsim.campaigns.spec import CampaignSpec
 
 __all__ = [
@@ -45,9 +45,10 @@ __all__ = [
 
 _STRINGS = {
     "run_id", "controller", "fault_family", "fault_kind", "fault_target", "outcome", "error", "airframe", "reallocate",
+    "isolated_target",
 }  # fmt: skip
 _INTS = {"index", "seed", "saturated_periods"}
-_BOOLS = {"observer", "ftc", "motor_lag"}
+_BOOLS = {"observer", "ftc", "motor_lag", "isolation_correct", "false_isolation"}  # the last two: null where unscored
 
 
 class CampaignFileError(ValueError):
@@ -79,8 +80,9 @@ def _table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> pa.Table:
 
 
 def columns_of(spec: CampaignSpec) -> list[str]:
-    """The result table's columns: the runs' parameters, then :data:`~quadsim.campaigns.scoring.METRIC_COLUMNS`."""
-    return [*spec.runs[0].parameters(), *METRIC_COLUMNS]
+    """The result table's columns: the runs' parameters, then :data:`~quadsim.campaigns.scoring.METRIC_COLUMNS` and
+    :data:`~quadsim.campaigns.scoring.ISOLATION_COLUMNS`."""
+    return [*spec.runs[0].parameters(), *METRIC_COLUMNS, *ISOLATION_COLUMNS]
 
 
 def write_manifest(out: Path, spec: CampaignSpec, spec_text: str | None) -> None:

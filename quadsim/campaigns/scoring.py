@@ -22,6 +22,22 @@ tracking error, its angles wrapped to [-pi, pi) (:func:`quadsim.simulation.metri
 ``estimation_rmse``       RMS of f_hat - f_true of the faulty channel over [t0 + settle, fault end); NaN where the
                           observer does not estimate that channel
 ``saturated_periods``     control periods with a rotor thrust clipped at its limits
+
+Isolation columns (:data:`ISOLATION_COLUMNS`, :func:`quadsim.simulation.isolation.isolate`: per period, the
+estimated channel or rotor whose direction, each channel scaled by its detection threshold, explains the most of
+the estimate over the detection window, under an alarm; a flight is isolated to it once it has been the blame for
+:data:`~quadsim.simulation.isolation.ISOLATION_HOLD` (0.3 s) of periods in a row; a rotor's direction is its
+column of the effectiveness matrix B of the vehicle the controllers are designed on):
+
+``isolated_target``       the channel (``T``, ``tau_phi``, ...) or rotor (``rotor1``, ...) isolated from t0, "" for
+                          none (or no observer)
+``isolation_correct``     whether it is the fault's target (not isolated: false); null on a healthy flight or
+                          without an observer. A fault on a channel the observer does not estimate (a sensor's, with
+                          the actuator channels estimated) can only be isolated wrongly
+``isolation_delay_s``     from t0 until the isolation (the hold included); NaN: none. On a healthy flight it is
+                          the time of a false isolation
+``false_isolation``       an isolation while no fault acts, over [0, t0) (a healthy flight: its whole flight); null
+                          without an observer
 """
 
 from __future__ import annotations
@@ -33,9 +49,11 @@ import numpy as np
 
 from quadsim.agents.pid import AXES
 from quadsim.campaigns.spec import CampaignSpec, Run
+from quadsim.physics.mixer import Mixer
 from quadsim.simulation import metrics
+from quadsim.simulation.isolation import ISOLATION_HOLD, isolate
 
-__all__ = ["METRIC_COLUMNS", "RECORD", "error_row", "score"]
+__all__ = ["ISOLATION_COLUMNS", "METRIC_COLUMNS", "RECORD", "error_row", "score"]
 
 #: The signals a campaign run records (simulate_batch's ``record``).
 RECORD = ("t", "reference", "y_true", "saturation", "f_hat", "f_actuator", "f_sensor")
@@ -44,6 +62,8 @@ METRIC_COLUMNS = (
     "rmse_after_attitude", *(f"peak_{a}" for a in AXES), "recovery_time_s", "detection_delay_s", "estimation_rmse",
     "saturated_periods",
 )  # fmt: skip
+#: The isolation columns, after :data:`METRIC_COLUMNS` (module docstring).
+ISOLATION_COLUMNS = ("isolated_target", "isolation_correct", "isolation_delay_s", "false_isolation")
 
 
 def error_row(run: Run, exc: BaseException) -> dict[str, Any]:
@@ -51,6 +71,7 @@ def error_row(run: Run, exc: BaseException) -> dict[str, Any]:
     row: dict[str, Any] = run.parameters()
     row.update(dict.fromkeys(METRIC_COLUMNS, math.nan))
     row.update(outcome="error", error=f"{type(exc).__name__}: {exc}", flown_s=0.0, saturated_periods=0)
+    row.update(isolated_target="", isolation_correct=None, isolation_delay_s=math.nan, false_isolation=None)
     return row
 
 
@@ -93,4 +114,20 @@ def score(spec: CampaignSpec, run: Run, rollout) -> dict[str, Any]:
     else:
         row["estimation_rmse"] = math.nan
     row["saturated_periods"] = int(np.count_nonzero(np.any(rollout.saturation != 0, axis=1)))
+    row.update(_isolation(spec, run, rollout, t0, target or "", thresholds))
     return row
+
+
+def _isolation(spec: CampaignSpec, run: Run, rollout, t0: float, target: str, thresholds) -> dict[str, Any]:
+    """The isolation columns of ``run`` (module docstring)."""
+    if not run.observer:
+        return {"isolated_target": "", "isolation_correct": None, "isolation_delay_s": math.nan,
+                "false_isolation": None}  # fmt: skip
+    airframe = spec.airframe(run.airframe)
+    B = airframe.effectiveness() if airframe is not None else Mixer(spec.params).matrix
+    found = isolate(
+        rollout, onset=t0, target=target, thresholds=thresholds, window=spec.metrics.detection_window,
+        hold=ISOLATION_HOLD, effectiveness=B,
+    )  # fmt: skip
+    return {"isolated_target": found.target, "isolation_correct": found.correct,
+            "isolation_delay_s": found.delay, "false_isolation": found.false_isolation}  # fmt: skip
