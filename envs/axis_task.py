@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import seeding
 
+from quadsim import kernels
 from quadsim.agents.pid import ANGLE_AXES, AXES, default_limits
 from quadsim.control.feedback_linearization import channel_damping
 from quadsim.envs.action_modes import ACTIONS, action_mode
@@ -73,10 +74,11 @@ from quadsim.envs.observation_modes import (
     ObservationLayout,
     sensors_parts,
     sensors_values,
+    state_array,
     state_parts,
     state_values,
 )
-from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_reward, row_norms
+from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, reward_terms
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
 from quadsim.physics.airframe import Airframe
@@ -545,6 +547,17 @@ class AxisTask:
         if self.layout.names == ["axis"]:  # the paper's observation: clipped in _observe
             return core, no_flags if core_clipped is None else core_clipped
         loop, values = self.loop, {}
+        if core is None and self.observation == "state" and self.attitude == "quaternion":
+            # the whole state part compiled into one float64 array, the optional parts after it, then one clip
+            plant = loop.plant
+            obs = np.empty((self.n, len(self.layout.bound)))
+            state_array(plant.qpos, plant.qvel, plant.home, target, obs)
+            if "fault_estimates" in self.layout.slices:
+                obs[:, self.layout.slices["fault_estimates"]] = loop.f_hat[:, :4]
+            if "last_action" in self.layout.slices:
+                obs[:, self.layout.slices["last_action"]] = self.last_action
+            obs, clipped = self.layout.clip(obs)
+            return obs, clipped if core_clipped is None else clipped | core_clipped
         if core is not None:
             values["axis"] = core
         elif self.observation == "state":
@@ -680,8 +693,8 @@ class AxisTask:
                 self.estimator.correct(record["y_control"][rows, self.axis_index], rows)
             self.estimator.predict(override[self.axis_index][rows], rows)
         state["periods"] += 1
-        sat = record["saturation"]
-        state["saturated"] += flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)
+        # the periods with a saturated rotor, of the envs that flew it: compiled (quadsim.kernels.count_saturated)
+        kernels.count_saturated(record["saturation"], flying, state["saturated"])
         if not loop.all_active:  # rare: keep each stopped env's last flown period
             stopped = flying & ~loop.active
             for key in _KEEP:
@@ -707,7 +720,7 @@ class AxisTask:
         #: f_hat, saturation), for wrappers that log a step (quadsim.envs.live_rerun).
         self.last_signals = last
         termination = loop.terminated.copy()
-        done = ~np.equal(termination, None)
+        done = ~loop.active  # the envs whose loop stopped them: a reason in termination
         self.steps += 1
         self.last_action = clipped
         # After a termination the state may be non-finite: observe the last flown period's measurement instead.
@@ -728,21 +741,22 @@ class AxisTask:
         if core is None or len(self.layout.names) > 1:
             finite &= np.isfinite(new_obs).all(axis=1)
         obs = np.where(finite[:, None], new_obs, self.last_obs)
-        termination[~finite & ~done] = "non-finite state"
-        loop.stop(~finite & ~done, "non-finite state")
+        if not finite.all():  # a non-finite observation ends its episode (rare)
+            termination[~finite & ~done] = "non-finite state"
+            loop.stop(~finite & ~done, "non-finite state")
         self.last_obs = obs.astype(np.float32)
-        terminated = ~np.equal(termination, None)
+        terminated = done | ~finite  # a reason in termination
         truncated = (self.steps >= self.episode_steps) & ~terminated
         ended = truncated  # a successful episode runs to its end
         if self.position_task:
             plant = loop.plant
             p_star, v_star, _ = target
-            p_err, v_err = p_star - plant.qpos[:, 0:3], v_star - plant.qvel[:, 0:3]
-            rates = plant.qvel[:, 3:6]
-            p_err, v_err, rates = (np.where(np.isfinite(x), x, np.inf) for x in (p_err, v_err, rates))
-            distance = row_norms(p_err)
+            norms = np.empty((self.n, 3))  # |p* - p|, |v* - v|, |omega|, a non-finite component as inf (compiled)
+            kernels.position_norms(plant.qpos, plant.qvel, np.ascontiguousarray(p_star), np.ascontiguousarray(v_star),
+                                   norms)  # fmt: skip
+            distance = norms[:, 0]
             in_tolerance = distance < self.success_band
-            terms = position_reward(p_err, v_err, rates, clipped)
+            terms = reward_terms(norms, clipped)
             self._error_sum += np.where(np.isfinite(distance), distance, 0.0)
             if self.task_name == "trajectory":
                 success = ended & (self._error_sum / np.maximum(self.steps, 1) < self.success_band)

@@ -33,10 +33,13 @@ import numpy as np
 from gymnasium import spaces
 from scipy.spatial.transform import Rotation
 
+from quadsim import kernels
 from quadsim.physics.rotations import euler_from_quat, quat_wxyz_to_xyzw, wrap_angle
 from quadsim.simulation import FLY_AWAY
 
-__all__ = ["ATTITUDES", "BOUNDS", "OBSERVATIONS", "ObservationLayout", "sensors_parts", "state_parts"]
+__all__ = [
+    "ATTITUDES", "BOUNDS", "OBSERVATIONS", "ObservationLayout", "sensors_parts", "state_array", "state_parts",
+]  # fmt: skip
 
 OBSERVATIONS = ("paper", "measurement", "estimate", "state", "sensors")
 ATTITUDES = ("quaternion", "matrix")
@@ -74,9 +77,16 @@ class ObservationLayout:
         """(obs (N, D) float32, clipped (N,) bool) from one (N, size) array per part."""
         obs = np.concatenate([np.asarray(values[name], dtype=float).reshape(-1, size) for name, size, _ in self.parts],
                              axis=1)  # fmt: skip
-        bound = self._bound
-        clipped = np.any(np.abs(obs) > bound, axis=1)
-        return np.clip(obs, -bound, bound).astype(np.float32), clipped
+        return self.clip(obs)
+
+    def clip(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(obs (N, D) float32, clipped (N,) bool) of the assembled (N, D) float64 ``obs``: each entry clipped to its
+        bound, and whether any entry of the row was beyond it (compiled: :func:`quadsim.kernels.clip_rows`)."""
+        obs = np.ascontiguousarray(obs, dtype=float)
+        out = np.empty(obs.shape, dtype=np.float32)
+        clipped = np.empty(len(obs), dtype=bool)
+        kernels.clip_rows(obs, self._bound, out, clipped)
+        return out, clipped
 
 
 def state_parts(attitude: str) -> list[tuple[str, int, float]]:
@@ -113,6 +123,16 @@ def state_values(
         "position_error": p_star - qpos[:, 0:3], "velocity_error": v_star - qvel[:, 0:3],
         "attitude_error": wrap_angle(att_star - euler_from_quat(quat)),
     }  # fmt: skip
+
+
+def state_array(
+    qpos: np.ndarray, qvel: np.ndarray, home: np.ndarray, targets: tuple[np.ndarray, np.ndarray, np.ndarray],
+    out: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`state_values` with the quaternion attitude, written into the first 22 columns of ``out`` (N, D) in the
+    order of :func:`state_parts` (compiled: :func:`quadsim.kernels.state_observation`, the same arithmetic)."""
+    p_star, v_star, att_star = (np.ascontiguousarray(x, dtype=float) for x in targets)
+    kernels.state_observation(qpos, qvel, home, p_star, v_star, att_star, out)
 
 
 def sensors_values(

@@ -39,7 +39,7 @@ import numpy as np
 
 from quadsim import kernels
 
-__all__ = ["POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "row_norms"]
+__all__ = ["POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "reward_terms", "row_norms"]
 
 TASKS = ("setpoint", "hover", "trajectory", "fault_recovery")
 #: The tasks whose target is a position (fault_recovery only off the axis mode).
@@ -114,11 +114,27 @@ def position_reward(
 ) -> dict[str, np.ndarray]:
     """The terms of the position tasks' reward (module docstring), (N,) each, from (N, 3) errors (m, m/s), body
     rates (rad/s) and (N, dim) clipped actions."""
-    n = len(position_error)
+    norms = np.column_stack([row_norms(position_error), row_norms(velocity_error), row_norms(body_rates)])
+    return reward_terms(norms, action)
+
+
+def reward_terms(norms: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`position_reward`'s terms from the (N, 3) norms [|p* - p| (m), |v* - v| (m/s), |omega| (rad/s)]::
+
+        alive 2,   position -tanh(|p* - p| / 0.5),   velocity -0.5 tanh |v* - v|,   rates -0.2 tanh(|omega| / 2),
+        action -0.1 mean(a^2)
+
+    (one ``np.tanh`` over the three columns: NumPy's tanh of an element does not depend on the array around it)."""
+    n = len(norms)
+    t = np.tanh(norms / _REWARD_SCALES)
     return {
         "alive": np.full(n, 2.0),
-        "position": -np.tanh(row_norms(position_error) / 0.5),
-        "velocity": -0.5 * np.tanh(row_norms(velocity_error)),
-        "rates": -0.2 * np.tanh(row_norms(body_rates) / 2.0),
+        "position": -t[:, 0],
+        "velocity": -0.5 * t[:, 1],
+        "rates": -0.2 * t[:, 2],
         "action": -0.1 * np.mean(action**2, axis=1),
     }
+
+
+#: The norms' scales inside tanh (m, m/s, rad/s): x / 1.0 is x, bit for bit.
+_REWARD_SCALES = np.array([0.5, 1.0, 2.0])

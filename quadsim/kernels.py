@@ -23,6 +23,8 @@ import numpy as np
 
 __all__ = [
     "attitude_output",
+    "clip_rows",
+    "count_saturated",
     "cross",
     "euler_from_quat",
     "generalised_input",
@@ -32,9 +34,11 @@ __all__ = [
     "observer_update",
     "output_filter",
     "pid_update",
+    "position_norms",
     "rate_torques",
     "row_norms",
     "saturate",
+    "state_observation",
     "termination",
     "thrust_rates",
 ]
@@ -369,3 +373,98 @@ def matrix_product(matrix: np.ndarray, x: np.ndarray, stacked: np.ndarray | None
     out = np.empty((len(rows), matrix.shape[-2]))
     matrix_rows(stacked, rows, out)
     return out.reshape(*x.shape[:-1], matrix.shape[-2])
+
+
+@numba.njit(cache=True)
+def state_observation(qpos, qvel, home, p_star, v_star, att_star, out) -> None:
+    """The ``state`` observation's parts with the quaternion attitude (float64, before clipping), row by row into
+    ``out`` (N, >= 22) columns 0..21, from the plant's qpos (N, >= 7) and qvel (N, >= 6), the start ``home`` (N, 3)
+    and the targets p*, v*, [phi*, theta*, psi*] (N, 3 each; m, m/s, rad)::
+
+        [p - home, v, q (w x y z), omega, p* - p, v* - v, wrap(att* - euler(q))]
+
+    (``quadsim.envs.observation_modes.state_values``' arithmetic: the same subtractions, :func:`euler_from_quat`'s
+    formulas and the wrap of ``quadsim.physics.rotations.wrap_angle``)."""
+    for i in range(qpos.shape[0]):
+        for j in range(3):
+            out[i, j] = qpos[i, j] - home[i, j]
+            out[i, 3 + j] = qvel[i, j]
+            out[i, 10 + j] = qvel[i, 3 + j]
+            out[i, 13 + j] = p_star[i, j] - qpos[i, j]
+            out[i, 16 + j] = v_star[i, j] - qvel[i, j]
+        for j in range(4):
+            out[i, 6 + j] = qpos[i, 3 + j]
+        phi, theta, psi = _euler(qpos[i, 3], qpos[i, 4], qpos[i, 5], qpos[i, 6])
+        out[i, 19] = _wrap(att_star[i, 0] - phi)
+        out[i, 20] = _wrap(att_star[i, 1] - theta)
+        out[i, 21] = _wrap(att_star[i, 2] - psi)
+
+
+@numba.njit(cache=True)
+def clip_rows(x, bound, out, clipped) -> None:
+    """``out`` (N, D) float32 = min(max(x, -bound), bound) of ``x`` (N, D) float64 with the symmetric ``bound`` (D,),
+    and ``clipped`` (N,) = whether some |x| of the row exceeds its bound: ``np.clip(x, -bound,
+    bound).astype(np.float32)`` and ``np.any(np.abs(x) > bound, axis=1)``, a NaN staying NaN and not counted."""
+    for i in range(x.shape[0]):
+        flag = False
+        for j in range(x.shape[1]):
+            v = x[i, j]
+            b = bound[j]
+            if abs(v) > b:
+                flag = True
+            if v < -b:
+                v = -b
+            elif v > b:
+                v = b
+            out[i, j] = np.float32(v)
+        clipped[i] = flag
+
+
+@numba.njit(cache=True)
+def position_norms(qpos, qvel, p_star, v_star, out) -> None:
+    """The norms the position tasks' reward reads, row by row into ``out`` (N, 3)::
+
+        [|p* - p|, |v* - v|, |omega|]
+
+    from the plant's qpos (N, >= 3) and qvel (N, >= 6) and the targets p*, v* (N, 3; m, m/s), with every
+    non-finite component taken as +inf (``np.where(np.isfinite(x), x, np.inf)``) and the sums of squares in index
+    order (:func:`row_norms`)."""
+    for i in range(qpos.shape[0]):
+        sp = 0.0
+        sv = 0.0
+        sw = 0.0
+        for j in range(3):
+            e = p_star[i, j] - qpos[i, j]
+            if not math.isfinite(e):
+                e = math.inf
+            sp += e * e
+            e = v_star[i, j] - qvel[i, j]
+            if not math.isfinite(e):
+                e = math.inf
+            sv += e * e
+            e = qvel[i, 3 + j]
+            if not math.isfinite(e):
+                e = math.inf
+            sw += e * e
+        out[i, 0] = math.sqrt(sp)
+        out[i, 1] = math.sqrt(sv)
+        out[i, 2] = math.sqrt(sw)
+
+
+@numba.njit(cache=True)
+def count_saturated(saturation, flying, counts) -> None:
+    """``counts`` (N,) int64 += 1 where the vehicle was ``flying`` (N,) and its rotors' ``saturation`` (N, R) (N) has
+    a non-zero entry and no NaN or inf: ``flying & np.any(s != 0, axis=1) & np.isfinite(s).all(axis=1)``."""
+    for i in range(saturation.shape[0]):
+        if not flying[i]:
+            continue
+        nonzero = False
+        finite = True
+        for j in range(saturation.shape[1]):
+            v = saturation[i, j]
+            if v != 0.0:
+                nonzero = True
+            if not math.isfinite(v):
+                finite = False
+        if nonzero and finite:
+            counts[i] += 1

@@ -351,3 +351,58 @@ def test_saturate_is_numpys_clip_and_counts_the_nans() -> None:
         _same(out, want)
         assert nans == np.count_nonzero(np.isnan(want))
     assert nans > 0  # the large case had NaNs to count
+
+
+def test_rate_torques_are_the_thrust_rates_rate_loop() -> None:
+    """The rate loop of a thrust_rates controller (per-row damping and inertia) is the thrust_rates mode's."""
+    rng = np.random.default_rng(11)
+    n = 5000
+    omega, star = rng.normal(size=(2, n, 3)) * 3.0
+    inertia = rng.uniform(1e-3, 0.1, size=(n, 3))
+    damping = rng.uniform(0.0, 50.0, size=(n, 3))
+    out = np.empty((n, 4))
+    kernels.rate_torques(star, omega, 20.0, damping, inertia, out)
+    tau = inertia * (20.0 * (star - omega) + damping * omega)
+    tau += np.cross(omega, omega * inertia)
+    _same(out[:, 1:], tau)
+
+
+def test_env_step_kernels_are_the_numpy_sequences() -> None:
+    """The env's per-step kernels against the NumPy they replaced: the state observation (state_values), the clip
+    and its flags (ObservationLayout.assemble), the reward's norms with non-finite components as inf, the count of
+    saturated periods."""
+    from quadsim.envs.observation_modes import state_values
+
+    rng = np.random.default_rng(12)
+    n = 20_000
+    qpos = np.hstack([rng.normal(size=(n, 3)) * 30, _unit_quats(rng, n)])
+    qvel = rng.normal(size=(n, 6)) * 50
+    qpos[:50, 0] = np.nan
+    qvel[50:100, 4] = np.inf
+    home, p_star, v_star = rng.normal(size=(3, n, 3))
+    att_star = rng.uniform(-4, 4, size=(n, 3))
+    obs = np.empty((n, 25))
+    kernels.state_observation(qpos, qvel, home, p_star, v_star, att_star, obs)
+    parts = state_values(qpos, qvel, home, (p_star, v_star, att_star), "quaternion")
+    _same(obs[:, :22], np.concatenate(list(parts.values()), axis=1))
+
+    bound = np.abs(rng.normal(size=25)) * 40 + 1.0
+    obs[:10] = bound  # at the bound exactly: kept, not flagged
+    obs[10:20] = -bound
+    obs[20:30] = np.nextafter(bound, np.inf)
+    out, clipped = np.empty(obs.shape, dtype=np.float32), np.empty(n, dtype=bool)
+    kernels.clip_rows(obs, bound, out, clipped)
+    _same(out, np.clip(obs, -bound, bound).astype(np.float32))
+    _same(clipped, np.any(np.abs(obs) > bound, axis=1))
+
+    norms = np.empty((n, 3))
+    kernels.position_norms(qpos, qvel, p_star, v_star, norms)
+    finite = [np.where(np.isfinite(x), x, np.inf) for x in (p_star - qpos[:, :3], v_star - qvel[:, :3], qvel[:, 3:6])]
+    _same(norms, np.column_stack([np.linalg.norm(x, axis=1) for x in finite]))
+
+    sat = rng.choice([0.0, 0.0, 0.3, -1.0, np.nan, np.inf], size=(n, 6))
+    flying = rng.uniform(size=n) < 0.8
+    counts = np.zeros(n, dtype=np.int64)
+    kernels.count_saturated(sat, flying, counts)
+    kernels.count_saturated(sat, flying, counts)
+    _same(counts, 2 * (flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)).astype(np.int64))
