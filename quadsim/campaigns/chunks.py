@@ -20,9 +20,15 @@ from typing import Any
 
 from quadsim.campaigns.scoring import RECORD, error_row, score
 from quadsim.campaigns.spec import CampaignSpec, Run
+from quadsim.control.protocols import command_level
 from quadsim.simulation.loop import constant_reference, simulate_batch
 
-__all__ = ["Chunk", "chunks_of", "run_chunk"]
+__all__ = ["LEVEL_COLUMN", "Chunk", "chunks_of", "run_chunk"]
+
+#: The column of every row that says what its controller commanded (quadsim.control.protocols.COMMAND_LEVELS): the
+#: level of the controller built (a factory's is known once built); "" on an error row whose factory's level is
+#: not known.
+LEVEL_COLUMN = "command_level"
 
 log = logging.getLogger(__name__)
 
@@ -57,11 +63,16 @@ def chunks_of(spec: CampaignSpec) -> list[Chunk]:
 
 def _fly(spec: CampaignSpec, runs: Sequence[Run], nthread: int) -> list[dict[str, Any]]:
     configs = [spec.config(r) for r in runs]
-    controller = spec.controller(runs[0].controller).build(spec.params, spec.control_dt, len(runs))
+    # designed on the chunk's vehicle (one airframe a chunk): the airframe, or the plus quad's QuadParams
+    controller = spec.controller(runs[0].controller).build(configs[0].design, spec.control_dt, len(runs))
+    level = "virtual_acceleration" if controller is None else command_level(controller)  # None: the loop's PID
     rollouts = simulate_batch(
         configs, constant_reference(*spec.reference), controller=controller, record=RECORD, nthread=nthread
     )
-    return [score(spec, run, rollout) for run, rollout in zip(runs, rollouts, strict=True)]
+    rows = [score(spec, run, rollout) for run, rollout in zip(runs, rollouts, strict=True)]
+    for row in rows:
+        row[LEVEL_COLUMN] = level
+    return rows
 
 
 def run_chunk(spec: CampaignSpec, runs: Sequence[Run], nthread: int = 1) -> list[dict[str, Any]]:
@@ -71,6 +82,8 @@ def run_chunk(spec: CampaignSpec, runs: Sequence[Run], nthread: int = 1) -> list
     except Exception as exc:  # find the run that raised: fly them one at a time
         if len(runs) == 1:
             log.warning("run %s raised %s: %s", runs[0].run_id, type(exc).__name__, exc)
-            return [error_row(runs[0], exc)]
+            row = error_row(runs[0], exc)
+            row[LEVEL_COLUMN] = spec.controller(runs[0].controller).command_level or ""
+            return [row]
         log.info("chunk of %d runs raised %s; flying its runs one at a time", len(runs), type(exc).__name__)
         return [row for run in runs for row in run_chunk(spec, [run], nthread)]
