@@ -9,7 +9,8 @@ as :class:`quadsim.agents.ddpg.PolicyController`) commands the whole vehicle: co
 * every ``agent_dt`` of the env (``control_periods`` control periods) it builds, per vehicle, the observation the
   env builds: the env's own :class:`~quadsim.envs.observation_modes.ObservationLayout` (that of an
   :class:`~quadsim.envs.axis_task.AxisTask` made with the env's keywords on the campaign's vehicle), filled by the
-  env's own :func:`~quadsim.envs.observation_modes.state_values` from the true state the loop hands the controller
+  env's own :func:`~quadsim.envs.observation_modes.state_array` (quaternion attitude; ``state_values`` for the
+  matrix attitude) and clipped by the layout, as ``AxisTask`` does, from the true state the loop hands the controller
   (``state``: qpos and qvel of the plant), the start position, the env's target
   (:class:`~quadsim.envs.tasks.TaskTargets`), the observer's fault estimates (``fault_estimates``: the loop's
   ``f_hat[:, :4]``, as the env's ``observe_fault_estimates``) and the last action;
@@ -292,7 +293,7 @@ class EnvPolicyController:
         loop). Every ``agent_dt`` of a vehicle its policy sees the env's observation and its action is held.
         """
         from quadsim.envs.action_modes import hover_map
-        from quadsim.envs.observation_modes import state_values
+        from quadsim.envs.observation_modes import state_array, state_values
 
         state = np.asarray(state, dtype=float)
         n = len(state)
@@ -304,13 +305,24 @@ class EnvPolicyController:
         due = self._k % self.hold == 0
         if due.any():
             t = self._k * self.control_dt
-            values = state_values(state[:, 0:7], state[:, 7:13], self.home,
-                                  self._target(np.atleast_2d(reference), t), self.attitude)  # fmt: skip
-            if "fault_estimates" in self.layout.slices:
-                values["fault_estimates"] = fault_estimates[:, :4]
-            if "last_action" in self.layout.slices:
-                values["last_action"] = self.action
-            obs, _ = self.layout.assemble(values)
+            qpos, qvel = np.ascontiguousarray(state[:, 0:7]), np.ascontiguousarray(state[:, 7:13])
+            target = self._target(np.atleast_2d(reference), t)
+            slices = self.layout.slices
+            if self.attitude == "quaternion":  # as AxisTask._observation: the compiled state part, then one clip
+                raw = np.empty((n, len(self.layout.bound)))
+                state_array(qpos, qvel, self.home, target, raw)
+                if "fault_estimates" in slices:
+                    raw[:, slices["fault_estimates"]] = fault_estimates[:, :4]
+                if "last_action" in slices:
+                    raw[:, slices["last_action"]] = self.action
+                obs, _ = self.layout.clip(raw)
+            else:
+                values = state_values(qpos, qvel, self.home, target, self.attitude)
+                if "fault_estimates" in slices:
+                    values["fault_estimates"] = fault_estimates[:, :4]
+                if "last_action" in slices:
+                    values["last_action"] = self.action
+                obs, _ = self.layout.assemble(values)
             for i in np.nonzero(due)[0]:  # one vehicle a call (module docstring)
                 action, _ = self.model.predict(obs[i : i + 1], deterministic=True)
                 self.action[i] = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
