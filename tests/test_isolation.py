@@ -343,3 +343,28 @@ def test_the_isolation_table_counts_correct_wrong_and_false_isolations() -> None
     assert math.isnan(healthy["isolation_rate"]) and healthy["false_isolation_rate"] == 0.5
     assert every["runs"] == 4 and every["isolation_rate"] == 0.5 and every["false_isolation_rate"] == 0.5
     assert isolation_table(pa.Table.from_pylist([{k: v for k, v in rows[0].items() if "isol" not in k}])) == []
+
+
+def test_a_campaign_folder_has_the_isolation_columns_and_its_report_the_isolation_table(tmp_path) -> None:
+    """Through ``run_campaign`` and ``write_report``: the result table holds the isolation columns (a string, two
+    nullable bools, a float), ``report.md`` the isolation section and ``isolation.json`` its rows, a rotor loss of
+    50 % isolated on its four rotors, the healthy flight not."""
+    import json
+
+    from quadsim.campaigns import load_results, run_campaign
+    from quadsim.campaigns.report import write_report
+
+    data = tomllib.loads(CAMPAIGN)
+    data["axes"]["seed"] = [0]
+    data["flight"]["duration"] = 4.0
+    out = tmp_path / "c"
+    run_campaign(parse_campaign(data), out, workers=1, progress=False)
+    table = load_results(out)
+    types = {c: str(table.schema.field(c).type) for c in ISOLATION_COLUMNS}
+    assert types == {"isolated_target": "string", "isolation_correct": "bool", "isolation_delay_s": "double",
+                     "false_isolation": "bool"}  # fmt: skip
+    text = write_report(out).read_text()
+    assert "## Fault isolation" in text and "false_isolation_rate" in text
+    rows = {r["fault_family"]: r for r in json.loads((out / "isolation.json").read_text())}
+    assert rows["rotor-loss"]["isolation_rate"] == 1.0 and rows["rotor-loss"]["runs"] == 4
+    assert rows["healthy"]["false_isolation_rate"] == 0.0 and rows["healthy"]["isolation_rate"] is None
