@@ -12,7 +12,7 @@ import pytest
 from stable_baselines3 import PPO
 
 import quadsim  # noqa: F401  (registers the env ids)
-from quadsim.assets import rotor_fault_policy
+from quadsim.assets import rotor_fault_policy, shipped_policy
 from quadsim.campaigns import parse_campaign, run_campaign
 from quadsim.campaigns.controllers import parse_controller
 from quadsim.campaigns.policy_controller import EnvPolicyController, load_env_policy
@@ -199,6 +199,13 @@ def test_the_one_axis_entries_keep_their_digests() -> None:
     assert parse_controller("ddpg:shipped@QuadFault-v0").kind == parse_controller("ddpg:shipped").kind == "policy"
 
 
+def test_a_policy_path_without_env_takes_the_env_of_its_json() -> None:
+    rotors = parse_controller(f"ppo:{rotor_fault_policy()}")  # rotors_ppo.json beside it: QuadFaultRotors-v0
+    assert (rotors.kind, rotors.env, rotors.command_level) == ("env_policy", "QuadFaultRotors-v0", "rotors")
+    yaw = parse_controller(f"sac:{shipped_policy('sac')}")  # no env_id beside it: the one-axis QuadFault-v0
+    assert (yaw.kind, yaw.env, yaw.command_level) == ("policy", None, "virtual_acceleration")
+
+
 # ---------------------------------------------------------------------- bit for bit: the adapter flies as the env
 def env_thrusts(env_id: str, model, faults: FaultSchedule, steps: int, **kwargs) -> tuple[np.ndarray, object]:
     """The rotor thrusts of every control period of ``steps`` agent steps of ``env_id`` (deterministic policy)."""
@@ -242,7 +249,7 @@ def test_the_adapter_flies_the_envs_flight_bit_for_bit(env_id, airframe, steps, 
     flown = simulate(config, constant_reference(1.0, 0.0, 0.0, 0.0), controller=controller, record=("thrusts",))
     assert flown.thrusts.shape == expected.shape
     assert np.array_equal(flown.thrusts, expected)
-    assert np.ptp(expected, axis=0).max() > 0.05 * expected.mean()  # the thrusts move: the comparison is not of constants
+    assert np.ptp(expected, axis=0).max() > 0.05 * expected.mean()  # the thrusts move: not a comparison of constants
 
 
 # ---------------------------------------------------------------------- bad entries
