@@ -58,9 +58,9 @@ __all__ = ["ACTUATOR_CHANNELS", "ISOLATION_HOLD", "Isolation", "blame", "candida
 
 #: Time (s) a blame must be held, period after period under an alarm, to isolate a flight: 0.3 s, about the time
 #: the paper observer's estimate takes to settle on a step fault (a rotor's loss: 0.3 s), 1.5 detection windows.
-#: On the flights of quadsim-ftc-v1.1-quick (one seed, 5 controllers with FTC, 275 flights with seeds 1 and 2 of
-#: pid+ftc) holds of 0.1 to 0.5 s isolate the same 130 flights correctly, none falsely; 0.3 s leaves 3 wrong
-#: isolations of actuator faults (0.1 s: 4, 0.5 s: 1).
+#: On 275 flights of quadsim-ftc-v1.1-quick's cases (pid+ftc with seeds 0, 1 and 2, ddpg and sac with FTC with
+#: seed 0) holds of 0.1 to 0.5 s isolate the same 130 flights correctly, none falsely; 0.3 s leaves 3 wrong
+#: isolations of actuator or rotor faults (0.1 s: 4, 0.5 s: 1).
 ISOLATION_HOLD = 0.3
 #: The actuator channels, in the rows of the effectiveness matrix B: [T, tau_phi, tau_theta, tau_psi].
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
