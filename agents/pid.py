@@ -297,6 +297,19 @@ class PID:
         self.saturated = saturated
         return out if out.ndim else float(out)
 
+    def kernel_arrays(self, shape: tuple[int, ...]) -> tuple | None:
+        """What :func:`quadsim.kernels.pid_update` takes of this PID for measurements of ``shape``, after the
+        measurement and before ``out``: (angle, kp, ki, kd, v_min, v_max, alpha) flat, dt, and flat views of the
+        state (integral, filtered rate, last measurement, started), the state allocated on first use; None when the
+        state has another shape. For a caller that runs the PID inside a larger kernel (the closed loop's
+        :func:`~quadsim.kernels.control_chain`), which then sets :attr:`saturated`."""
+        if self.integral is None:
+            self._allocate(shape)
+        if self.integral.shape != shape:
+            return None
+        return (*self._flat_gains, self.dt, self.integral.reshape(-1), self.rate.reshape(-1), self._last.reshape(-1),
+                self._started.reshape(-1))  # fmt: skip
+
     def _allocate(self, measurement_shape: tuple[int, ...]) -> None:
         """The state (zeros, not started; C-contiguous, updated in place through flat views) in the shape of
         measurements, gains and the angle mask broadcast, and the mask, gains, limits and filter constants broadcast

@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "attitude_output",
     "clip_rows",
+    "control_chain",
     "count_saturated",
     "cross",
     "euler_from_quat",
@@ -468,3 +469,46 @@ def count_saturated(saturation, flying, counts) -> None:
                 finite = False
         if nonzero and finite:
             counts[i] += 1
+
+
+@numba.njit(cache=True)
+def control_chain(
+    reference, y, angle, kp, ki, kd, v_lo, v_hi, alpha, dt, integral, filtered_rate, last, started, v, saturated,
+    override_mask, override, m, g, inertia, min_tilt, command_mask, command, u_cmd, ftc_u, ftc_f, f_hat, u, mix,
+    inverse, requested, thrust_lo, thrust_hi, clipped,
+) -> int:  # fmt: skip
+    """The closed loop's control stages of one period for N plus quads under the default PID, in one call: the
+    kernels each stage calls on its own, in the loop's order, on (N, 4) rows::
+
+        v      = PID(reference, y)                           (pid_update; the PID's flat gains and state)
+        v[:, j] = override[:, j]        where override_mask[j]  (an agent's virtual accelerations)
+        u_cmd  = eq (27)(v, y[:, 1:3])                        (generalised_input)
+        u_cmd[:, j] = command[:, j]     where command_mask[j]   (an agent's channels of u)
+        u      = u_cmd;  u[:, ftc_u[k]] -= f_hat[:, ftc_f[k]]    (FTC input side, eq 35)
+        requested = inverse u;  clipped = min(max(requested, lo), hi)   (eq 26 and the rotor limits; only if ``mix``)
+
+    Returns the number of NaN thrusts (0 when not ``mix``: the caller applies the actuator faults first)."""
+    pid_update(reference.reshape(-1), y.reshape(-1), _EMPTY, False, angle, kp, ki, kd, v_lo, v_hi, alpha, dt,
+               integral, filtered_rate, last, started, v.reshape(-1), saturated.reshape(-1))  # fmt: skip
+    n = v.shape[0]
+    for j in range(4):
+        if override_mask[j]:
+            for i in range(n):
+                v[i, j] = override[i, j]
+    generalised_input(v, y[:, 1:], m, g, inertia, min_tilt, u_cmd)
+    for j in range(4):
+        if command_mask[j]:
+            for i in range(n):
+                u_cmd[i, j] = command[i, j]
+    for i in range(n):
+        for j in range(4):
+            u[i, j] = u_cmd[i, j]
+        for k in range(ftc_u.shape[0]):
+            u[i, ftc_u[k]] -= f_hat[i, ftc_f[k]]
+    if not mix:
+        return 0
+    matrix_rows(inverse, u, requested)
+    return saturate(requested, thrust_lo, thrust_hi, clipped)
+
+
+_EMPTY = np.empty(0)

@@ -56,7 +56,7 @@ from quadsim.agents.pi_observer import PIObserver, design_pi_observer, noise_wei
 from quadsim.agents.pid import AttitudeAltitudePID
 from quadsim.agents.position_hold import PositionHold
 from quadsim.control.augmented import augment
-from quadsim.control.feedback_linearization import coupled_torques, generalised_input
+from quadsim.control.feedback_linearization import MIN_TILT_COSINE, coupled_torques, generalised_input
 from quadsim.control.protocols import accepts, command_level
 from quadsim.control.rate_loop import RateLoop
 from quadsim.faults import Channel, ChannelGroup, FaultKind, FaultSchedule
@@ -789,6 +789,7 @@ class ClosedLoop:
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._pending: tuple | None = None  # what end_period needs of the period begun
         self._effectiveness: np.ndarray | None = None  # (N, 4, R): _command_input's B of rotor-level controllers
+        self._setup_chain()
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -1037,7 +1038,11 @@ class ClosedLoop:
             rates["state"] = np.concatenate([plant.qpos[:, 0:7], plant.qvel[:, 0:6]], axis=1)
         if self._faults_in:  # the observer's estimates of [T, tau_phi, tau_theta, tau_psi]
             rates["fault_estimates"] = self.f_hat[:, :4].copy()
-        if self.command_level == "virtual_acceleration":
+        idle = self.faults.idle(ChannelGroup.ACTUATOR, t_max)
+        chain = self._control_chain(r, y_c4, override, command, idle) if self._chain else None
+        if chain is not None:  # the stages below in one compiled call, the same kernels and numbers
+            u_cmd, u, requested, clipped, nans = chain
+        elif self.command_level == "virtual_acceleration":
             v = np.asarray(self.controller.virtual_acceleration(r, y_c4, **rates), dtype=float).reshape(n, 4)
             if override:
                 v = v.copy()
@@ -1054,24 +1059,27 @@ class ClosedLoop:
                     f"{self.command_level!r} does not make; use command= (channels of u) instead"
                 )
             u_cmd = self._command_input(self.controller.command(r, y_c4, **rates))
-        if command:
-            u_cmd = u_cmd.copy()
-            for i, value in command.items():
-                u_cmd[:, i] = value
-        u = u_cmd
-        for g in self._groups:
-            if g.compensator.enabled and len(g.compensator.actuator_indices):
-                if g.all_rows:  # the one group: its compensated copy is u
-                    u = g.compensator.input(u_cmd, self.f_hat[:, g.cols])
-                    continue
-                u = u.copy() if u is u_cmd else u
-                u[g.rows] = g.compensator.input(u_cmd[g.rows], self.f_hat[g.rows][:, g.cols])
-        if self.faults.idle(ChannelGroup.ACTUATOR, t_max):
+        if chain is None:
+            if command:
+                u_cmd = u_cmd.copy()
+                for i, value in command.items():
+                    u_cmd[:, i] = value
+            u = u_cmd
+            for g in self._groups:
+                if g.compensator.enabled and len(g.compensator.actuator_indices):
+                    if g.all_rows:  # the one group: its compensated copy is u
+                        u = g.compensator.input(u_cmd, self.f_hat[:, g.cols])
+                        continue
+                    u = u.copy() if u is u_cmd else u
+                    u[g.rows] = g.compensator.input(u_cmd[g.rows], self.f_hat[g.rows][:, g.cols])
+        if idle:
             u_f, f_a = u, self._no_fault
         else:
             u_f, f_a = self.faults.apply(ChannelGroup.ACTUATOR, self._time(), u, t_max=t_max)
         # the rotors of the flown vehicle saturate: min(max(f, f_min), f_max) (compiled; with the count of NaNs)
-        if self._allocators is None:  # plus quads, no reallocation: eq (26), today's arithmetic
+        if chain is not None and idle:  # mixed and saturated in the chain
+            pass
+        elif self._allocators is None:  # plus quads, no reallocation: eq (26), today's arithmetic
             requested = self.mixer.thrusts(u_f)
             clipped, nans = self._saturate(requested)
         else:
@@ -1118,6 +1126,65 @@ class ClosedLoop:
         climb = plant.qvel[:, 2].copy() if self.altitude is not None else None
         self._pending = (ids, step, u, y_f, y_c, climb)
         return record
+
+    def _setup_chain(self) -> None:
+        """Whether the control stages of a period run as one :func:`~quadsim.kernels.control_chain` call (the same
+        kernels as the stages one by one, the same numbers): plus quads with the mixer, the default PID at the
+        virtual-acceleration level with no estimated rates, no products of inertia, and FTC input compensation in one
+        group of every vehicle or none; and the constant arrays it takes."""
+        controller = self.controller
+        compensating = [g for g in self._groups if g.compensator.enabled and len(g.compensator.actuator_indices)]
+        self._chain = (
+            type(controller) is AttitudeAltitudePID
+            and self.command_level == "virtual_acceleration"
+            and not self._rates
+            and self._allocators is None
+            and not self._any_coupled
+            and (not compensating or (len(compensating) == 1 and compensating[0].all_rows))
+        )
+        if not self._chain:
+            return
+        if compensating:
+            g = compensating[0]
+            actuators = g.compensator.actuator_indices
+            self._ftc_u = np.ascontiguousarray(actuators, dtype=np.int64)
+            self._ftc_f = np.ascontiguousarray(g.columns[: len(actuators)], dtype=np.int64)
+        else:
+            self._ftc_u = self._ftc_f = np.zeros(0, dtype=np.int64)
+        self._inverse = next(c for a, c in self.mixer._contiguous if a is self.mixer.inverse)
+        self._no_mask = np.zeros(4, dtype=bool)
+        self._no_values = np.zeros((self.n, 4))
+
+    def _hooks(self, hook: dict | None) -> tuple[np.ndarray, np.ndarray]:
+        """(mask (4,), values (N, 4)) of an override or command hook ({index: value}) for the control chain."""
+        if not hook:
+            return self._no_mask, self._no_values
+        mask, values = np.zeros(4, dtype=bool), np.empty((self.n, 4))
+        for i, value in hook.items():
+            mask[i] = True
+            values[:, i] = value
+        return mask, values
+
+    def _control_chain(self, r, y_c4, override, command, mix):
+        """(u_cmd, u, requested, clipped, nans) of the period from :func:`~quadsim.kernels.control_chain`, or None
+        where the PID's state has another shape (then the stages run one by one); ``requested`` and ``clipped`` are
+        None when not ``mix`` (actuator faults act between u and the mixer)."""
+        pid = self.controller.pid
+        arrays = pid.kernel_arrays((self.n, 4))
+        if arrays is None:
+            return None
+        n, params = self.n, self.params
+        v, saturated = np.empty((n, 4)), np.empty((n, 4), dtype=bool)
+        u_cmd, u = np.empty((n, 4)), np.empty((n, 4))
+        requested, clipped = (np.empty((n, self.n_rotors)), np.empty((n, self.n_rotors))) if mix else (v, v)
+        o_mask, o_values = self._hooks(override)
+        c_mask, c_values = self._hooks(command)
+        nans = kernels.control_chain(r, np.ascontiguousarray(y_c4), *arrays, v, saturated, o_mask, o_values, params.m,
+                                     params.g, params.inertia, MIN_TILT_COSINE, c_mask, c_values, u_cmd, self._ftc_u,
+                                     self._ftc_f, self.f_hat, u, mix, self._inverse, requested, self._thrust_lo,
+                                     self._thrust_hi, clipped)  # fmt: skip
+        pid.saturated = saturated
+        return u_cmd, u, (requested if mix else None), (clipped if mix else None), nans
 
     def _command_input(self, c) -> np.ndarray:
         """u = [T, tau] (N, 4) of a command-level controller's command ``c``: [T, omega*] through the rate loop
