@@ -88,6 +88,8 @@ class BaselineConfig:
     batch_size: int = 2048
     n_epochs: int = 10  # PPO
     log_std_init: float = -1.0  # PPO
+    gae_lambda: float = 0.95  # PPO
+    clip_range: float = 0.2  # PPO
     learning_starts: int = 2000  # SAC
     gradient_steps: int = 4  # SAC, per vector step
     buffer_size: int = 1_000_000  # SAC
@@ -196,7 +198,8 @@ def _model(cfg: BaselineConfig, env, seed: int):
 
     if cfg.algo == "ppo":
         return PPO("MlpPolicy", env, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-                   learning_rate=cfg.learning_rate, gamma=cfg.gamma, seed=seed, device="cpu",
+                   learning_rate=cfg.learning_rate, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda,
+                   clip_range=cfg.clip_range, seed=seed, device="cpu",
                    policy_kwargs={"net_arch": list(cfg.net_arch), "log_std_init": cfg.log_std_init,
                                   "activation_fn": torch.nn.Tanh})  # fmt: skip
     return SAC("MlpPolicy", env, batch_size=cfg.batch_size, learning_starts=cfg.learning_starts, train_freq=1,
@@ -214,6 +217,8 @@ def train_baseline(
     total_steps: int | None = None,
     n_envs: int | None = None,
     eval_episodes: int | None = None,
+    eval_every: int | None = None,
+    config: BaselineConfig | None = None,
     airframe: Any = None,
     progress: bool = True,
     command: str | None = None,
@@ -226,18 +231,24 @@ def train_baseline(
     from tqdm import tqdm
 
     from quadsim.envs import ENV_IDS
-    from quadsim.experiments.training import _atomic_json, _atomic_model, _versions
+    from quadsim.experiments.training import _atomic_json, _atomic_model, _timed, _versions
 
     if env_id not in ENV_IDS:
         raise ValueError(f"train --env: env id must be one of {sorted(ENV_IDS)}, got {env_id!r}")
-    cfg = baseline_config(env_id, algo, total_steps=total_steps, n_envs=n_envs, eval_episodes=eval_episodes)
+    given = {"total_steps": total_steps, "n_envs": n_envs, "eval_episodes": eval_episodes, "eval_every": eval_every}
+    if config is None:
+        cfg = baseline_config(env_id, algo, **given)
+    else:
+        cfg = dataclasses.replace(config, **{k: v for k, v in given.items() if v is not None})
+        algo = cfg.algo
     torch.set_num_threads(1)  # small networks: one thread is fastest here (DESIGN.md)
     out = Path(out)
     batch = _vec_env(env_id, cfg.n_envs, airframe=airframe)  # a bad airframe fails here, before OUT is written
     flown = batch.task.airframe  # resolved once (a TOML file is read here), flown by every evaluation too
     vehicle = airframe_record(flown)
     out.mkdir(parents=True, exist_ok=True)
-    env = VecMonitor(batch, info_keywords=("is_success",))
+    split = {"env_step_s": 0.0, "update_s": 0.0}  # time stepping the batch; in SB3's train() (evaluations excluded)
+    env = VecMonitor(_timed(batch, split), info_keywords=("is_success",))
     env.seed(seed)
     model = _model(cfg, env, seed)
     flag = "" if airframe is None else f" --airframe {shlex.quote(str(airframe))}"
@@ -249,10 +260,11 @@ def train_baseline(
     })  # fmt: skip
     evaluations: list[dict[str, Any]] = []
     best: dict[str, Any] = {"score": None}
-    clock = {"train_s": 0.0, "start": time.perf_counter()}
+    clock = {"train_s": 0.0, "eval_s": 0.0, "start": time.perf_counter()}
 
     def evaluate(steps: int) -> None:
         clock["train_s"] += time.perf_counter() - clock["start"]
+        clock["eval_s"] -= time.perf_counter()
         result = evaluate_success(model, env_id, episodes=cfg.eval_episodes, airframe=flown)
         result |= {"env_steps": steps, "wall_time_s": round(clock["train_s"], 2)}
         evaluations.append(result)
@@ -263,20 +275,35 @@ def train_baseline(
             best.update(score=score, evaluation=result)
             _atomic_model(model, out / "best_model.zip")
         clock["start"] = time.perf_counter()
+        clock["eval_s"] += clock["start"]
 
     class Evaluate(BaseCallback):
+        # SB3 calls train() between the end of a rollout and the start of the next (or the end of training): the
+        # evaluation at the start of a rollout flies the weights of the update before it; the final one, after
+        # learn(), the final weights
         def _on_training_start(self) -> None:
             self.bar = tqdm(total=cfg.total_steps, desc=f"{algo} {env_id}", unit=" steps", disable=not progress)
             self.next_eval = cfg.eval_every
+            self.rollout_end: float | None = None
+
+        def _on_rollout_start(self) -> None:
+            if self.rollout_end is not None:
+                split["update_s"] += time.perf_counter() - self.rollout_end
+                self.rollout_end = None
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += cfg.eval_every * (1 + (self.num_timesteps - self.next_eval) // cfg.eval_every)
+                evaluate(self.num_timesteps)
+
+        def _on_rollout_end(self) -> None:
+            self.rollout_end = time.perf_counter()
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
-            if self.num_timesteps >= self.next_eval:
-                self.next_eval += cfg.eval_every
-                evaluate(self.num_timesteps)
             return True
 
         def _on_training_end(self) -> None:
+            if self.rollout_end is not None:
+                split["update_s"] += time.perf_counter() - self.rollout_end
             self.bar.close()
 
     model.learn(total_timesteps=cfg.total_steps, callback=Evaluate())
@@ -290,6 +317,8 @@ def train_baseline(
         "seed": seed,
         "env_steps": model.num_timesteps,
         "wall_time_s": round(clock["train_s"], 2),
+        "time_split": {key: round(value, 2) for key, value in split.items()},
+        "eval_wall_time_s": round(clock["eval_s"], 2),
         "best": best["evaluation"],
         "final": evaluations[-1],
         "evaluations": evaluations,

@@ -60,8 +60,10 @@ Output folder
 ``config.json`` (the exact config, algorithm, axis, seed, versions and the command), ``checkpoint.zip`` +
 ``replay_buffer.pkl`` + ``state.json`` (the latest checkpoint, every ``checkpoint_every`` steps; ``state.json`` is
 the training log: episode returns, evaluations, best model, wall time), ``best_model.zip``, ``final_model.zip``,
-``summary.json`` (training curve: episode returns, evaluations, steps and wall time to the spec), TensorBoard logs
-under ``tb/`` and ``checkpoints/step-<N>/`` (the last :data:`KEEP_CHECKPOINTS` complete checkpoints).
+``summary.json`` (training curve: episode returns, evaluations, steps and wall time to the spec; this session's
+``time_split`` of the training wall time, ``env_step_s`` stepping the envs and ``update_s`` in SB3's ``train()``,
+its gradient steps ``updates`` and the evaluation time ``eval_wall_time_s``, not counted in ``wall_time_s``),
+TensorBoard logs under ``tb/`` and ``checkpoints/step-<N>/`` (the last :data:`KEEP_CHECKPOINTS` complete checkpoints).
 
 Checkpoints survive ``kill -9``
 -------------------------------
@@ -408,6 +410,23 @@ def make_env(*, axis: str, config: TrainConfig):
     return VecMonitor(_with_band_bonus(env, config.band_bonus) if config.band_bonus else env)
 
 
+def _timed(venv, split: dict[str, float]):
+    """``venv`` with the wall time of its ``step_wait`` added to ``split["env_step_s"]``."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class Timed(VecEnvWrapper):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_wait(self):
+            start = time.perf_counter()
+            result = self.venv.step_wait()
+            split["env_step_s"] += time.perf_counter() - start
+            return result
+
+    return Timed(venv)
+
+
 def _with_band_bonus(venv, bonus: float):
     """``venv`` with ``bonus`` added to the reward of every env whose step ended with |e| < tolerance (the env's
     ``info["in_tolerance"]``): the paper reward's band on top of the dense reward's slope (``band_bonus``)."""
@@ -451,8 +470,12 @@ def evaluate_in_training(model: Any, *, axis: str, config: TrainConfig) -> dict[
     }
 
 
-def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, total: int, progress: bool):
-    """The training callback: progress bar, episode count and stop, evaluation, best model, checkpoints."""
+def _callback(
+    *, model_dir: Path, axis: str, config: TrainConfig, state: dict, total: int, progress: bool, timing: dict
+):
+    """The training callback: progress bar, episode count and stop, evaluation, best model, checkpoints; adds this
+    session's time in SB3's ``train()`` (``update_s``), gradient steps (``updates``) and evaluation time
+    (``eval_s``) to ``timing``."""
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
@@ -465,8 +488,18 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
             self.last_eval = self.num_timesteps
             self.last_checkpoint = self.num_timesteps
             self.checkpoint_due = False
+            self.rollout_end: float | None = None
+
+        def _on_rollout_end(self) -> None:
+            # SB3 trains (when past learning_starts) between the end of a rollout and the start of the next
+            self.rollout_end = time.perf_counter()
+            if self.num_timesteps > self.model.learning_starts:
+                timing["updates"] += self.model.gradient_steps
 
         def _on_rollout_start(self) -> None:
+            if self.rollout_end is not None:
+                timing["update_s"] += time.perf_counter() - self.rollout_end
+                self.rollout_end = None
             # SB3 stores a step's transition after the step's callback and trains after the rollout: here, at the
             # start of the next rollout, the step counter, the replay buffer and the weights agree.
             if self.checkpoint_due:
@@ -502,6 +535,7 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
             t = time.perf_counter()
             result = evaluate_in_training(self.model, axis=axis, config=config)
             self.t0 += time.perf_counter() - t  # evaluation time is not training time
+            timing["eval_s"] += time.perf_counter() - t
             result |= {"steps": self.num_timesteps, "episodes": state["episodes"], "wall_time_s": self._wall()}
             state["evaluations"].append(result)
             for key in ("settled", "rmse"):
@@ -526,6 +560,8 @@ def _callback(*, model_dir: Path, axis: str, config: TrainConfig, state: dict, t
             write_checkpoint(self.model, model_dir, state)
 
         def _on_training_end(self) -> None:
+            if self.rollout_end is not None:
+                timing["update_s"] += time.perf_counter() - self.rollout_end
             state["wall_time_s"] = self._wall()
             self.bar.close()
 
@@ -601,7 +637,8 @@ def train(
     model_dir = Path(out)
     model_dir.mkdir(parents=True, exist_ok=True)
     cls = ALGORITHMS[algo]
-    env = make_env(axis=axis, config=cfg)
+    timing = {"env_step_s": 0.0, "update_s": 0.0, "eval_s": 0.0, "updates": 0}  # this session's
+    env = _timed(make_env(axis=axis, config=cfg), timing)
     tb_dir = str(model_dir / "tb") if tensorboard and _has_tensorboard() else None
 
     if resume:
@@ -669,7 +706,7 @@ def train(
     done_episodes = cfg.max_episodes is not None and state["episodes"] >= cfg.max_episodes
     done_spec = cfg.stop_on_spec and state["spec"] is not None
     callback = _callback(model_dir=model_dir, axis=axis, config=cfg, state=state, total=cfg.total_steps,
-                         progress=progress)  # fmt: skip
+                         progress=progress, timing=timing)  # fmt: skip
     steps_before = model.num_timesteps
     start = time.perf_counter()
     if remaining > 0 and not done_episodes and not done_spec:
@@ -686,6 +723,9 @@ def train(
         "episodes": state["episodes"],
         "wall_time_s": state["wall_time_s"],
         "steps_per_s_this_session": (model.num_timesteps - steps_before) / elapsed if elapsed > 0 else None,
+        "time_split": {key: round(timing[key], 2) for key in ("env_step_s", "update_s")},
+        "eval_wall_time_s": round(timing["eval_s"], 2),
+        "updates": timing["updates"],
         "spec": state["spec"],
         "best_model_steps": state["best_steps"],
         "final_evaluation": state["evaluations"][-1] if state["evaluations"] else None,
