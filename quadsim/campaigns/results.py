@@ -45,7 +45,7 @@ __all__ = [
 
 _STRINGS = {
     "run_id", "controller", "fault_family", "fault_kind", "fault_target", "outcome", "error", "airframe", "reallocate",
-    "isolated_target",
+    "isolated_target", "command_level",
 }  # fmt: skip
 _INTS = {"index", "seed", "saturated_periods"}
 _BOOLS = {"observer", "ftc", "motor_lag", "isolation_correct", "false_isolation"}  # the last two: null where unscored
@@ -80,9 +80,10 @@ def _table(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> pa.Table:
 
 
 def columns_of(spec: CampaignSpec) -> list[str]:
-    """The result table's columns: the runs' parameters, then :data:`~quadsim.campaigns.scoring.METRIC_COLUMNS` and
-    :data:`~quadsim.campaigns.scoring.ISOLATION_COLUMNS`."""
-    return [*spec.runs[0].parameters(), *METRIC_COLUMNS, *ISOLATION_COLUMNS]
+    """The result table's columns: the runs' parameters, the level the controller commanded at
+    (``command_level``: :data:`quadsim.control.protocols.COMMAND_LEVELS`, "" on an error row without one), then
+    :data:`~quadsim.campaigns.scoring.METRIC_COLUMNS` and :data:`~quadsim.campaigns.scoring.ISOLATION_COLUMNS`."""
+    return [*spec.runs[0].parameters(), "command_level", *METRIC_COLUMNS, *ISOLATION_COLUMNS]
 
 
 def write_manifest(out: Path, spec: CampaignSpec, spec_text: str | None) -> None:
