@@ -129,14 +129,16 @@ def test_bad_airframe_settings_name_the_key_path(flight: dict, axes: dict, path:
         assert all(name in str(info.value) for name in AIRFRAME_PRESETS)
 
 
-def test_airframe_campaign_errors_on_a_rotor_it_lacks_and_on_a_non_pid_controller() -> None:
+def test_airframe_campaign_errors_on_a_rotor_it_lacks_and_on_a_policy() -> None:
     faults = [{"kind": "rotor_off", "target": ["rotor4", "rotor5"]}]
     with pytest.raises(ValueError, match=r"faults\[0\]\.target: 'rotor5' is not a rotor of airframe 'crazyflie2x'; "
                                          r"allowed rotors: rotor1\.\.rotor4"):  # fmt: skip
         parse_campaign(base(axes={"airframe": ["firefly", "crazyflie2x"]}, faults=faults))
     assert len(parse_campaign(base(axes={"airframe": ["firefly"]}, faults=faults)).runs) == 4
-    with pytest.raises(ValueError, match=r"controllers\[1\]: 'mypkg.ctrl:make' is designed on the plus quad"):
-        parse_campaign(base(flight={"airframe": "firefly"}, controllers=["pid+ftc", "mypkg.ctrl:make"]))
+    with pytest.raises(ValueError, match=r"controllers\[1\]: 'ddpg:shipped' is designed on the plus quad"):
+        parse_campaign(base(flight={"airframe": "firefly"}, controllers=["pid+ftc", "ddpg:shipped"]))
+    # a factory is designed on the airframe it flies (tests/test_benchmark_v2.py)
+    assert len(parse_campaign(base(flight={"airframe": "firefly"}, controllers=["mypkg.ctrl:make"])).runs) == 4
 
 
 # ---------------------------------------------------------------------- run ids of campaigns without airframes

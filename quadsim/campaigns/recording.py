@@ -56,9 +56,10 @@ def record_runs(
         raise ValueError("record-runs / record-ids: no run chosen to record")
     configs = {run.run_id: spec.config(run) for run in runs}
     rollouts = {}
-    for name in dict.fromkeys(run.controller for run in runs):  # one batch per controller
-        group = [run for run in runs if run.controller == name]
-        controller = spec.controller(name).build(spec.params, spec.control_dt, len(group))
+    for name, airframe in dict.fromkeys((run.controller, run.airframe) for run in runs):  # a batch per vehicle
+        group = [run for run in runs if (run.controller, run.airframe) == (name, airframe)]
+        design = configs[group[0].run_id].design  # the airframe, or the plus quad's QuadParams
+        controller = spec.controller(name).build(design, spec.control_dt, len(group))
         flown = simulate_batch(
             [configs[run.run_id] for run in group], constant_reference(*spec.reference), controller=controller,
             nthread=nthread,

@@ -47,6 +47,7 @@ Layout (unknown keys are errors, which name their key path)::
     onset = [5.0, 10.0]              # s
     duration = 5.0                   # s the fault lasts (omitted: to the end of the flight)
     alpha = 1.0                      # any other FaultSpec field, a number, a list or a range
+    airframe = ["firefly"]           # fly this block on these airframes of the campaign only (default: on all)
 
 Axes of ``[axes]`` (fractions are relative perturbations of the flown vehicle, +-50 % at most; the controllers
 and the observer keep the nominal design): ``seed``, ``duration`` (s), ``vehicle.mass``, ``vehicle.inertia``
@@ -62,12 +63,17 @@ body and its rotors are allocated (:mod:`quadsim.simulation.loop`). ``reallocate
 :data:`~quadsim.simulation.loop.REALLOCATE`) and ``motor_lag`` are the loop's. A campaign that sets any of them has
 the columns ``airframe`` (the airframe's name; "" for the plus quad of ``preset``), ``motor_lag`` (whether the flown
 motors lag) and ``reallocate`` in its table and its run ids; one that sets none has neither, and the run ids it had.
-The ``vehicle.*`` axes perturb the plus quad's plant only (``plant_params``), and the controllers of an airframe are
-the PID's (``pid``, ``pid+observer``, ``pid+ftc``): a policy or a factory is designed on QuadParams.
+The ``vehicle.*`` axes perturb the plus quad's plant only (``plant_params``). On an airframe fly the PID's
+controllers (``pid``, ``pid+observer``, ``pid+ftc``) and factories, which are built on the runs' design
+(``SimulationConfig.design``: the airframe, or ``QuadParams`` for the plus quad: ``make(params=Airframe, ...)``),
+not policies (designed on QuadParams). A ``[[faults]]`` block with ``airframe`` (a name or a list of names of the
+campaign's airframes) flies on those airframes only: a hexacopter's rotors 5 and 6, or magnitudes in N and N m
+scaled to each vehicle.
 
 Expansion: for each controller, for each airframe, for each ``reallocate``, for each fault case (blocks in order,
-each the grid of its lists times its sampled points), for each point of ``[axes]``: one :class:`Run`, whose id is
-the hash of its parameters, so that the same file always gives the same runs, in the same order. Two identical runs
+each the grid of its lists times its sampled points; a block's ``airframe`` skips the others), for each point of
+``[axes]``: one :class:`Run`, whose id is the hash of its parameters, so that the same file always gives the same
+runs, in the same order. Two identical runs
 are an error.
 """
 
@@ -521,6 +527,24 @@ def _check_rotors(cases: Sequence[tuple], airframes: Sequence[Airframe | None], 
                 )
 
 
+def _block_airframes(
+    block: Mapping[str, Any], airframes: Sequence[Airframe | None], where: str
+) -> frozenset[str] | None:
+    """The names of the airframes a ``[[faults]]`` block flies on (its ``airframe``: a name or a non-empty list of
+    names of the campaign's airframes), None without the key (every airframe); ValueError naming ``where``."""
+    if "airframe" not in block:
+        return None
+    names = [a.name for a in airframes if a is not None]
+    if not names:
+        raise ValueError(f"{where}: the campaign flies no airframe (set flight.airframe or axes.airframe)")
+    chosen = []
+    for key, value in _entries(where, block["airframe"]):
+        if value not in names:
+            raise ValueError(f"{key}: {value!r} is not an airframe of this campaign; allowed: {names}")
+        chosen.append(value)
+    return frozenset(chosen)
+
+
 def _run_id(parameters: Mapping[str, Any]) -> str:
     text = json.dumps({k: v for k, v in parameters.items() if k not in ("run_id", "index")}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -589,10 +613,10 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
     airframes, reallocations, motor_lag, vehicle_columns = _vehicles(flight, axes_table, base_dir)
     if airframes != [None]:
         for i, c in enumerate(controllers):
-            if c.kind != "pid":
+            if c.kind == "policy":
                 raise ValueError(
                     f"controllers[{i}]: {c.name!r} is designed on the plus quad's QuadParams; the airframes of this "
-                    "campaign fly the PID (pid, pid+observer, pid+ftc)"
+                    "campaign fly the PID (pid, pid+observer, pid+ftc) and factories (package.module:factory)"
                 )
     axis_values = {}
     for name, value in axes_table.items():
@@ -610,10 +634,14 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
         raise ValueError("faults: expected a non-empty list of [[faults]] blocks")
     cases = []
     vehicles = len(airframes) * len(reallocations)
+    flies_on: list[frozenset[str] | None] = []  # per case, the airframes its block flies on (None: all)
     for i, block in enumerate(blocks):
+        on = _block_airframes(block, airframes, f"faults[{i}].airframe") if isinstance(block, Mapping) else None
+        block = {k: v for k, v in block.items() if k != "airframe"} if on is not None else block
         block_cases = _fault_cases(block, f"faults[{i}]", method, seed, i)
-        _check_rotors(block_cases, airframes, f"faults[{i}].target")
+        _check_rotors(block_cases, [a for a in airframes if on is None or a.name in on], f"faults[{i}].target")
         cases += block_cases
+        flies_on += [on] * len(block_cases)
         if len(controllers) * vehicles * len(cases) * len(points) > MAX_RUNS:
             raise ValueError(
                 f"faults[{i}]: the campaign expands to more than {MAX_RUNS} runs (controllers x airframes x "
@@ -622,9 +650,11 @@ def parse_campaign(data: Mapping[str, Any], *, base_dir: str | Path | None = Non
 
     runs: list[Run] = []
     where_of: dict[str, int] = {}
-    for controller, airframe, reallocate, (family, fault), point in itertools.product(
-        controllers, airframes, reallocations, cases, points
+    for controller, airframe, reallocate, ((family, fault), on), point in itertools.product(
+        controllers, airframes, reallocations, zip(cases, flies_on, strict=True), points
     ):
+        if on is not None and airframe.name not in on:
+            continue
         axes = tuple(
             (column, float(point.get(name, duration if name == "duration" else default)))
             for name, (column, default, _, _) in AXES.items()
