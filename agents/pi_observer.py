@@ -464,6 +464,15 @@ class PIObserver:
             else:
                 self._xi_fast[ids] = xi
 
+    def clear_faults(self, ids: np.ndarray | None = None) -> None:
+        """Zero the fault estimates f_hat of every vehicle, or of rows ``ids``, keeping the state estimate: after
+        the loop reconfigured around an isolated fault (``SimulationConfig.reallocate="isolated"``), what the old
+        estimate compensated is no longer there to compensate."""
+        rows = ... if ids is None or self.n is None else ids
+        self._xi[rows, self._no :] = 0.0
+        if self._fast_update is not None:
+            self._xi_fast[rows, self._no :] = 0.0
+
     @property
     def x_hat(self) -> np.ndarray:
         """Estimate of the plant state x (deviation coordinates of the linear model), for the current period."""

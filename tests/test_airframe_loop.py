@@ -370,8 +370,10 @@ def test_the_observers_linear_model_needs_only_mass_inertia_and_drag(airframe):
         ({"airframe": "crazyflie2x", "motor_lag": True}, r"SimulationConfig\.motor_lag: airframe 'crazyflie2x' has no"),
         ({"motor_lag": False}, r"SimulationConfig\.motor_lag applies to an airframe"),
         ({"airframe": "firefly", "motor_lag": "yes"}, r"SimulationConfig\.motor_lag must be True, False or None"),
-        ({"reallocate": "isolated"}, r"SimulationConfig\.reallocate must be one of \[None, 'oracle'\], got "
-                                     r"'isolated' \('isolated' would take the observer's fault isolation"),
+        ({"reallocate": "isolated"}, r"SimulationConfig\.reallocate='isolated' takes the rotor the observer's "
+                                     r"estimate isolates: it needs observer=True estimating the four actuator"),
+        ({"reallocate": "isolated", "observer": False, "observer_channels": ("T", "tau_phi", "tau_theta", "tau_psi")},
+         r"reallocate='isolated' .* miss \['T', 'tau_phi', 'tau_theta', 'tau_psi'\]"),
         ({"reallocate": "always"}, r"SimulationConfig\.reallocate must be one of"),
     ],
 )  # fmt: skip

@@ -54,7 +54,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ACTUATOR_CHANNELS", "ISOLATION_HOLD", "Isolation", "blame", "candidates", "isolate"]
+__all__ = [
+    "ACTUATOR_CHANNELS", "DEFAULT_THRESHOLDS", "ISOLATION_HOLD", "Isolation", "OnlineIsolator", "blame", "candidates",
+    "isolate",
+]  # fmt: skip
 
 #: Time (s) a blame must be held, period after period under an alarm, to isolate a flight: 0.3 s, about the time
 #: the paper observer's estimate takes to settle on a step fault (a rotor's loss: 0.3 s), 1.5 detection windows.
@@ -64,6 +67,12 @@ __all__ = ["ACTUATOR_CHANNELS", "ISOLATION_HOLD", "Isolation", "blame", "candida
 ISOLATION_HOLD = 0.3
 #: The actuator channels, in the rows of the effectiveness matrix B: [T, tau_phi, tau_theta, tau_psi].
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
+#: Detection thresholds (channel units: N, N m, m, rad) of an isolator that is given none: the campaigns' defaults
+#: (:data:`quadsim.campaigns.spec.DEFAULT_DETECTION`, whose measurement they are).
+DEFAULT_THRESHOLDS = {
+    "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.1, "z": 0.05, "phi": 0.02, "theta": 0.02,
+    "psi": 0.02,
+}  # fmt: skip
 _PARALLEL = 1.0 - 1e-9  # |cos| of two candidate directions above which they are the same line
 
 
@@ -261,3 +270,74 @@ def _magnitude(rollout, name: str, channels: tuple[str, ...], stretch: slice, ef
     requested = thrusts[stretch, i] - lost
     denominator = float(requested @ requested)
     return -float(lost @ requested) / denominator if denominator > 0 else math.nan
+
+
+class OnlineIsolator:
+    """The isolation of :func:`isolate`, period by period as the estimates come: what a vehicle that reconfigures on
+    it (``SimulationConfig.reallocate = "isolated"``) knows at each control period.
+
+    Each :meth:`update` takes one period's estimates f_hat (r,) of ``channels``; the period's blame is
+    :func:`blame`'s over the trailing ``window`` (the same alarm and least-squares fit, each window's sums taken
+    over its W rows: equal to :func:`blame`'s cumulative sums up to their rounding). A candidate blamed for ``hold``
+    seconds in a row is held (:attr:`held`, while it stays blamed; "" otherwise), and the first one held is
+    isolated, until :meth:`reset` (:attr:`isolated`, as :func:`isolate` reports it; "" for none). No onset is known
+    online: an isolation before a fault is a false one.
+    """
+
+    def __init__(
+        self,
+        channels: Sequence[str],
+        thresholds: Mapping[str, float] | None = None,
+        *,
+        dt: float,
+        window: float = 0.2,
+        hold: float = ISOLATION_HOLD,
+        effectiveness: np.ndarray | None = None,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt: must be a control period > 0 s, got {dt!r}")
+        if not (math.isfinite(window) and window >= 0):
+            raise ValueError(f"window: must be a time >= 0 s, got {window!r}")
+        if not (math.isfinite(hold) and hold >= 0):
+            raise ValueError(f"hold: must be a time >= 0 s, got {hold!r}")
+        thresholds = DEFAULT_THRESHOLDS if thresholds is None else thresholds
+        self.channels = tuple(channels)
+        self.names, self._units = candidates(self.channels, thresholds, effectiveness)
+        self._scale = _thresholds(self.channels, thresholds)
+        self._width = max(1, round(window / dt))
+        self._periods = max(1, round(hold / dt))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the estimates and any isolation (a new flight)."""
+        self._g = np.zeros((self._width, len(self.channels)))
+        self._k = 0  # periods seen
+        self._run = 0
+        self._last = -1
+        #: The first candidate held ("" for none yet): a channel name or ``rotorN``.
+        self.isolated = ""
+        #: The candidate held this period ("" for none).
+        self.held = ""
+
+    def update(self, f_hat: np.ndarray) -> str:
+        """Take one period's estimates f_hat (r,) (channel units); returns :attr:`held`."""
+        if not self.names:
+            return ""
+        g = np.nan_to_num(np.asarray(f_hat, dtype=float) / self._scale, nan=0.0)
+        self._g[self._k % self._width] = g
+        self._k += 1
+        b = -1
+        if self._k >= self._width:  # a full window: the alarm, then the blame
+            window = self._g
+            if np.any(np.abs(window).sum(axis=0) / self._width > 1.0):
+                b = int(np.argmax(((window @ self._units.T) ** 2).sum(axis=0)))
+        if b < 0:
+            self._run = 0
+        elif b == self._last:
+            self._run += 1
+        else:
+            self._run = 1
+        self._last = b
+        self.held = self.names[b] if self._run >= self._periods else ""
+        self.isolated = self.isolated or self.held
+        return self.held

@@ -71,6 +71,8 @@ from quadsim.physics.params import QuadParams, RigidBodyParams, stack_params
 from quadsim.physics.vehicle_arrays import VehicleArrays
 from quadsim.simulation.atomic import replacing
 from quadsim.simulation.disturbances import WindBatch, WindModel
+from quadsim.simulation.isolation import ACTUATOR_CHANNELS as ISOLATION_ACTUATORS
+from quadsim.simulation.isolation import OnlineIsolator
 from quadsim.simulation.random_streams import NormalStreams
 
 __all__ = [
@@ -113,7 +115,7 @@ PAPER_SENSORS = ("z", "phi", "theta", "psi")
 AUX_SENSORS = ("x", "y", "z_baro", "psi_mag")
 _LAYOUT = tuple(SENSORS)  # the columns of the measured vector: PAPER_SENSORS, then AUX_SENSORS when any is flown
 #: Choices of SimulationConfig.reallocate: what tells the allocation that a rotor has failed (None: nothing).
-REALLOCATE = (None, "oracle")
+REALLOCATE = (None, "oracle", "isolated")
 
 
 def constant_reference(z: float = HOVER_HEIGHT, phi: float = 0.0, theta: float = 0.0, psi: float = 0.0) -> Reference:
@@ -182,9 +184,12 @@ class SimulationConfig:
     ``reallocate`` says what tells the allocation that a rotor has failed, so that it drops that rotor's column
     of the effectiveness matrix and makes the wrench with the others (a hexacopter keeps flying with a rotor off):
     ``"oracle"`` takes the fault schedule's ``rotor_off`` faults as known from their onset (for studies: no
-    detection delay or error); None (default) never reallocates. (quadsim has no fault isolation yet, so there is
-    no mode that learns it from the observer.) A quad that has lost a rotor cannot hold thrust, roll, pitch and
-    yaw at once (rank 3): its reallocation gives up yaw (thrust and tilt torques only).
+    detection delay or error); ``"isolated"`` drops the rotor that the observer's estimate isolates, from the
+    period after it is isolated (:class:`~quadsim.simulation.isolation.OnlineIsolator`: the blame of
+    :func:`~quadsim.simulation.isolation.isolate` held 0.3 s, on the campaigns' default detection thresholds; it
+    needs the observer on the four actuator channels); None (default) never reallocates. A quad that has lost a
+    rotor cannot hold thrust, roll, pitch and yaw at once (rank 3): its reallocation gives up yaw (thrust and tilt
+    torques only).
     """
 
     params: QuadParams = field(default_factory=lambda: QuadParams.preset("paper"))
@@ -285,14 +290,16 @@ class SimulationConfig:
         """Normalise ``airframe`` to an Airframe and check it against params, plant_params, motor_lag and
         reallocate (each error names its field)."""
         if self.reallocate not in REALLOCATE:
-            hint = (
-                " ('isolated' would take the observer's fault isolation, which quadsim does not have)"
-                if self.reallocate == "isolated"
-                else ""
-            )
-            raise ValueError(
-                f"SimulationConfig.reallocate must be one of {list(REALLOCATE)}, got {self.reallocate!r}{hint}"
-            )
+            raise ValueError(f"SimulationConfig.reallocate must be one of {list(REALLOCATE)}, got {self.reallocate!r}")
+        if self.reallocate == "isolated":
+            act = _channels_of(self)[0] if self.observer else ()
+            missing = [c for c in ISOLATION_ACTUATORS if Channel(c) not in act]
+            if missing:
+                raise ValueError(
+                    "SimulationConfig.reallocate='isolated' takes the rotor the observer's estimate isolates: it needs "
+                    f"observer=True estimating the four actuator channels {list(ISOLATION_ACTUATORS)} "
+                    f"(observer_channels), which miss {missing}"
+                )
         if self.motor_lag is not None and not isinstance(self.motor_lag, bool):
             raise ValueError(f"SimulationConfig.motor_lag must be True, False or None, got {self.motor_lag!r}")
         if not isinstance(self.params, QuadParams):
@@ -789,6 +796,7 @@ class ClosedLoop:
         self._measured: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._pending: tuple | None = None  # what end_period needs of the period begun
         self._effectiveness: np.ndarray | None = None  # (N, 4, R): _command_input's B of rotor-level controllers
+        self._setup_isolation()
         self._setup_chain()
         self.reset()
 
@@ -825,8 +833,12 @@ class ClosedLoop:
                 self.schedules[i] = faults[j]
         if self._oracle is not None:
             for i in ids.tolist():
-                self._oracle[i] = _known_rotor_losses(self.schedules[i]) if self._reallocating[i] else ()
-            self._oracle_rows = [i for i in range(self.n) if self._oracle[i]]
+                oracle = self.configs[i].reallocate == "oracle"
+                self._oracle[i] = _known_rotor_losses(self.schedules[i]) if oracle else ()
+                if i in self._isolators:
+                    self._isolators[i].reset()
+                    self._dropped[i] = None
+            self._oracle_rows = [i for i in range(self.n) if self._oracle[i] or i in self._isolators]
         if faults is None:
             self.faults.reset(ids, seeds)
         else:
@@ -873,6 +885,15 @@ class ClosedLoop:
     def active(self) -> np.ndarray:
         """(N,) bool: the vehicles still flying."""
         return self._flying.copy()
+
+    @property
+    def isolated(self) -> tuple[str | None, ...]:
+        """Per vehicle, the rotor its allocation dropped on isolation (``rotorN``; "" for none yet), None for a
+        vehicle that does not reallocate on isolation (``SimulationConfig.reallocate``)."""
+        return tuple(
+            None if i not in self._isolators else ("" if self._dropped[i] is None else f"rotor{self._dropped[i] + 1}")
+            for i in range(self.n)
+        )
 
     @property
     def all_active(self) -> bool:
@@ -1248,6 +1269,12 @@ class ClosedLoop:
                 self.f_hat[:, g.cols] = g.observer.update(u, y_o)[1]
             else:
                 self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_o[g.rows])[1]
+        for i, isolator in self._isolators.items():  # the isolation of the estimates the next period flies on
+            if step[i] and not self._dropped[i]:
+                held = isolator.update(self.f_hat[i, self._isolated_columns[i]])
+                if held.startswith("rotor"):  # reallocated from the next period on: the estimate restarts
+                    self._dropped[i] = int(held[len("rotor") :]) - 1
+                    self._clear_fault_estimates(i)
         if self.width > 4:  # the next fix's frame: the heading the controllers saw (FTC-compensated)
             self._heading = y_c[:, 3].copy()
         if ids is None:  # every vehicle was stepped
@@ -1312,8 +1339,37 @@ class ClosedLoop:
             self._allocators[key] = alloc
         return alloc
 
+    def _setup_isolation(self) -> None:
+        """An :class:`~quadsim.simulation.isolation.OnlineIsolator` of each vehicle that reallocates on isolation,
+        on its observer's channels and its design's effectiveness matrix B."""
+        #: Per vehicle that reallocates on isolation (``reallocate="isolated"``), its isolator.
+        self._isolators: dict[int, OnlineIsolator] = {}
+        self._isolated_columns: dict[int, np.ndarray] = {}
+        #: Per vehicle that reallocates on isolation, the rotor (0-based) dropped from its allocation, or None.
+        self._dropped: dict[int, int | None] = {}
+        for i, c in enumerate(self.configs):
+            if c.reallocate != "isolated":
+                continue
+            design = c.design if not c.quad_path else Airframe.from_quad_params(c.params)
+            names = [ch.value for ch in self.channels[i]]
+            self._isolators[i] = OnlineIsolator(names, dt=self.control_dt, effectiveness=design.effectiveness())
+            self._isolated_columns[i] = np.array([ALL_CHANNELS.index(ch) for ch in self.channels[i]])
+
+    def _clear_fault_estimates(self, i: int) -> None:
+        """Zero vehicle ``i``'s fault estimates (its observer's and :attr:`f_hat`'s): the allocation now flies
+        around the rotor they blamed, so what they compensated is gone (FTC would otherwise subtract a stale
+        estimate while the observer unlearns it)."""
+        for g in self._groups:
+            mine = np.nonzero(g.rows == i)[0]
+            if mine.size:
+                g.observer.clear_faults(mine)
+        self.f_hat[i] = 0.0
+
     def _failed_now(self, i: int) -> tuple[int, ...]:
         """The rotors (0-based) vehicle ``i``'s allocation takes as failed at its current time (``reallocate``)."""
+        if i in self._isolators:  # the rotor isolated so far, if one is
+            rotor = self._dropped[i]
+            return () if rotor is None else (rotor,)
         t = float(self.k[i]) * self.control_dt
         return tuple(sorted({rotor for rotor, spec in self._oracle[i] if spec.is_active(t)}))
 
