@@ -14,11 +14,12 @@ from the true state (position p, attitude R, velocity v) and the gyro w (rad/s):
 
 1. Outer loop (world frame): ``a_des = Kp (p_ref - p) - Kd v + A v / m + g e3`` (the linear drag A known; p_ref
    the horizontal position at the first period and the reference's z), its horizontal part through a critically
-   damped second-order low-pass at ``max(|omega_bar| / 4, 2 w_p)`` (the centre of mass circles at the spin rate in a
+   damped second-order low-pass at ``max(|omega_bar| / 4, 4 w_p)`` (the centre of mass circles at the spin rate in a
    relaxed hover; fed back unfiltered, that circle tilts n_des at the spin rate and the axis never settles: measured
-   on the Hummingbird, a 12-degree standing error and 40 cm of altitude lost) and limited to ``tan(max_tilt)`` of
-   the vertical; the wanted direction of n is ``n_des = a_des / |a_des|`` and the thrust
-   ``T = m |a_des| / n_bar_z`` (the thrust's mean along n is ``T n_bar_z``).
+   on the Hummingbird, a 12-degree standing error and 40 cm of altitude lost; a cut-off at 2 w_p left the Firefly in
+   a 2 m, 0.2 Hz horizontal limit cycle) and limited to ``tan(max_tilt)`` of the vertical; the wanted direction of
+   n is ``n_des = a_des / |a_des|`` and the thrust ``T = m |a_des| / n_bar_z`` (the thrust's mean along n is
+   ``T n_bar_z``).
 2. Reduced attitude: ``h = R^T n_des`` (body axes) should equal n_bar; the error ``y = E^T h`` (E an orthonormal
    basis normal to n_bar, body axes), its rate ``y' = E^T (h x w)`` (``h' = h x w`` for a world-fixed n_des) and the
    wanted ``y'' = nu = -Kp_a y - Kd_a y'``. Since ``y'' = E^T ((h x w) x w + h x w')``, the angular acceleration
@@ -26,20 +27,25 @@ from the true state (position p, attitude R, velocity v) and the gyro w (rad/s):
 3. The increment (Smeur et al. 2016's INDI, :mod:`quadsim.agents.indi`): the gyro and the rotor thrusts acting (the
    commands through the airframe's first-order motor lag) pass the same second-order low-pass
    (:meth:`~quadsim.agents.indi.INDIDesign.filter_matrices`), giving w_f, w'_f and f_f, synchronised. The angular
-   acceleration after the new command is predicted as ``w'_f + J^-1 (B_tau (f - f_f) - (w x J w - w_f x J w_f) -
-   Ar (w - w_f))`` (the rigid body's gyroscopic and drag torques move with w between the filtered past and now: the
-   model-aided increment; 0 at the equilibrium). The live rotors' thrusts solve::
+   acceleration after the new command f is predicted as ``w'_p + J^-1 B_tau (f - f_f)`` with ``w'_p = w'_f +
+   J^-1 (-(w x J w - w_f x J w_f) - Ar (w - w_f))`` (the rigid body's gyroscopic and drag torques move with w
+   between the filtered past and now: the model-aided increment; 0 at the equilibrium). The live rotors' thrusts
+   solve::
 
-       sum_i f_i                               = T
-       E^T [h]x J^-1 B_tau f                   = E^T [h]x J^-1 B_tau f_f + nu - E^T ((h x w) x w) - E^T (h x w'_p)
-      (e3^T J^-1 B_tau f = e3^T J^-1 B_tau f_f + (-K_r r - w'_p,z)        healthy only: the yaw-rate row)
+       sum_i f_i                  = T
+       E^T [h]x J^-1 B_tau f      = E^T [h]x J^-1 B_tau f_f + nu - E^T ((h x w) x w) - E^T (h x w'_p)
+       a^T J^-1 B_tau f           = a^T J^-1 B_tau f_f + K (w_target - a . w) - a . w'_p       (the spin row)
 
-   with ``w'_p`` the prediction's part without ``f``: 3 equations in 3 live rotors after a quad's single loss
-   (exactly), least-norm about the equilibrium thrusts where there are more rotors; then clipped to the rotor
-   limits, the lost rotors 0.
+   The spin row: healthy, about a = z_B to w_target = 0 (gain ``yaw_rate_gain``); after the loss, where the live
+   rotors still command yaw (rank 4: a hexacopter's five), about a = n_bar to omega_bar (``spin_rate_gain``); a
+   quad's three live rotors have no such row (the yaw is given up). 3 equations in 3 live rotors after a quad's
+   single loss (exactly); least-norm about the equilibrium thrusts where there are more rotors, rotors that leave
+   their limits fixed there and the others solved again; then clipped to the rotor limits, the lost rotors 0.
 
-The rotors' yaw torque is not commanded after the loss: the spin settles where the airframe's rotational drag,
-inertia and rotors balance it (the equilibrium's omega_bar), if that equilibrium is stable in closed loop.
+On a quad the rotors' yaw torque is not commanded after the loss: the spin settles where the airframe's rotational
+drag, inertia and rotors balance it (the equilibrium's omega_bar), if that equilibrium is stable in closed loop
+(measured: it is on the rigid-body equations of the Hummingbird, Luukkonen's and the paper's quad, and in MuJoCo
+flights of the Hummingbird and the paper's quad, ``tests/test_ft_indi.py``).
 
 Protocol: ``command_level = "rotors"`` and ``command(reference, y, *, gyro=None, state=None,
 fault_estimates=None) -> (N, R)`` thrusts (N); ``state`` (N, 13) the true state at the period start (position m,
@@ -76,6 +82,9 @@ class FTINDIGains:
         zeta (1) of every loop.
     yaw_rate_gain
         K_r (1/s) of the healthy vehicle's yaw-rate row.
+    spin_rate_gain
+        K_s (1/s) of the spin row after the loss, where the live rotors still command yaw (rank 4, a hexacopter):
+        the spin about n_bar is driven to omega_bar.
     max_tilt
         Largest angle (rad) of n_des from the vertical, in (0, pi/2).
     filter_frequency, filter_damping
@@ -87,13 +96,14 @@ class FTINDIGains:
     altitude_bandwidth: float = 2.0
     damping: float = 0.9
     yaw_rate_gain: float = 5.0
+    spin_rate_gain: float = 1.0
     max_tilt: float = 0.35
     filter_frequency: float = 60.0
     filter_damping: float = 0.7
 
     def __post_init__(self) -> None:
         for name in ("attitude_bandwidth", "position_bandwidth", "altitude_bandwidth", "damping", "yaw_rate_gain",
-                     "filter_frequency", "filter_damping"):  # fmt: skip
+                     "spin_rate_gain", "filter_frequency", "filter_damping"):  # fmt: skip
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"FTINDIGains.{name} must be a finite number > 0, got {value!r}")
@@ -193,7 +203,7 @@ class FTINDI:
         self._lo, self._hi = a.thrust_min.copy(), a.thrust_max.copy()
         self._drag = np.array(a.linear_drag)
         # the outer loop's low-pass (critically damped, second order): the centre of mass circles at the spin rate
-        cut = max(abs(self.hover.spin_rate) / 4, 2 * self.gains.position_bandwidth)
+        cut = max(abs(self.hover.spin_rate) / 4, 4 * self.gains.position_bandwidth)
         lp = cont2discrete(
             (np.array([[0.0, 1.0], [-(cut**2), -2 * cut]]), np.array([[0.0], [cut**2]]), np.eye(2), np.zeros((2, 1))),
             self.dt,
@@ -201,13 +211,20 @@ class FTINDI:
         )
         self._al, self._bl = lp[0], lp[1][:, 0]
         # modes: 0 healthy about z_B with the yaw row, 1 the relaxed hover about n_bar
-        self._modes = [self._mode(np.array([0.0, 0.0, 1.0]), np.arange(a.n_rotors), a.hover_thrusts(), yaw=True)]
+        e3 = np.array([0.0, 0.0, 1.0])
+        self._modes = [
+            self._mode(e3, np.arange(a.n_rotors), a.hover_thrusts(), spin=0.0, gain=self.gains.yaw_rate_gain)
+        ]
         live = np.array([i for i in range(a.n_rotors) if i not in self.failed])
-        self._modes.append(self._mode(self.hover.axis_array, live, self.hover.thrust_array, yaw=False))
+        yaw_left = live.size >= 4 and np.linalg.matrix_rank(a.effectiveness()[:, live]) == 4
+        spin = self.hover.spin_rate if yaw_left else None  # rotors that still command yaw hold the spin
+        self._modes.append(
+            self._mode(self.hover.axis_array, live, self.hover.thrust_array, spin=spin, gain=self.gains.spin_rate_gain)
+        )
         self.reset()
 
-    def _mode(self, axis: np.ndarray, live: np.ndarray, trim: np.ndarray, *, yaw: bool) -> dict:
-        return {"axis": axis, "E": _normal_basis(axis), "live": live, "trim": trim[live], "yaw": yaw}
+    def _mode(self, axis: np.ndarray, live: np.ndarray, trim: np.ndarray, *, spin: float | None, gain: float) -> dict:
+        return {"axis": axis, "E": _normal_basis(axis), "live": live, "trim": trim[live], "spin": spin, "gain": gain}
 
     # ------------------------------------------------------------------ protocol
     def reset(self, ids: np.ndarray | None = None) -> None:
@@ -320,15 +337,26 @@ class FTINDI:
         att = nu - np.cross(hxw, wr) @ E - np.cross(h, dw_p) @ E
         G = [np.ones((rows.size, 1, live.size)), M]
         rhs = [thrust[:, None], att]
-        if mode["yaw"]:
-            G.append(self._JB[2, live][None, None, :].repeat(rows.size, axis=0))
-            rhs.append((-g.yaw_rate_gain * wr[:, 2] - dw_p[:, 2])[:, None])
+        if mode["spin"] is not None:  # the spin about the axis: w . axis -> the target (0 healthy)
+            G.append((axis @ self._JB[:, live])[None, None, :].repeat(rows.size, axis=0))
+            rhs.append((mode["gain"] * (mode["spin"] - wr @ axis) - dw_p @ axis)[:, None])
         G, rhs = np.concatenate(G, axis=1), np.concatenate(rhs, axis=1)
         trim = mode["trim"]
         if G.shape[1] == live.size:
             f_live = np.linalg.solve(G, rhs[..., None])[..., 0]
-        else:  # least-norm about the equilibrium thrusts
+        else:  # least-norm about the equilibrium thrusts; saturated rotors fixed at their limit, the others again
+            lo, hi = self._lo[live], self._hi[live]
             f_live = trim + np.einsum("nij,nj->ni", np.linalg.pinv(G), rhs - G @ trim)
+            for _ in range(live.size - G.shape[1]):
+                fixed = (f_live < lo) | (f_live > hi)
+                if not fixed.any():
+                    break
+                f_live = np.clip(f_live, lo, hi)
+                for row in np.flatnonzero(fixed.any(axis=1)):
+                    free = ~fixed[row]
+                    g_free = G[row][:, free]
+                    rest = rhs[row] - G[row][:, ~free] @ f_live[row, ~free]
+                    f_live[row, free] = trim[free] + np.linalg.pinv(g_free) @ (rest - g_free @ trim[free])
         out = np.zeros((rows.size, a.n_rotors))
         out[:, live] = np.clip(f_live, self._lo[live], self._hi[live])
         return out

@@ -96,23 +96,34 @@ def test_the_reduced_attitude_returns_to_the_primary_axis_on_the_rigid_body(name
     assert w @ hover.axis_array == pytest.approx(hover.spin_rate, rel=0.02)
 
 
-def _loss_flight(name: str, *, allow_missing: bool = False, duration: float = 6.0):
+def _loss_flight(name: str, *, allow_missing: bool = False, duration: float = 6.0, **config):
     faults = FaultSchedule((FaultSpec(target="rotor1", kind="rotor_off", onset=1.0),))
-    config = SimulationConfig(airframe=name, duration=duration, control_dt=DT, physics_dt=0.001, faults=faults)
+    config = SimulationConfig(
+        airframe=name, duration=duration, control_dt=DT, physics_dt=0.001, faults=faults, **config
+    )
     controller = FTINDI(name, DT, failed=(0,), onset=1.0, allow_missing=allow_missing)
     return simulate(config, np.array([1.0, 0.0, 0.0, 0.0]), controller=controller), controller.hover
 
 
-@pytest.mark.parametrize(("name", "band"), [("hummingbird", (0.7, 1.15)), ("paper", (0.99, 1.01))])
-def test_rotor_one_off_at_one_second_it_spins_and_holds_its_altitude(name, band) -> None:
-    """Rotor 1 off at 1 s (a rotor_off fault, known to the controller): the vehicle survives the 5 s after it, its
-    altitude within the band throughout and within 5 cm of the 1 m set-point over the last 2 s, within 0.5 m of
-    its start horizontally, spinning at the equilibrium's rate about the equilibrium's axis."""
-    rollout, hover = _loss_flight(name)
+@pytest.mark.parametrize(
+    ("name", "band", "duration", "config"),
+    [
+        ("hummingbird", (0.7, 1.15), 6.0, {}),
+        ("paper", (0.99, 1.01), 6.0, {}),
+        ("firefly", (0.9, 1.2), 8.0, {"reallocate": "oracle"}),
+    ],
+)
+def test_rotor_one_off_at_one_second_it_spins_and_holds_its_altitude(name, band, duration, config) -> None:
+    """Rotor 1 off at 1 s (a rotor_off fault, known to the controller): the vehicle survives the rest of the run,
+    its altitude within the band throughout and within 5 cm of the 1 m set-point over the last 2 s, within 0.5 m
+    of its start horizontally, spinning at the equilibrium's rate about the equilibrium's axis. The Firefly's five
+    live rotors still command yaw: its law holds the spin at omega_bar; the loop allocates its wrench without the
+    lost rotor (``reallocate="oracle"``: otherwise the allocation gives rotor 1 thrust that the fault removes)."""
+    rollout, hover = _loss_flight(name, duration=duration, **config)
     assert rollout.terminated is None
     z = rollout.position[:, 2]
     assert band[0] < z.min() and z.max() < band[1], (z.min(), z.max())
-    late = rollout.t >= 4.0
+    late = rollout.t >= duration - 2.0
     assert np.abs(z[late] - 1.0).max() < 0.05
     assert np.abs(rollout.position[late, :2]).max() < 0.5
     spin = rollout.body_rates[late] @ hover.axis_array
