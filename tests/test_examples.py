@@ -23,6 +23,7 @@ SHORT_ARGS = {
     "airframes.py": ["--duration", "2"],
     "reproduce_short.py": ["--duration", "12"],
     "crazyflie_hover.py": ["--duration", "3"],
+    "submit_controller.py": ["--duration", "3"],
 }
 
 
@@ -61,5 +62,9 @@ def test_example_runs(name, tmp_path):
         assert "firefly_ppnnpn" in done.stdout and "firefly: flew the whole run" in done.stdout
     if name == "crazyflie_hover.py":
         assert done.stdout.startswith("crazyflie2x: 4 rotors") and done.stdout.count("flew the whole run") == 2
+    if name == "submit_controller.py":  # the three airframes of benchmark version 2, healthy and a rotor loss
+        names = [line.split()[0] for line in done.stdout.splitlines()]
+        assert names == ["paper", "paper", "crazyflie2x", "crazyflie2x", "firefly", "firefly"]
+        assert done.stdout.count("healthy          flew the whole run") == 3
     if name == "reproduce_short.py":
         assert (tmp_path / "numbers.md").is_file() and "# Reproduction" in done.stdout
