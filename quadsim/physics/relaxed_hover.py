@@ -424,19 +424,19 @@ def relaxed_hover_table(names: Sequence[str] | None = None, *, failed: Sequence[
     """A text table of :func:`relaxed_hover_rows`: per airframe, whether the relaxed hover exists, its spin rate,
     tilt, thrusts, margin and the reduced attitude's open-loop poles and controllability."""
     header = (
-        f"{'airframe':<14} {'lost':<5} {'exists':<6} {'spin rad/s':>10} {'tilt deg':>8} {'margin N':>9} "
+        f"{'airframe':<20} {'lost':<5} {'exists':<6} {'spin rad/s':>10} {'tilt deg':>8} {'margin N':>9} "
         f"{'max Re(eig) 1/s':>15} {'ctrb':>4}  thrusts N"
     )
     lines = [header, "-" * len(header)]
     for row in relaxed_hover_rows(names, failed=failed):
         lost = ",".join(str(i + 1) for i in row.failed)
         if not row.solved:
-            lines.append(f"{row.airframe:<14} {lost:<5} {'no':<6} {'(no solution of the balance equations)':>40}")
+            lines.append(f"{row.airframe:<20} {lost:<5} {'no':<6} {'(no solution of the balance equations)':>40}")
             continue
         re = max(v.real for v in row.eigenvalues)
         thrusts = " ".join(f"{v:.4g}" for v in row.thrusts)
         lines.append(
-            f"{row.airframe:<14} {lost:<5} {'yes' if row.exists else 'no':<6} {row.spin_rate:>10.3f} "
+            f"{row.airframe:<20} {lost:<5} {'yes' if row.exists else 'no':<6} {row.spin_rate:>10.3f} "
             f"{row.tilt_deg:>8.2f} {row.margin:>9.4g} {re:>15.4g} {row.ctrb_rank:>4}  {thrusts}"
         )
     lines.append("")
