@@ -32,6 +32,7 @@ __all__ = [
     "gyroscopic_momentum",
     "matrix_product",
     "matrix_rows",
+    "mix_saturate",
     "observer_update",
     "output_filter",
     "pid_update",
@@ -507,6 +508,15 @@ def control_chain(
             u[i, ftc_u[k]] -= f_hat[i, ftc_f[k]]
     if not mix:
         return 0
+    matrix_rows(inverse, u, requested)
+    return saturate(requested, thrust_lo, thrust_hi, clipped)
+
+
+@numba.njit(cache=True)
+def mix_saturate(inverse, u, thrust_lo, thrust_hi, requested, clipped) -> int:
+    """requested = inverse u row by row (:func:`matrix_rows`, eq 26) and clipped = min(max(requested, lo), hi)
+    (:func:`saturate`): the tail of :func:`control_chain`, for the periods whose actuator faults act between u and
+    the mixer. Returns the number of NaN thrusts."""
     matrix_rows(inverse, u, requested)
     return saturate(requested, thrust_lo, thrust_hi, clipped)
 

@@ -1100,6 +1100,9 @@ class ClosedLoop:
         # the rotors of the flown vehicle saturate: min(max(f, f_min), f_max) (compiled; with the count of NaNs)
         if chain is not None and idle:  # mixed and saturated in the chain
             pass
+        elif chain is not None:  # eq (26) and the limits after the actuator faults, compiled as in the chain
+            requested, clipped = np.empty((n, self.n_rotors)), np.empty((n, self.n_rotors))
+            nans = kernels.mix_saturate(self._inverse, u_f, self._thrust_lo, self._thrust_hi, requested, clipped)
         elif self._allocators is None:  # plus quads, no reallocation: eq (26), today's arithmetic
             requested = self.mixer.thrusts(u_f)
             clipped, nans = self._saturate(requested)
