@@ -6,6 +6,9 @@ from __future__ import annotations
 
 import copy
 import json
+import os
+import subprocess
+import sys
 import tomllib
 from collections import Counter
 from importlib import resources
@@ -263,3 +266,24 @@ def test_cli_version_and_airframe_errors(capsys) -> None:
     assert "not allowed with argument" in capsys.readouterr().err
     assert main(["--version", "2", "--airframe", "hummingbird", "--out", "x"]) == 2
     assert "'hummingbird' is not an airframe of quadsim-ftc-v2" in capsys.readouterr().err
+
+
+def test_a_submission_is_scored_by_its_module_path_and_a_missing_module_fails_before_flying(tmp_path, capsys) -> None:
+    """The worked example of BENCHMARK.md, "Submitting a controller": ``--controller mine=MODULE:make`` from the
+    repository's root with PYTHONPATH=.; a module not on the path is an error before any run flies."""
+    source = tmp_path / "v2-tiny.toml"
+    source.write_text(_toml(_tiny(["pid"], families=("healthy", "rotor-loss"))))
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "out"
+    command = [str(Path(sys.executable).parent / "quadsim"), "benchmark", "--benchmark", str(source),
+               "--out", str(out), "--quiet", "--workers", "1",
+               "--controller", "mine=examples.submit_controller:make"]  # fmt: skip
+    done = subprocess.run(command, cwd=root, env={**os.environ, "PYTHONPATH": "."}, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    for name in AIRFRAMES:
+        section = (out / "leaderboard.md").read_text().split(f"### {name}", 1)[1]
+        assert {row[1] for row in _table_rows(section, "runs.")} == {"pid", "mine"}
+    assert main(["--benchmark", str(source), "--out", str(tmp_path / "none"), "--quiet",
+                 "--controller", "mine=no_such_module_here:make"]) == 2  # fmt: skip
+    assert "controller 'mine': no module 'no_such_module_here' on the Python path" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()

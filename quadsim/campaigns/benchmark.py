@@ -308,6 +308,27 @@ def _update_doc(path: Path, block: str, start: str = START, end: str = END) -> N
     path.write_text(text)
 
 
+def _check_modules(spec) -> None:
+    """ValueError naming the controller whose factory's module cannot be found from here (before any run flies,
+    rather than an error row in every run). ``importlib.util.find_spec`` does not run the module, but imports the
+    packages above it."""
+    import importlib.util
+
+    for c in spec.controllers:
+        if c.factory is None:
+            continue
+        module = c.factory.partition(":")[0]
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            raise ValueError(
+                f"controller {c.name!r}: no module {module!r} on the Python path (sys.path); run from the folder that "
+                "holds it with PYTHONPATH=., or install its package"
+            )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from importlib.metadata import version
 
@@ -362,6 +383,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     data["controllers"] = ([] if args.no_baselines else list(data["controllers"])) + extra
     try:
         spec = parse_campaign(data, base_dir=base_dir)
+        _check_modules(spec)
         result = run(spec, args, None)
         write_report(args.out)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
