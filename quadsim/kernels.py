@@ -28,6 +28,7 @@ __all__ = [
     "count_saturated",
     "cross",
     "euler_from_quat",
+    "fault_layer",
     "generalised_input",
     "gyroscopic_momentum",
     "matrix_product",
@@ -519,6 +520,48 @@ def mix_saturate(inverse, u, thrust_lo, thrust_hi, requested, clipped) -> int:
     the mixer. Returns the number of NaN thrusts."""
     matrix_rows(inverse, u, requested)
     return saturate(requested, thrust_lo, thrust_hi, clipped)
+
+
+@numba.njit(cache=True)
+def fault_layer(
+    flat, index, t, vehicle, rows, start, stop, onset, gain, bias, rate, value, period, duty, intermittent, stuck,
+    drift, held, entry, tol,
+) -> int:  # fmt: skip
+    """One composition layer of the fault bank (:class:`quadsim.faults.bank.FaultBank`) on the flat signal ``flat``
+    (N x width), for layers without noise or delay faults; returns how many of its faults acted. Per fault j (its
+    signal entry ``index[j]``, its vehicle's time t = ``t[vehicle[j]]``, s)::
+
+        active  = start <= t < stop  [and rows[vehicle]]  [and, intermittent: ((t - onset + tol) mod P) / P < duty]
+        s_f     = gain s + bias  [+ rate (t - onset), drift]  [stuck: value, or the s held at its first active call]
+
+    written where active: the arithmetic and order of the bank's NumPy layer. ``held`` (the bank's, by ``entry``)
+    keeps a stuck fault's captured value; ``rows`` of length 0 means every vehicle."""
+    acted = 0
+    for j in range(index.shape[0]):
+        te = t[vehicle[j]]
+        active = te >= start[j] and te < stop[j]
+        if rows.shape[0] and not rows[vehicle[j]]:
+            active = False
+        if intermittent[j] and active:
+            phase = ((te - onset[j] + tol) % period[j]) / period[j]
+            active = phase < duty[j]
+        if not active:
+            continue
+        acted += 1
+        cur = flat[index[j]]
+        new = gain[j] * cur + bias[j]
+        if drift[j]:
+            new = new + rate[j] * (te - onset[j])
+        if stuck[j]:
+            if math.isnan(value[j]):
+                e = entry[j]
+                if math.isnan(held[e]):
+                    held[e] = cur
+                new = held[e]
+            else:
+                new = value[j]
+        flat[index[j]] = new
+    return acted
 
 
 _EMPTY = np.empty(0)

@@ -406,3 +406,45 @@ def test_env_step_kernels_are_the_numpy_sequences() -> None:
     kernels.count_saturated(sat, flying, counts)
     kernels.count_saturated(sat, flying, counts)
     _same(counts, 2 * (flying & np.any(sat != 0, axis=1) & np.isfinite(sat).all(axis=1)).astype(np.int64))
+
+
+def test_fault_layer_is_the_banks_numpy_layer() -> None:
+    """One fault layer (bias/gain, drift, stuck at a value or at the captured signal, intermittent windows, ends,
+    a row mask) against the NumPy sequence of FaultBank's layer."""
+    rng = np.random.default_rng(13)
+    n, width, tol = 3000, 4, 1e-9
+    vehicle = np.arange(n, dtype=np.int64)
+    index = vehicle * width + rng.integers(0, width, n)
+    t = rng.uniform(0, 5, n)
+    onset = rng.uniform(0, 4, n)
+    start, stop = onset - tol, np.where(rng.uniform(size=n) < 0.5, np.inf, onset + rng.uniform(0, 2, n)) - tol
+    kind = rng.integers(0, 4, n)  # 0 bias/gain, 1 drift, 2 stuck, 3 intermittent
+    gain = np.where(kind == 0, rng.uniform(0.5, 1.5, n), np.where(kind == 2, 0.0, 1.0))
+    gain[kind == 3] = 0.8
+    bias = np.where((kind == 0) | (kind == 3), rng.normal(size=n), 0.0)
+    rate, period, duty = rng.normal(size=n), rng.uniform(0.1, 1, n), rng.uniform(0.1, 0.9, n)
+    value = np.where(rng.uniform(size=n) < 0.5, np.nan, rng.normal(size=n))
+    intermittent, stuck, drift = kind == 3, kind == 2, kind == 1
+    rows = rng.uniform(size=n) < 0.9
+    held = np.where(rng.uniform(size=n) < 0.3, rng.normal(size=n), np.nan)
+    signal = rng.normal(size=(n, width))
+    flat = signal.copy().reshape(-1)
+    held_k = held.copy()
+    kernels.fault_layer(flat, index, t, vehicle, rows, start, stop, onset, gain, bias, rate, value, period, duty,
+                        intermittent, stuck, drift, held_k, vehicle, tol)  # fmt: skip
+    # the bank's NumPy layer
+    ref = signal.copy().reshape(-1)
+    te = t[vehicle]
+    active = (te >= start) & (te < stop) & rows[vehicle]
+    phase = ((te - onset + tol) % period) / period
+    active &= ~intermittent | (phase < duty)
+    cur = ref[index]
+    new = gain * cur + bias
+    new = np.where(drift, new + rate * (te - onset), new)
+    held_n = held.copy()
+    capture = active & stuck & np.isnan(value) & np.isnan(held_n)
+    held_n[capture] = cur[capture]
+    new = np.where(stuck, np.where(np.isnan(value), held_n, value), new)
+    ref[index] = np.where(active, new, cur)
+    _same(flat, ref)
+    _same(held_k, held_n)

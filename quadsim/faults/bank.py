@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from quadsim import kernels
 from quadsim.faults.spec import _TIME_TOL, ChannelGroup, FaultKind
 
 if TYPE_CHECKING:  # annotations only: quadsim.faults builds its schedules on this module
@@ -41,6 +42,7 @@ __all__ = ["FaultBank"]
 _KIND = {kind: code for code, kind in enumerate(FaultKind)}
 _GROUP = {group: code for code, group in enumerate(ChannelGroup)}
 _NOISE_BLOCK = 256
+_EVERY = np.zeros(0, dtype=bool)  # kernels.fault_layer's rows: every vehicle
 
 
 class _Col(enum.IntEnum):
@@ -79,6 +81,22 @@ class _Layer:
     delay: np.ndarray | None
     record: np.ndarray  # start of the history a delay fault needs: onset - delay - tolerance (onset for the others)
     _flat: dict[int, np.ndarray] = field(default_factory=dict, compare=False)  # flat_index by signal width
+    _columns: list = field(default_factory=list, compare=False)  # the compiled layer's arrays, made on first use
+
+    def compiled_columns(self) -> tuple[np.ndarray, ...]:
+        """The columns :func:`quadsim.kernels.fault_layer` takes after the time and the rows (start, stop, onset,
+        gain, bias, rate, value, period, duty, the intermittent, stuck and drift masks, the bank entries), made once."""
+        if not self._columns:
+            none = np.zeros(len(self.idx), dtype=bool)
+            P = self.params
+            self._columns.extend(
+                np.ascontiguousarray(a)
+                for a in (self.start, self.stop, self.onset, self.gain, self.bias, P[:, _Col.RATE], P[:, _Col.VALUE],
+                          P[:, _Col.PERIOD], P[:, _Col.DUTY], none if self.intermittent is None else self.intermittent,
+                          none if self.stuck is None else self.stuck, none if self.drift is None else self.drift,
+                          self.idx.astype(np.int64))
+            )  # fmt: skip
+        return tuple(self._columns)
 
     def flat_index(self, width: int) -> np.ndarray:
         """Where the layer's (vehicle, channel) entries are in the flat view of a C-ordered (N, width) signal:
@@ -252,8 +270,16 @@ class FaultBank:
         out = s.copy()
         flat = out.reshape(-1)  # a view: out is a fresh C-ordered (N, width) copy
         scalar_t = np.ndim(t) == 0
+        times = None
         for L in layers:
             index = L.flat_index(out.shape[1])
+            if L.noise is None and L.delay is None:  # the layer's arithmetic compiled (kernels.fault_layer)
+                if times is None:
+                    times = np.full(self.n, float(t)) if scalar_t else np.ascontiguousarray(t, dtype=float)
+                columns = L.compiled_columns()
+                kernels.fault_layer(flat, index, times, L.vehicle, _EVERY if rows is None else rows, *columns[:12],
+                                    self._held, columns[12], _TIME_TOL)  # fmt: skip
+                continue
             te = t if scalar_t else t[L.vehicle]
             active = (te >= L.start) & (te < L.stop)
             if rows is not None:
