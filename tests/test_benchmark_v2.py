@@ -230,7 +230,8 @@ def test_leaderboard_per_airframe_with_controllability_and_broken_controllers_la
     source.write_text(_toml(data))
     assert tomllib.loads(source.read_text()) == data
     doc = tmp_path / "BENCHMARK.md"
-    doc.write_text(f"# v1\n\n{START}\nversion 1's table\n{END}\n\n# v2\n\n{START_V2}\nold\n{END_V2}\n")
+    quoted = f"Version 2 writes between `{START_V2}` and `{END_V2}`."  # a marker in the text is not one
+    doc.write_text(f"# v1\n\n{START}\nversion 1's table\n{END}\n\n# v2\n\n{quoted}\n\n{START_V2}\nold\n{END_V2}\n")
     out = tmp_path / "out"
     assert main(["--benchmark", str(source), "--out", str(out), "--quiet", "--workers", "1",
                  "--leaderboard", str(doc)]) == 0  # fmt: skip
@@ -257,7 +258,8 @@ def test_leaderboard_per_airframe_with_controllability_and_broken_controllers_la
     assert "0.994" in text.split("### firefly", 1)[1]
     written = doc.read_text()
     assert f"{START}\nversion 1's table\n{END}" in written  # version 1's section untouched
-    assert written.count(START_V2) == 1 and "old" not in written and "### firefly" in written.split(START_V2)[1]
+    assert written.startswith(f"# v1\n\n{START}\nversion 1's table\n{END}\n\n# v2\n\n{quoted}\n\n{START_V2}\n`v2-tiny`")
+    assert "\nold\n" not in written and written.endswith(f"\n{END_V2}\n") and "### firefly" in written
 
 
 def test_cli_version_and_airframe_errors(capsys) -> None:

@@ -32,6 +32,7 @@ so that each version's section stays as its own run left it.
 from __future__ import annotations
 
 import math
+import re
 import shlex
 import sys
 import tomllib
@@ -298,11 +299,13 @@ def airframe_leaderboard_text(table, airframes, *, files: Mapping[str, dict[str,
 
 
 def _update_doc(path: Path, block: str, start: str = START, end: str = END) -> None:
+    """Put ``block`` between the lines ``start`` and ``end`` of ``path`` (markers on lines of their own: a marker
+    quoted in the text is not one), or append the markers and ``block`` where it has none."""
     text = path.read_text() if path.is_file() else ""
-    if start in text and end in text:
-        head, rest = text.split(start, 1)
-        _, tail = rest.split(end, 1)
-        text = f"{head}{start}\n{block}\n{end}{tail}"
+    first = re.search(rf"^{re.escape(start)}$", text, flags=re.MULTILINE)
+    last = re.search(rf"^{re.escape(end)}$", text[first.end() :], flags=re.MULTILINE) if first else None
+    if first and last:
+        text = f"{text[: first.start()]}{start}\n{block}\n{end}{text[first.end() + last.end() :]}"
     else:
         text = f"{text.rstrip()}\n\n{start}\n{block}\n{end}\n" if text else f"{start}\n{block}\n{end}\n"
     path.write_text(text)
