@@ -111,7 +111,7 @@ def test_airframe_and_reallocate_axes_expand_airframe_by_airframe() -> None:
         ({}, {"airframe": ["firefly", "nope"]}, "axes.airframe[1]: SimulationConfig.airframe"),
         ({}, {"airframe": ["firefly", "firefly"]}, "axes.airframe[1]: airframe 'firefly' is already"),
         ({"overrides": {"m": 1.0}}, {"airframe": ["firefly"]}, "axes.airframe[0]: not with flight.overrides"),
-        ({"reallocate": "isolated"}, {}, "flight.reallocate: unknown reallocation 'isolated'; allowed: ['none', "),
+        ({"reallocate": "psychic"}, {}, "flight.reallocate: unknown reallocation 'psychic'; allowed: ['none', "),
         ({"reallocate": "oracle"}, {"reallocate": ["none"]}, "axes.reallocate: not with flight.reallocate"),
         ({}, {"reallocate": ["none", "on"]}, "axes.reallocate[1]: unknown reallocation 'on'; allowed"),
         ({}, {"reallocate": ["none", "none"]}, "axes.reallocate: each choice once"),

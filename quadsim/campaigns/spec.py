@@ -19,7 +19,8 @@ Layout (unknown keys are errors, which name their key path)::
     # airframe = "crazyflie2x"       # a preset (AIRFRAME_PRESETS), a .toml file (relative to the campaign file's
     #                                # folder) or a table of its fields ({ preset = "firefly", mass = 1.6 })
     # motor_lag = false              # ideal motors (default: the airframe's own lag; needs an airframe)
-    # reallocate = "oracle"          # reallocate the rotors after a rotor_off fault (default "none")
+    # reallocate = "oracle"          # reallocate the rotors after a rotor_off fault (default "none"; "isolated":
+    #                                # once the observer's estimate isolates the rotor)
 
     [sampling]
     method = "latin_hypercube"       # or "uniform": how {low, high} ranges are drawn
@@ -59,10 +60,11 @@ the z PID differentiates its measurement, and the default 3 cm saturates the thr
 
 Vehicles: ``[flight] airframe`` (or the ``airframe`` axis) flies any :class:`~quadsim.physics.airframe.Airframe`
 (``SimulationConfig.airframe``) in place of the plus quad of ``preset``; its PID is designed on the airframe's rigid
-body and its rotors are allocated (:mod:`quadsim.simulation.loop`). ``reallocate`` (``"none"`` or ``"oracle"``,
-:data:`~quadsim.simulation.loop.REALLOCATE`) and ``motor_lag`` are the loop's. A campaign that sets any of them has
-the columns ``airframe`` (the airframe's name; "" for the plus quad of ``preset``), ``motor_lag`` (whether the flown
-motors lag) and ``reallocate`` in its table and its run ids; one that sets none has neither, and the run ids it had.
+body and its rotors are allocated (:mod:`quadsim.simulation.loop`). ``reallocate`` (``"none"``, ``"oracle"`` or
+``"isolated"``, :data:`~quadsim.simulation.loop.REALLOCATE`) and ``motor_lag`` are the loop's. A campaign that sets
+any of them has the columns ``airframe`` (the airframe's name; "" for the plus quad of ``preset``), ``motor_lag``
+(whether the flown motors lag) and ``reallocate`` in its table and its run ids; one that sets none has neither, and
+the run ids it had.
 The ``vehicle.*`` axes perturb the plus quad's plant only (``plant_params``). On an airframe fly the PID's
 controllers (``pid``, ``pid+observer``, ``pid+ftc``) and factories, which are built on the runs' design
 (``SimulationConfig.design``: the airframe, or ``QuadParams`` for the plus quad: ``make(params=Airframe, ...)``),
@@ -163,7 +165,7 @@ _METHODS = ("latin_hypercube", "uniform")
 #: ``"none"`` (TOML has no null).
 REALLOCATE_CHOICES = tuple("none" if r is None else r for r in REALLOCATE)
 #: The columns a campaign with airframes (or ``reallocate``) adds after ``ftc``: the airframe's name ("" for the plus
-#: quad of ``[flight] preset``), whether its motors lag as flown, and the reallocation ("none" or "oracle").
+#: quad of ``[flight] preset``), whether its motors lag as flown, and the reallocation ("none", "oracle" or "isolated").
 VEHICLE_COLUMNS = ("airframe", "motor_lag", "reallocate")
 #: Most runs a campaign file may expand to (and points a grid or a sample may hold): a typo such as
 #: ``samples = 100000000`` is an error, not an expansion that fills the memory.
