@@ -205,6 +205,9 @@ def _leaderboard_parts(rows: Sequence[dict[str, Any]], separation: Sequence[dict
     return [markdown_table(shown, _LEADERBOARD_COLUMNS), how, separation_how, separation_rows]
 
 
+_ROTOR_INDEXED = ("rotor_off", "loss_of_effectiveness")  # rotor faults with a controllability index
+
+
 def controllability_rows(table, airframe) -> list[dict[str, Any]]:
     """The hover controllability of each rotor fault of ``airframe`` (an :class:`~quadsim.physics.airframe.Airframe`)
     beside the survival of its flights in ``table``.
@@ -252,9 +255,6 @@ def controllability_rows(table, airframe) -> list[dict[str, Any]]:
             row[f"survival {c}"] = sum(r["outcome"] == "survived" for r in mine) / len(mine) if mine else math.nan
         rows.append(row)
     return rows
-
-
-_ROTOR_INDEXED = ("rotor_off", "loss_of_effectiveness")  # rotor faults with a controllability index
 
 
 def airframe_leaderboard_text(table, airframes, *, files: Mapping[str, dict[str, str] | None] | None = None) -> str:
