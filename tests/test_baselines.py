@@ -51,6 +51,10 @@ def test_train_env_errors(tmp_path, capsys):
         BaselineConfig(algo="a2c", n_envs=1)
     with pytest.raises(ValueError, match="n_envs"):
         BaselineConfig(algo="ppo", n_envs=0)
+    with pytest.raises(ValueError, match=r"clip_range must be in \(0, 1\)"):
+        BaselineConfig(algo="ppo", n_envs=1, clip_range=0.0)
+    with pytest.raises(ValueError, match=r"gae_lambda must be in \(0, 1\]"):
+        BaselineConfig(algo="ppo", n_envs=1, gae_lambda=1.5)
 
 
 def test_shipped_rotor_fault_policy_holds_station_through_rotor_faults():

@@ -14,7 +14,9 @@ from scratch with a fixed seed (``--seed``, default 0):
 
 Each line: ``recipe``, ``env_id``, ``algo``, ``seed``, ``config`` (every setting), ``env_steps``, ``wall_time_s``
 (training only: **evaluation time excluded**, reported beside it as ``eval_wall_time_s``), ``final_success``,
-``curve`` (``[env steps, training wall time (s), success]`` at each evaluation), ``time_split`` (``env_step_s``:
+``cpu_time_s`` (``ppo-hover``: the process's CPU time over the same span, all threads: less sensitive to a shared
+machine's load than the wall time), ``curve`` (``[env steps, training wall time (s), success]`` at each
+evaluation), ``time_split`` (``env_step_s``:
 stepping the batch of envs; ``update_s``: SB3's ``train()``, the gradient updates; the rest of ``wall_time_s`` is
 the policy's forward passes and SB3's bookkeeping while collecting), ``updates`` (gradient steps taken) and
 ``updates_per_s`` (``updates / update_s``), ``torch_threads`` (1) and ``load_average`` (1-min, at the start and the
@@ -133,6 +135,7 @@ def _ppo_hover(
         "config": dataclasses.asdict(cfg),
         "env_steps": summary["env_steps"],
         "wall_time_s": summary["wall_time_s"],
+        "cpu_time_s": summary["cpu_time_s"],
         "eval_wall_time_s": summary["eval_wall_time_s"],
         "final_success": summary["final"]["success_rate"],
         "eval_episodes": cfg.eval_episodes,

@@ -28,21 +28,31 @@ number of minibatches per epoch)
     1.5e5 env steps on 16 envs, batch 256, 2000 random warm-up steps, one gradient step per 4 env steps (4 per
     vector step), learning rate 1e-3, gamma 0.99, [64, 64] ReLU networks.
 ``ppo`` on ``QuadFaultHover-v0`` (:data:`ENV_SETTINGS`)
-    4e5 env steps, rollouts of 64 steps per env (4096 transitions), minibatches of 1024, an evaluation every 5e4:
-    twice the updates per env step. On ``airframe="crazyflie2x"`` (seeds 0, 1, 2) it reached 100 % success at 4e5,
-    2.5e5 and 2.5e5 env steps, where the settings above reached it at 6e5 (seed 0).
+    1.76e5 env steps (43 rollouts), rollouts of 64 steps per env (4096 transitions), minibatches of 1024 (40
+    gradient steps per rollout), learning rate 5e-3, clip 0.3, an evaluation every 2.5e4. From scratch in about
+    20 s of training on the 2-core development machine at a low load (``quadsim bench training --recipes
+    ppo-hover``, which also splits the time between stepping the 64 envs and SB3's ``train()``). With these rate
+    and clip, seeds 0, 1 and 2 reached 98, 100 and 80 % held-out success at 1.5e5 env steps and 100 % at 1.76e5;
+    the earlier rate 1e-3 and clip 0.2 (4e5 env steps, 34 s) first reached 94 % at 3.5e5. Recipes on 128 or 256
+    envs (shorter rollouts per env, or fewer rollouts) step the envs faster but learned more slowly per env step
+    (0-78 % at 4e5), and [32, 32] networks (updates 30 % cheaper) reached 95 % only at 2e5. The earlier recipe on
+    ``airframe="crazyflie2x"`` (seeds 0, 1, 2) reached 100 % success at 4e5, 2.5e5 and 2.5e5 env steps; this one
+    was not measured there (``--total-steps`` lengthens it).
 
 Evaluation
 ----------
-Every ``eval_every`` env steps (and at the end) the deterministic policy flies ``eval_episodes`` episodes, one per
-env of a separate batch seeded ``10_000 + i`` (never seen in training), and the success rate, mean return and mean
-final error are logged; the best model (highest success rate, then return) is ``best_model.zip``.
+At the first rollout boundary after every ``eval_every`` env steps (the weights of the update just made) and at
+the end, the deterministic policy flies ``eval_episodes`` episodes, one per env of a separate batch seeded
+``10_000 + i`` (never seen in training), and the success rate, mean return and mean final error are logged; the
+best model (highest success rate, then return) is ``best_model.zip``. Evaluation time is not training time: each
+evaluation records the training wall time and process CPU time before it (``wall_time_s``, ``cpu_time_s``).
 
 Output folder
 -------------
 ``config.json`` (env id, algorithm, settings, seed, versions, the command), ``best_model.zip``,
-``final_model.zip`` and ``summary.json`` (env steps, wall time, the evaluations, steps and wall time to the best
-success rate).
+``final_model.zip`` and ``summary.json`` (env steps, training wall and CPU time, the evaluations, the best one;
+``time_split``: ``env_step_s`` stepping the batch of envs, ``update_s`` in SB3's ``train()``; ``eval_wall_time_s``,
+the evaluations' wall time, not in ``wall_time_s``).
 """
 
 from __future__ import annotations
@@ -104,6 +114,10 @@ class BaselineConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"BaselineConfig.{name} must be an integer >= 1, got {value!r}")
+        if not 0.0 < self.gae_lambda <= 1.0:
+            raise ValueError(f"BaselineConfig.gae_lambda must be in (0, 1], got {self.gae_lambda!r}")
+        if not 0.0 < self.clip_range < 1.0:
+            raise ValueError(f"BaselineConfig.clip_range must be in (0, 1), got {self.clip_range!r}")
 
 
 BASELINES = {
@@ -112,7 +126,14 @@ BASELINES = {
 }
 #: What differs from :data:`BASELINES` on one env id, ``(env id, algo) -> fields`` (module docstring, "Settings").
 ENV_SETTINGS: dict[tuple[str, str], dict[str, Any]] = {
-    ("QuadFaultHover-v0", "ppo"): {"n_steps": 64, "batch_size": 1024, "total_steps": 400_000, "eval_every": 50_000},
+    ("QuadFaultHover-v0", "ppo"): {
+        "n_steps": 64,
+        "batch_size": 1024,
+        "total_steps": 176_000,
+        "eval_every": 25_000,
+        "learning_rate": 5e-3,
+        "clip_range": 0.3,
+    },
 }
 
 
@@ -260,13 +281,19 @@ def train_baseline(
     })  # fmt: skip
     evaluations: list[dict[str, Any]] = []
     best: dict[str, Any] = {"score": None}
-    clock = {"train_s": 0.0, "eval_s": 0.0, "start": time.perf_counter()}
+    # training wall time and process CPU time (all threads), evaluations excluded; evaluation wall time
+    clock = {"train_s": 0.0, "cpu_s": 0.0, "eval_s": 0.0, "start": time.perf_counter(), "cpu": time.process_time()}
 
     def evaluate(steps: int) -> None:
         clock["train_s"] += time.perf_counter() - clock["start"]
+        clock["cpu_s"] += time.process_time() - clock["cpu"]
         clock["eval_s"] -= time.perf_counter()
         result = evaluate_success(model, env_id, episodes=cfg.eval_episodes, airframe=flown)
-        result |= {"env_steps": steps, "wall_time_s": round(clock["train_s"], 2)}
+        result |= {
+            "env_steps": steps,
+            "wall_time_s": round(clock["train_s"], 2),
+            "cpu_time_s": round(clock["cpu_s"], 2),
+        }
         evaluations.append(result)
         log.info("%s at %d env steps: success %.2f, return %.1f", env_id, steps, result["success_rate"],
                  result["mean_return"])  # fmt: skip
@@ -274,7 +301,7 @@ def train_baseline(
         if best["score"] is None or score > best["score"]:
             best.update(score=score, evaluation=result)
             _atomic_model(model, out / "best_model.zip")
-        clock["start"] = time.perf_counter()
+        clock["start"], clock["cpu"] = time.perf_counter(), time.process_time()
         clock["eval_s"] += clock["start"]
 
     class Evaluate(BaseCallback):
@@ -317,6 +344,7 @@ def train_baseline(
         "seed": seed,
         "env_steps": model.num_timesteps,
         "wall_time_s": round(clock["train_s"], 2),
+        "cpu_time_s": round(clock["cpu_s"], 2),
         "time_split": {key: round(value, 2) for key, value in split.items()},
         "eval_wall_time_s": round(clock["eval_s"], 2),
         "best": best["evaluation"],
