@@ -464,6 +464,21 @@ class PIObserver:
             else:
                 self._xi_fast[ids] = xi
 
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
+        """(update matrix [Phi | Gamma | L_bar], the estimates xi (N, n + r), u_trim, n) of :func:`~quadsim.kernels.
+        observer_update` for a caller that runs the update inside a larger kernel (the closed loop's
+        :func:`~quadsim.kernels.end_chain`) and then gives the new estimates to :meth:`take_estimates`; None where
+        the update is more than that kernel (the sensor-fault filter, the fast observer) or the observer is of one
+        vehicle's 1-D arrays."""
+        if self.system.has_filter or self._fast_update is not None or self.n is None:
+            return None
+        return self._update, self._xi, self._u_trim, self._no
+
+    def take_estimates(self, xi: np.ndarray) -> None:
+        """The estimates xi_{k+1} (N, n + r) of a period updated by :func:`~quadsim.kernels.observer_update` from
+        :meth:`kernel_arrays` (what :meth:`update` stores)."""
+        self._xi = xi
+
     def clear_faults(self, ids: np.ndarray | None = None) -> None:
         """Zero the fault estimates f_hat of every vehicle, or of rows ``ids``, keeping the state estimate: after
         the loop reconfigured around an isolated fault (``SimulationConfig.reallocate="isolated"``), what the old

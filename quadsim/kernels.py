@@ -27,6 +27,7 @@ __all__ = [
     "control_chain",
     "count_saturated",
     "cross",
+    "end_chain",
     "euler_from_quat",
     "fault_layer",
     "generalised_input",
@@ -562,6 +563,29 @@ def fault_layer(
                 new = value[j]
         flat[index[j]] = new
     return acted
+
+
+@numba.njit(cache=True)
+def end_chain(
+    observe, update, xi, u, u_trim, y_o, xi_out, no, f_hat, columns, k, qpos, qvel, start, fly_away3, limited,
+    crash_height, non_finite, crash, flip, away,
+) -> int:  # fmt: skip
+    """The closed loop's end of a period for N vehicles that were all stepped, in one call: the kernels each stage
+    calls on its own, in the loop's order::
+
+        xi_{k+1} = [Phi | Gamma | L_bar] [xi_k; u_k - u_trim; y_o,k]     (observer_update; only if ``observe``)
+        f_hat[:, columns[c]] = xi_{k+1}[:, no + c]                        (the fault estimates the next period uses)
+        k += 1                                                            (each vehicle's period count)
+        the termination tests                                             (termination; returns its count)
+    """
+    if observe:
+        observer_update(update, xi, u, u_trim, y_o, xi_out)
+        for i in range(xi_out.shape[0]):
+            for c in range(columns.shape[0]):
+                f_hat[i, columns[c]] = xi_out[i, no + c]
+    for i in range(k.shape[0]):
+        k[i] += 1
+    return termination(qpos, qvel, start, fly_away3, limited, crash_height, non_finite, crash, flip, away)
 
 
 _EMPTY = np.empty(0)

@@ -798,6 +798,7 @@ class ClosedLoop:
         self._effectiveness: np.ndarray | None = None  # (N, 4, R): _command_input's B of rotor-level controllers
         self._setup_isolation()
         self._setup_chain()
+        self._setup_end_chain()
         self.reset()
 
     # ------------------------------------------------------------------ episodes
@@ -1179,6 +1180,41 @@ class ClosedLoop:
         self._no_mask = np.zeros(4, dtype=bool)
         self._no_values = np.zeros((self.n, 4))
 
+    def _setup_end_chain(self) -> None:
+        """Whether the end of a period whose vehicles were all stepped runs as one
+        :func:`~quadsim.kernels.end_chain` call (the same kernels as the stages one by one): one observer of every
+        vehicle on the measured outputs (or none), no altitude filter, no optional sensors, no online isolation.
+        ``_end_chain`` is None where it does not, else the observer group (or False: no observer)."""
+        groups = self._groups
+        simple = self.altitude is None and not self._feeds_z and self.width == 4 and not self._isolators
+        if not simple or len(groups) > 1 or (groups and not (groups[0].all_rows and groups[0].outputs is None)):
+            self._end_chain = None
+            return
+        self._end_chain = groups[0] if groups else False
+        self._end_columns = np.ascontiguousarray(groups[0].columns, dtype=np.int64) if groups else np.zeros(0, int)
+
+    def _end_period_compiled(self, u: np.ndarray, y_f: np.ndarray, step: np.ndarray) -> bool:
+        """:meth:`end_period` of a period whose vehicles were all stepped, in one compiled call; False (nothing done)
+        where the observer's update is more than the kernel does (:meth:`PIObserver.kernel_arrays`)."""
+        g = self._end_chain
+        arrays = g.observer.kernel_arrays() if g else None
+        if g and arrays is None:
+            return False
+        update, xi, u_trim, no = arrays if g else (_NO_MATRIX, _NO_MATRIX, _NO_VECTOR, 0)
+        xi_out = np.empty(xi.shape)
+        non_finite, crash, flip, away = self._termination_masks
+        bad = kernels.end_chain(bool(g), update, xi, np.ascontiguousarray(u), u_trim, np.ascontiguousarray(y_f),
+                                xi_out, no, self.f_hat, self._end_columns, self.k, self.plant.qpos, self.plant.qvel,
+                                self._start, self._fly_away3, self._limited, CRASH_HEIGHT, non_finite, crash, flip,
+                                away)  # fmt: skip
+        if g:
+            g.observer.take_estimates(xi_out)
+        self._k_max += 1
+        self._t = None
+        self._measured = None
+        self._stop_terminated(step, bad)
+        return True
+
     def _hooks(self, hook: dict | None) -> tuple[np.ndarray, np.ndarray]:
         """(mask (4,), values (N, 4)) of an override or command hook ({index: value}) for the control chain."""
         if not hook:
@@ -1258,6 +1294,8 @@ class ClosedLoop:
         ids, step, u, y_f, y_c, climb = self._pending
         self._pending = None
         plant = self.plant
+        if ids is None and self._end_chain is not None and self._end_period_compiled(u, y_f, step):
+            return
         if self.altitude is not None:  # the IMU's delta-velocity over the period: the filter's input
             noise = self.altitude.sigma_a * self._accel_noise.draw()[:, 0]
             self.altitude.update((plant.qvel[:, 2] - climb) / self.control_dt + noise)
@@ -1412,10 +1450,15 @@ class ClosedLoop:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         # non-finite, crash, flip (body z . world z = 1 - 2 (x^2 + y^2) <= 0) and fly-away (some axis of the offset
         # from the start beyond the limit), compiled over the vehicles: kernels.termination
-        masks = self._termination_masks  # (4, N) bool, written by the kernel each period
-        non_finite, crash, flip, away = masks
+        non_finite, crash, flip, away = self._termination_masks  # (4, N) bool, written by the kernel each period
         bad = kernels.termination(self.plant.qpos, self.plant.qvel, self._start, self._fly_away3, self._limited,
                                   CRASH_HEIGHT, non_finite, crash, flip, away)  # fmt: skip
+        self._stop_terminated(stepped, bad)
+
+    def _stop_terminated(self, stepped: np.ndarray, bad: int) -> None:
+        """Stop the vehicles of ``stepped`` that the termination kernel's masks (``bad`` of them failing some test)
+        or MuJoCo's instability warnings (non-finite state) condemn."""
+        non_finite, crash, flip, away = self._termination_masks
         failed = self.plant.failed()
         # np.count_nonzero: a direct C call, several times cheaper than .any() on a few vehicles
         if not bad and not np.count_nonzero(failed):
@@ -1433,6 +1476,7 @@ class ClosedLoop:
 
 
 _PAPER = np.arange(4)
+_NO_MATRIX, _NO_VECTOR = np.zeros((0, 0)), np.zeros(0)  # kernels.end_chain's observer arrays where none runs
 
 
 def _known_rotor_losses(schedule: FaultSchedule) -> tuple[tuple[int, object], ...]:
