@@ -123,6 +123,7 @@ def _is_int(value: Any) -> bool:
 
 FaultsArg = None | str | FaultSchedule | Sequence[FaultSpec] | FaultDistribution | RotorFaultDistribution
 #: The loop signals a step of the task reads.
+_HOVER_REFERENCE = np.array([HOVER_HEIGHT, 0.0, 0.0, 0.0])  # [z, phi, theta, psi] of the set-point tasks' other axes
 _KEEP = ("y_control", "f_actuator", "f_sensor", "f_hat", "saturation")
 
 
@@ -508,7 +509,8 @@ class AxisTask:
     def reference(self) -> np.ndarray:
         """(N, 4) set-points [z, phi, theta, psi]: hover at 1 m, the episode's set-point on the agent's axis; on a
         position task the target's height and heading now (:mod:`quadsim.envs.tasks`)."""
-        r = np.tile([HOVER_HEIGHT, 0.0, 0.0, 0.0], (self.n, 1))
+        r = np.empty((self.n, 4))
+        r[:] = _HOVER_REFERENCE
         if self.position_task:
             p_star, _, psi_star = self.targets.at(self.loop.t)
             r[:, 0], r[:, 3] = p_star[:, 2], psi_star
@@ -521,7 +523,9 @@ class AxisTask:
         or on a set-point task the start's x, y at the set-point height, at rest, at the set-point attitude."""
         if self.position_task:
             p_star, v_star, psi_star = self.targets.at(self.loop.t)
-            return p_star, v_star, np.stack([np.zeros(self.n), np.zeros(self.n), psi_star], axis=1)
+            attitude = np.zeros((self.n, 3))  # level, at the target's heading
+            attitude[:, 2] = psi_star
+            return p_star, v_star, attitude
         r = self.reference()
         p_star = self.loop.plant.home.copy()
         p_star[:, 2] = r[:, 0]

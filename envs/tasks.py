@@ -132,7 +132,7 @@ def reward_terms(norms: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]
         "position": -t[:, 0],
         "velocity": -0.5 * t[:, 1],
         "rates": -0.2 * t[:, 2],
-        "action": -0.1 * np.mean(action**2, axis=1),
+        "action": -0.1 * (np.add.reduce(action**2, axis=1) / action.shape[1]),  # np.mean's sum and division
     }
 
 
