@@ -250,3 +250,24 @@ def test_the_firefly_rotor_off_asset_parses() -> None:
     }  # fmt: skip
     assert all(len({r.airframe for r in c.runs}) == 1 for c in chunks_of(spec))
     assert math.isclose(spec.duration, 10.0)
+
+
+def test_a_controller_that_reallocates_on_isolation_keeps_the_firefly_flying(tmp_path: Path) -> None:
+    """A controller table's ``reallocate = "isolated"``: pid+ftc whose observer's isolation of the lost rotor
+    reconfigures the allocation survives the Firefly's rotor-off; the same pid+ftc without it flips. Bad entries are
+    refused naming the key."""
+    data = base(
+        flight={"airframe": "firefly", "duration": 4.0},
+        controllers=["pid+ftc", {"name": "pid+ftc+realloc", "controller": "pid", "ftc": True, "reallocate": "isolated"}],
+        faults=[{"name": "rotor-off", "kind": "rotor_off", "target": "rotor1", "onset": 1.0}],
+        axes={"seed": [0]},
+    )
+    spec = parse_campaign(data)
+    rows = {r["controller"]: r for r in run_table(spec, tmp_path / "out").to_pylist()}
+    assert rows["pid+ftc+realloc"]["outcome"] == "survived" and rows["pid+ftc"]["outcome"] != "survived"
+    assert spec.config(spec.runs[1]).reallocate == "isolated" and spec.config(spec.runs[0]).reallocate is None
+    bad = {"name": "x", "controller": "pid", "ftc": True, "reallocate": "sometimes"}
+    with pytest.raises(ValueError, match=r"reallocate: must be one of \['isolated', 'oracle'\]"):
+        parse_campaign({**data, "controllers": [bad]})
+    with pytest.raises(ValueError, match="reallocate = 'isolated' .* needs observer = true"):
+        parse_campaign({**data, "controllers": [{"name": "x", "controller": "pid", "reallocate": "isolated"}]})

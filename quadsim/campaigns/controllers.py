@@ -49,6 +49,7 @@ from quadsim.control.protocols import COMMAND_LEVELS, CommandController, Control
 from quadsim.faults import Channel, ChannelGroup
 from quadsim.physics.airframe import Airframe
 from quadsim.physics.params import QuadParams
+from quadsim.simulation.isolation import ACTUATOR_CHANNELS
 from quadsim.simulation.schema import check_keys
 
 __all__ = ["ALGOS", "DEFAULT_OBSERVER_CHANNELS", "ENV_ALGOS", "ControllerSpec", "parse_controller"]
@@ -60,8 +61,12 @@ ENV_ALGOS = ("ppo", "sac", "td3", "ddpg")
 DEFAULT_OBSERVER_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
 _TABLE = {
     "name": str, "controller": str, "observer": bool, "ftc": bool, "axis": str, "observer_channels": list,
-    "env": str, "level": str,
+    "env": str, "level": str, "reallocate": str,
 }  # fmt: skip
+#: A controller table's ``reallocate``: the allocation reconfigured around a lost rotor as part of the controller
+#: (``SimulationConfig.reallocate``): "isolated", from the observer's isolation (FDI then reconfiguration), or "oracle",
+#: from the fault schedule (for studies).
+CONTROLLER_REALLOCATE = ("isolated", "oracle")
 #: The env of the one-axis policies (quadsim.envs.ENV_ID).
 _AXIS_ENV = "QuadFault-v0"
 
@@ -82,6 +87,8 @@ class ControllerSpec:
     env: str | None = None  # the env id of an env_policy
     #: What it commands (quadsim.control.protocols.COMMAND_LEVELS); None: a factory's, known when it is built.
     command_level: str | None = "virtual_acceleration"
+    #: The reallocation it flies with (CONTROLLER_REALLOCATE), None: the run's (the campaign's reallocate axis).
+    reallocate: str | None = None
 
     def fingerprint(self) -> dict[str, Any]:
         """What identifies the controller in a campaign's digest (the policy file by its content hash). ``env`` and
@@ -94,6 +101,8 @@ class ControllerSpec:
             del out["env"]
         if out["command_level"] == "virtual_acceleration":
             del out["command_level"]
+        if out["reallocate"] is None:
+            del out["reallocate"]
         return out
 
     def scored_file(self) -> tuple[str, str] | None:
@@ -252,7 +261,16 @@ def parse_controller(entry: str | Mapping[str, Any], *, base_dir: str | Path | N
     observer = bool(table.get("observer", ftc or defaults["observer"]))
     if ftc and not observer:
         raise ValueError("ftc = true needs observer = true: the compensation uses the observer's estimates")
-    common = {"name": table.get("name", base), "observer": observer, "ftc": ftc, "observer_channels": channels}
+    reallocate = table.get("reallocate")
+    if reallocate is not None and reallocate not in CONTROLLER_REALLOCATE:
+        raise ValueError(f"reallocate: must be one of {list(CONTROLLER_REALLOCATE)}, got {reallocate!r}")
+    if reallocate == "isolated" and not (observer and set(ACTUATOR_CHANNELS) <= set(channels)):
+        raise ValueError(
+            "reallocate = 'isolated' takes the rotor the observer's estimate isolates: it needs observer = true on "
+            f"the four actuator channels {list(ACTUATOR_CHANNELS)} (observer_channels)"
+        )
+    common = {"name": table.get("name", base), "observer": observer, "ftc": ftc, "observer_channels": channels,
+              "reallocate": reallocate}  # fmt: skip
     if base == "pid":
         return ControllerSpec(kind="pid", **common)
     if not sep or not head or not tail:

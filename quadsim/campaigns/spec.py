@@ -299,6 +299,13 @@ class CampaignSpec:
         if a["wind_turbulence"] > 0:
             winds.append({"kind": "dryden", "wind_speed_6m": a["wind_turbulence"], "altitude": HOVER_HEIGHT})
         controller = self.controller(run.controller)
+        if controller.reallocate is not None:  # the controller's own reconfiguration, over the run's axis
+            if run.reallocate not in (None, controller.reallocate):
+                raise ValueError(
+                    f"controller {controller.name!r} reallocates {controller.reallocate!r}; run {run.run_id} sets "
+                    f"reallocate = {run.reallocate!r}: give one"
+                )
+            vehicle["reallocate"] = controller.reallocate
         if airframe is not None:
             vehicle.update(airframe=airframe, motor_lag=self.motor_lag)
         else:
