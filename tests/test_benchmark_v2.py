@@ -85,7 +85,8 @@ def test_v2_flies_three_airframes_with_their_motors_every_family_and_every_rotor
     spec = load_campaign(BENCHMARK_V2)
     assert VERSIONS == {"1": BENCHMARK, "2": BENCHMARK_V2} and spec.version == "2"
     assert [a.name for a in spec.airframes] == list(AIRFRAMES)
-    assert [c.name for c in spec.controllers] == ["pid", "pid+ftc", "indi"]
+    assert [c.name for c in spec.controllers] == ["pid", "pid+ftc", "indi", "pid+ftc+realloc"]
+    assert spec.controller("pid+ftc+realloc").reallocate == "isolated"
     lag = {r.airframe: dict(r.vehicle)["motor_lag"] for r in spec.runs}
     assert lag == {"paper": False, "crazyflie2x": False, "firefly": True}  # each airframe's own motors
     families = {a: {r.family for r in spec.runs if r.airframe == a} for a in AIRFRAMES}
@@ -96,7 +97,11 @@ def test_v2_flies_three_airframes_with_their_motors_every_family_and_every_rotor
     assert {int(dict(r.axes)["seed"]) for r in spec.runs} == {0, 1, 2}
     per_airframe = Counter(r.airframe for r in spec.runs)
     # 147 cases on a quad (version 1.1's at one onset), 165 on the hexacopter (two more rotors in three families)
-    assert per_airframe == {"paper": 3 * 3 * 147, "crazyflie2x": 3 * 3 * 147, "firefly": 3 * 3 * 165}
+    assert per_airframe == {
+        "paper": 4 * 3 * 147,
+        "crazyflie2x": 4 * 3 * 147,
+        "firefly": 4 * 3 * 165,
+    }  # 4 controllers, 3 seeds
 
 
 def test_v2_scales_magnitudes_in_a_vehicles_units_to_it() -> None:
@@ -114,8 +119,8 @@ def test_v2_scales_magnitudes_in_a_vehicles_units_to_it() -> None:
 def test_quick_v2_keeps_every_family_airframe_and_controller_on_one_seed() -> None:
     full = load_campaign(BENCHMARK_V2)
     quick = parse_campaign(quick_variant(v2_data()))
-    assert quick.name == f"{BENCHMARK_V2}-quick" and len(quick.runs) == 513
-    assert Counter(r.airframe for r in quick.runs) == {"paper": 3 * 55, "crazyflie2x": 3 * 55, "firefly": 3 * 61}
+    assert quick.name == f"{BENCHMARK_V2}-quick" and len(quick.runs) == 684
+    assert Counter(r.airframe for r in quick.runs) == {"paper": 4 * 55, "crazyflie2x": 4 * 55, "firefly": 4 * 61}
     assert {(r.airframe, r.family, r.controller) for r in quick.runs} == {
         (r.airframe, r.family, r.controller) for r in full.runs
     }
