@@ -9,7 +9,8 @@ Subcommands
 ``quadsim train ...``            train a DDPG / TD3 / SAC agent on QuadFault-v0, or PPO / SAC on another id (``--env``)
 ``quadsim evaluate ...``         score PID and a policy on each axis (``quadsim evaluate --help``)
 ``quadsim campaign SPEC --out DIR``  a fault campaign (``quadsim campaign report DIR`` writes its report)
-``quadsim benchmark --out DIR``  the fault-tolerance benchmark quadsim-ftc-v1.1 (``--quick``: a subset)
+``quadsim benchmark --out DIR``  the fault-tolerance benchmark quadsim-ftc-v1.1 (``--quick``: a subset; ``--version 2``:
+                                 three airframes, a leaderboard each)
 ``quadsim validate --out DIR``   MuJoCo vs the paper's equations: plot + summary
 ``quadsim params [--preset P]``  the parameter table with units and sources
 ``quadsim model --out FILE``     write the filled MJCF (open it with ``python -m mujoco.viewer --mjcf FILE``)
