@@ -119,7 +119,8 @@ class ActionMode:
 
     def hooks(self, a: np.ndarray, body_rates: np.ndarray | None = None) -> tuple[dict | None, dict | None]:
         """(override, command) of :meth:`~quadsim.simulation.ClosedLoop.step` for the (N, dim) clipped actions
-        ``a``; ``body_rates`` (N, 3, rad/s) is the gyro for ``thrust_rates``."""
+        ``a`` (an override dict of the axes set, or the (N, 4) command of all four channels); ``body_rates`` (N, 3,
+        rad/s) is the gyro for ``thrust_rates``."""
         if self.name == "axis":
             return {self.axis_index: a[:, 0] * self.accel_limit[self.axis_index]}, None
         if self.name == "virtual_accel":
@@ -127,16 +128,15 @@ class ActionMode:
             return {i: v[:, i] for i in range(4)}, None
         if self.name == "rotors":
             f = hover_map(a, *self.rotor)
-            u = self.mixer.wrench(f) if self.airframe is None else self.airframe.wrench(f)
-            return None, {i: u[:, i] for i in range(4)}
+            return None, self.mixer.wrench(f) if self.airframe is None else self.airframe.wrench(f)
         omega = body_rates
+        u = np.empty((len(a), 4))  # the command of all four channels: the loop's (N, 4) command hook
         if self.inertia_matrix is None:  # the whole command compiled (hover_map and the rate loop)
-            u = np.empty((len(a), 4))
             kernels.thrust_rates(a, self._collective, RATE_LIMIT, RATE_GAIN, self.damping, self.inertia, omega, u)
-            return None, {i: u[:, i] for i in range(4)}
-        thrust = hover_map(a[:, 0], *self.collective)
-        tau = self.rate_loop.torques(a[:, 1:] * RATE_LIMIT, omega)  # tau = J v + omega x (J omega), J a tensor
-        return None, {0: thrust, 1: tau[:, 0], 2: tau[:, 1], 3: tau[:, 2]}
+            return None, u
+        u[:, 0] = hover_map(a[:, 0], *self.collective)
+        u[:, 1:] = self.rate_loop.torques(a[:, 1:] * RATE_LIMIT, omega)  # tau = J v + omega x (J omega), J a tensor
+        return None, u
 
 
 def action_mode(name: str, params: QuadParams | Airframe, axis: str) -> ActionMode:

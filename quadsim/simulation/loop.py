@@ -996,7 +996,7 @@ class ClosedLoop:
         reference: np.ndarray,
         *,
         override: dict[int, np.ndarray | float] | None = None,
-        command: dict[int, np.ndarray | float] | None = None,
+        command: dict[int, np.ndarray | float] | np.ndarray | None = None,
         keep: Sequence[str] | None = None,
     ) -> dict:
         """One control period with set-points ``reference`` ((N, 4) or (4,) for all); returns what was measured
@@ -1005,7 +1005,8 @@ class ClosedLoop:
         ``override`` replaces the controller's virtual acceleration of some channels ({index: v}, index 0-3 of
         [z, phi, theta, psi]; v (N,) or one number; m/s^2 or rad/s^2): the hook through which an agent drives an
         axis. ``command`` replaces channels of the generalised input u after eq (27) ({index: u}, index 0-3 of
-        [T, tau_phi, tau_theta, tau_psi]; N, N m): the hook of an agent that commands thrust or torques (or, through
+        [T, tau_phi, tau_theta, tau_psi]; N, N m; or an (N, 4) array: all four): the hook of an agent that commands
+        thrust or torques (or, through
         :meth:`quadsim.physics.mixer.Mixer.wrench`, the rotor thrusts); FTC input compensation, actuator faults, the
         mixer's saturation and rotor faults act on it as on the controller's. ``keep`` names the signals of
         :data:`RECORDED` to return (default: all; ``()`` for none, the cheapest). Terminated vehicles are not stepped
@@ -1029,7 +1030,7 @@ class ClosedLoop:
         reference: np.ndarray,
         *,
         override: dict[int, np.ndarray | float] | None = None,
-        command: dict[int, np.ndarray | float] | None = None,
+        command: dict[int, np.ndarray | float] | np.ndarray | None = None,
         keep: Sequence[str] | None = None,
     ) -> dict:
         """The first half of :meth:`step` (same arguments and return): everything before the period's physics."""
@@ -1082,7 +1083,9 @@ class ClosedLoop:
                 )
             u_cmd = self._command_input(self.controller.command(r, y_c4, **rates))
         if chain is None:
-            if command:
+            if isinstance(command, np.ndarray):  # all four channels
+                u_cmd = np.array(np.broadcast_to(command, (n, 4)), dtype=float)
+            elif command:
                 u_cmd = u_cmd.copy()
                 for i, value in command.items():
                     u_cmd[:, i] = value
@@ -1177,7 +1180,7 @@ class ClosedLoop:
         else:
             self._ftc_u = self._ftc_f = np.zeros(0, dtype=np.int64)
         self._inverse = next(c for a, c in self.mixer._contiguous if a is self.mixer.inverse)
-        self._no_mask = np.zeros(4, dtype=bool)
+        self._no_mask, self._all_mask = np.zeros(4, dtype=bool), np.ones(4, dtype=bool)
         self._no_values = np.zeros((self.n, 4))
 
     def _setup_end_chain(self) -> None:
@@ -1215,8 +1218,11 @@ class ClosedLoop:
         self._stop_terminated(step, bad)
         return True
 
-    def _hooks(self, hook: dict | None) -> tuple[np.ndarray, np.ndarray]:
-        """(mask (4,), values (N, 4)) of an override or command hook ({index: value}) for the control chain."""
+    def _hooks(self, hook: dict | np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(mask (4,), values (N, 4)) of an override or command hook ({index: value}, or an (N, 4) array of all
+        four) for the control chain."""
+        if isinstance(hook, np.ndarray):
+            return self._all_mask, np.ascontiguousarray(np.broadcast_to(hook, (self.n, 4)), dtype=float)
         if not hook:
             return self._no_mask, self._no_values
         mask, values = np.zeros(4, dtype=bool), np.empty((self.n, 4))
