@@ -12,6 +12,12 @@ from scratch with a fixed seed (``--seed``, default 0):
     at the first evaluation meeting the paper's yaw spec. Success: the fraction of the nine fixed yaw set-points
     that settle to |e| < 0.01 rad within 5 s and stay (the spec is met at 1.0).
 
+DDPG does not reach the yaw spec within 20 s here, and SB3's per-update cost is the limit: ``ddpg-yaw`` (seed 0)
+met the spec at 22 000 env steps after 21 500 gradient steps of batch 64 (one per env step), at 290-340 updates/s
+on one torch thread (64-74 s in ``train()`` alone, 100-115 s of training; stepping the one env took 28-31 s). On
+8 envs with a quarter of the updates (2 of batch 128 per vector step) the updates took 20 s for 24 000 env steps
+and the policy settled 8 of the 9 set-points, not the spec.
+
 Each line: ``recipe``, ``env_id``, ``algo``, ``seed``, ``config`` (every setting), ``env_steps``, ``wall_time_s``
 (training only: **evaluation time excluded**, reported beside it as ``eval_wall_time_s``), ``final_success``,
 ``cpu_time_s`` (``ppo-hover``: the process's CPU time over the same span, all threads: less sensitive to a shared

@@ -37,7 +37,7 @@ number of minibatches per epoch)
     envs (shorter rollouts per env, or fewer rollouts) step the envs faster but learned more slowly per env step
     (0-78 % at 4e5), and [32, 32] networks (updates 30 % cheaper) reached 95 % only at 2e5. The earlier recipe on
     ``airframe="crazyflie2x"`` (seeds 0, 1, 2) reached 100 % success at 4e5, 2.5e5 and 2.5e5 env steps; this one
-    was not measured there (``--total-steps`` lengthens it).
+    reached 100 % there at 1.76e5 (seed 0; ``--total-steps`` lengthens it).
 
 Evaluation
 ----------
