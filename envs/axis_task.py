@@ -78,7 +78,7 @@ from quadsim.envs.observation_modes import (
     state_parts,
     state_values,
 )
-from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, reward_terms
+from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, reward_and_terms
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
 from quadsim.physics.airframe import Airframe
@@ -736,7 +736,7 @@ class AxisTask:
         e = self._error(y_obs)
         finite = np.isfinite(e) & np.isfinite(y_obs)
         raw_integral = np.where(finite, self.integral + e * self.agent_dt, self.integral)
-        self.integral = np.clip(raw_integral, -self.integral_limit, self.integral_limit)
+        self.integral = np.minimum(np.maximum(raw_integral, -self.integral_limit), self.integral_limit)  # np.clip's
         core = core_clipped = None
         if self.observation in ("measurement", "estimate"):
             core, core_clipped = self._observe(y_obs, e)
@@ -760,7 +760,7 @@ class AxisTask:
                                    norms)  # fmt: skip
             distance = norms[:, 0]
             in_tolerance = distance < self.success_band
-            terms = reward_terms(norms, clipped)
+            reward, terms = reward_and_terms(norms, clipped)
             self._error_sum += np.where(np.isfinite(distance), distance, 0.0)
             if self.task_name == "trajectory":
                 success = ended & (self._error_sum / np.maximum(self.steps, 1) < self.success_band)
@@ -780,14 +780,14 @@ class AxisTask:
             band = self.tolerance if self.task_name == "setpoint" else self.success_band
             success = ended & finite & (np.abs(np.where(finite, e, np.inf)) < band)
             error = np.where(finite, e, np.nan)
-        reward = sum(terms.values())
+            reward = sum(terms.values())
         info = {
             "setpoint": self.setpoint.copy(),
             "error": error,
             "in_tolerance": in_tolerance,
             "is_success": success,
             "reward_terms": terms,
-            "action_clipped": np.any(clipped != actions, axis=1),
+            "action_clipped": (clipped != actions).any(axis=1),
             "integral_clipped": raw_integral != self.integral,
             "observation_clipped": obs_clipped & finite,
             "saturated_periods": saturated,

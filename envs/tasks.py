@@ -39,7 +39,10 @@ import numpy as np
 
 from quadsim import kernels
 
-__all__ = ["POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "reward_terms", "row_norms"]
+__all__ = [
+    "POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "reward_and_terms", "reward_terms",
+    "row_norms",
+]  # fmt: skip
 
 TASKS = ("setpoint", "hover", "trajectory", "fault_recovery")
 #: The tasks whose target is a position (fault_recovery only off the axis mode).
@@ -125,16 +128,27 @@ def reward_terms(norms: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]
         action -0.1 mean(a^2)
 
     (one ``np.tanh`` over the three columns: NumPy's tanh of an element does not depend on the array around it)."""
+    return reward_and_terms(norms, action)[1]
+
+
+def reward_and_terms(norms: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(reward (N,), :func:`reward_terms`): the terms and their sum in the order of ``sum(terms.values())``, the
+    tanh in NumPy and the rest compiled (:func:`quadsim.kernels.position_terms`) for actions of fewer than eight
+    entries (NumPy's row sums add those in index order)."""
     n = len(norms)
     t = np.tanh(norms / _REWARD_SCALES)
-    return {
-        "alive": np.full(n, 2.0),
-        "position": -t[:, 0],
-        "velocity": -0.5 * t[:, 1],
-        "rates": -0.2 * t[:, 2],
+    action = np.asarray(action, dtype=float)
+    if action.ndim == 2 and 0 < action.shape[1] < 8:
+        terms, reward = np.empty((n, 5)), np.empty(n)
+        kernels.position_terms(t, np.ascontiguousarray(action), terms, reward)
+        return reward, dict(zip(_TERMS, terms.T, strict=True))
+    out = {
+        "alive": np.full(n, 2.0), "position": -t[:, 0], "velocity": -0.5 * t[:, 1], "rates": -0.2 * t[:, 2],
         "action": -0.1 * (np.add.reduce(action**2, axis=1) / action.shape[1]),  # np.mean's sum and division
-    }
+    }  # fmt: skip
+    return sum(out.values()), out
 
 
+_TERMS = ("alive", "position", "velocity", "rates", "action")
 #: The norms' scales inside tanh (m, m/s, rad/s): x / 1.0 is x, bit for bit.
 _REWARD_SCALES = np.array([0.5, 1.0, 2.0])

@@ -39,6 +39,7 @@ __all__ = [
     "output_filter",
     "pid_update",
     "position_norms",
+    "position_terms",
     "rate_torques",
     "row_norms",
     "saturate",
@@ -586,6 +587,28 @@ def end_chain(
     for i in range(k.shape[0]):
         k[i] += 1
     return termination(qpos, qvel, start, fly_away3, limited, crash_height, non_finite, crash, flip, away)
+
+
+@numba.njit(cache=True)
+def position_terms(t, action, terms, reward) -> None:
+    """The position tasks' reward terms and their sum, row by row, from ``t`` (N, 3) = tanh of the scaled norms
+    (NumPy's tanh: ``quadsim.envs.tasks.reward_terms``) and the clipped actions ``action`` (N, dim < 8)::
+
+        terms = [2, -t_0, -0.5 t_1, -0.2 t_2, -0.1 (a_0^2 + a_1^2 + ...) / dim]   (the sum in index order)
+        reward = (((2 - t_0) - 0.5 t_1) - 0.2 t_2) + action term
+
+    (the arithmetic and order of the NumPy terms and of ``sum(terms.values())``)."""
+    dim = action.shape[1]
+    for i in range(t.shape[0]):
+        s = action[i, 0] * action[i, 0]
+        for j in range(1, dim):
+            s += action[i, j] * action[i, j]
+        terms[i, 0] = 2.0
+        terms[i, 1] = -t[i, 0]
+        terms[i, 2] = -0.5 * t[i, 1]
+        terms[i, 3] = -0.2 * t[i, 2]
+        terms[i, 4] = -0.1 * (s / dim)
+        reward[i] = (((terms[i, 0] + terms[i, 1]) + terms[i, 2]) + terms[i, 3]) + terms[i, 4]
 
 
 _EMPTY = np.empty(0)

@@ -448,3 +448,18 @@ def test_fault_layer_is_the_banks_numpy_layer() -> None:
     ref[index] = np.where(active, new, cur)
     _same(flat, ref)
     _same(held_k, held_n)
+
+
+@pytest.mark.parametrize("dim", [1, 4, 6])
+def test_position_terms_are_the_numpy_terms_and_their_sum(dim: int) -> None:
+    """The position tasks' terms and reward against the NumPy terms and ``sum(terms.values())``."""
+    rng = np.random.default_rng(14 + dim)
+    n = 20_000
+    t = np.tanh(rng.exponential(size=(n, 3)))
+    action = rng.uniform(-1, 1, size=(n, dim))
+    terms, reward = np.empty((n, 5)), np.empty(n)
+    kernels.position_terms(t, action, terms, reward)
+    ref = {"alive": np.full(n, 2.0), "position": -t[:, 0], "velocity": -0.5 * t[:, 1], "rates": -0.2 * t[:, 2],
+           "action": -0.1 * np.mean(action**2, axis=1)}  # fmt: skip
+    _same(terms, np.column_stack(list(ref.values())))
+    _same(reward, sum(ref.values()))
