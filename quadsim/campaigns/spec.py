@@ -98,6 +98,7 @@ from quadsim.physics.airframe import Airframe
 from quadsim.physics.model import DEFAULT_PHYSICS_DT, HOVER_HEIGHT
 from quadsim.physics.params import QuadParams
 from quadsim.simulation.disturbances import DEFAULT_SENSOR_NOISE_STD, wind_from_config
+from quadsim.simulation.isolation import DEFAULT_THRESHOLDS
 from quadsim.simulation.loop import FLY_AWAY, REALLOCATE, SimulationConfig
 from quadsim.simulation.scenario import vehicle_airframe
 from quadsim.simulation.schema import check_keys, load_document, prefixed, shipped_documents
@@ -170,15 +171,9 @@ VEHICLE_COLUMNS = ("airframe", "motor_lag", "reallocate")
 #: Most runs a campaign file may expand to (and points a grid or a sample may hold): a typo such as
 #: ``samples = 100000000`` is an error, not an expansion that fills the memory.
 MAX_RUNS = 1_000_000
-#: Default detection thresholds on the trailing 0.2-s mean of |f_hat| (N, N m, m, rad). Above what a healthy flight
-#: of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of about 2: at most 0.24 N on
-#: T (the turbulence's vertical drag, which the observer rightly sees as a thrust disturbance), 0.015 / 0.015 /
-#: 0.046 N m on tau_phi / tau_theta / tau_psi (sensor noise through the observer: psi's is the largest, 0.008 rad),
-#: over the 12 healthy flights of quadsim-ftc-v1 with an observer (3 seeds x 4 controllers).
-DEFAULT_DETECTION = {
-    "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.1, "z": 0.05, "phi": 0.02, "theta": 0.02,
-    "psi": 0.02,
-}  # fmt: skip
+#: Default detection thresholds on the trailing 0.2-s mean of |f_hat| (N, N m, m, rad): the isolator's
+#: (:data:`quadsim.simulation.isolation.DEFAULT_THRESHOLDS`, where their measurement is).
+DEFAULT_DETECTION = dict(DEFAULT_THRESHOLDS)
 DEFAULT_BAND = {"z": 0.1, "phi": 0.05, "theta": 0.05, "psi": 0.05}
 
 

@@ -67,8 +67,13 @@ __all__ = [
 ISOLATION_HOLD = 0.3
 #: The actuator channels, in the rows of the effectiveness matrix B: [T, tau_phi, tau_theta, tau_psi].
 ACTUATOR_CHANNELS = ("T", "tau_phi", "tau_theta", "tau_psi")
-#: Detection thresholds (channel units: N, N m, m, rad) of an isolator that is given none: the campaigns' defaults
-#: (:data:`quadsim.campaigns.spec.DEFAULT_DETECTION`, whose measurement they are).
+#: Detection thresholds (channel units: N, N m, m, rad) of an isolator that is given none, and the campaigns' default
+#: ``[metrics] detection`` (:data:`quadsim.campaigns.spec.DEFAULT_DETECTION`), on the trailing 0.2-s mean of |f_hat|.
+#: Above what a healthy flight of the benchmark (default attitude noise, Dryden W20 = 3 m/s) shows, with a margin of
+#: about 2: at most 0.24 N on T (the turbulence's vertical drag, which the observer rightly sees as a thrust
+#: disturbance), 0.015 / 0.015 / 0.046 N m on tau_phi / tau_theta / tau_psi (sensor noise through the observer: psi's
+#: is the largest, 0.008 rad), over the 12 healthy flights of quadsim-ftc-v1 with an observer (3 seeds x 4
+#: controllers).
 DEFAULT_THRESHOLDS = {
     "T": 0.4, "tau_phi": 0.03, "tau_theta": 0.03, "tau_psi": 0.1, "z": 0.05, "phi": 0.02, "theta": 0.02,
     "psi": 0.02,
