@@ -258,7 +258,10 @@ def test_a_controller_that_reallocates_on_isolation_keeps_the_firefly_flying(tmp
     refused naming the key."""
     data = base(
         flight={"airframe": "firefly", "duration": 4.0},
-        controllers=["pid+ftc", {"name": "pid+ftc+realloc", "controller": "pid", "ftc": True, "reallocate": "isolated"}],
+        controllers=[
+            "pid+ftc",
+            {"name": "pid+ftc+realloc", "controller": "pid", "ftc": True, "reallocate": "isolated"},
+        ],
         faults=[{"name": "rotor-off", "kind": "rotor_off", "target": "rotor1", "onset": 1.0}],
         axes={"seed": [0]},
     )
@@ -269,5 +272,5 @@ def test_a_controller_that_reallocates_on_isolation_keeps_the_firefly_flying(tmp
     bad = {"name": "x", "controller": "pid", "ftc": True, "reallocate": "sometimes"}
     with pytest.raises(ValueError, match=r"reallocate: must be one of \['isolated', 'oracle'\]"):
         parse_campaign({**data, "controllers": [bad]})
-    with pytest.raises(ValueError, match="reallocate = 'isolated' .* needs observer = true"):
+    with pytest.raises(ValueError, match=r"reallocate = 'isolated' .* needs observer = true"):
         parse_campaign({**data, "controllers": [{"name": "x", "controller": "pid", "reallocate": "isolated"}]})

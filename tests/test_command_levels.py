@@ -78,7 +78,7 @@ def test_levels_are_declared_and_checked():
         def reset(self, ids=None):
             pass
 
-    with pytest.raises(ValueError, match="lacks reset.*command"):
+    with pytest.raises(ValueError, match=r"lacks reset.*command"):
         ClosedLoop(SimulationConfig(duration=1.0), controller=NoCommand())
     with pytest.raises(ValueError, match="name must be one of"):
         accepts(RatesHover(1.0), "wind")
