@@ -52,6 +52,7 @@ __all__ = [
     "PolicyLoadError",
     "action_scale",
     "check_policy_archive",
+    "check_policy_file",
     "load_policy",
     "trained_axis_of",
     "trained_observation_of",
@@ -192,6 +193,22 @@ def _algorithm_of(path: Path) -> str:
 SB3_MEMBERS = ("data", "policy.pth")
 
 
+def check_policy_file(path: str | Path) -> Path:
+    """``path`` as a Path once checked before anything in it is unpickled: against the digest list beside it where
+    there is one (a shipped policy that is not the shipped file) and as a whole SB3 archive
+    (:func:`check_policy_archive`); PolicyLoadError naming the file otherwise."""
+    from quadsim.assets import PolicyDigestError, check_policy_digest
+
+    path = Path(path)
+    if path.is_file():
+        try:
+            check_policy_digest(path)
+        except PolicyDigestError as exc:
+            raise PolicyLoadError(str(exc)) from None
+    check_policy_archive(path)
+    return path
+
+
 def check_policy_archive(path: str | os.PathLike) -> None:
     """Check that ``path`` is a whole stable-baselines3 model archive, without loading torch weights.
 
@@ -263,15 +280,7 @@ def load_policy(path: str | os.PathLike, *, algo: str | None = None) -> Any:
         (:func:`check_policy_archive`), cannot be loaded, or its spaces are not those of ``QuadFault-v0``
         (observation of shape (3,), action of shape (1,)). The message names the path.
     """
-    from quadsim.assets import PolicyDigestError, check_policy_digest
-
-    path = Path(path)
-    if path.is_file():
-        try:
-            check_policy_digest(path)
-        except PolicyDigestError as exc:
-            raise PolicyLoadError(str(exc)) from None
-    check_policy_archive(path)
+    path = check_policy_file(path)
     try:
         name = algo or _algorithm_of(path)
         cls = ALGORITHMS[name]

@@ -139,18 +139,11 @@ def load_env_policy(path: str | os.PathLike, *, algo: str) -> Any:
     """
     import stable_baselines3 as sb3
 
-    from quadsim.agents.ddpg import PREDICTION_ONLY_OBJECTS, PolicyLoadError, check_policy_archive
-    from quadsim.assets import PolicyDigestError, check_policy_digest
+    from quadsim.agents.ddpg import PREDICTION_ONLY_OBJECTS, PolicyLoadError, check_policy_file
 
     if algo not in ENV_POLICY_ALGOS:
         raise ValueError(f"algo: must be one of {list(ENV_POLICY_ALGOS)}, got {algo!r}")
-    path = Path(path)
-    if path.is_file():
-        try:
-            check_policy_digest(path)
-        except PolicyDigestError as exc:
-            raise PolicyLoadError(str(exc)) from None
-    check_policy_archive(path)
+    path = check_policy_file(path)
     with zipfile.ZipFile(path) as archive:
         data = json.loads(archive.read("data"))
     module = str(data.get("policy_class", {}).get("__module__", "")) if isinstance(data, dict) else ""
