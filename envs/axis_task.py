@@ -74,11 +74,10 @@ from quadsim.envs.observation_modes import (
     ObservationLayout,
     sensors_parts,
     sensors_values,
-    state_array,
+    state_observation,
     state_parts,
-    state_values,
 )
-from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, reward_and_terms
+from quadsim.envs.tasks import TASKS, TRAJECTORIES, TaskTargets, position_target, reward_and_terms
 from quadsim.faults import FaultSchedule, FaultSpec, preset
 from quadsim.faults.sampling import FaultDistribution, RotorFaultDistribution
 from quadsim.physics.airframe import Airframe
@@ -522,10 +521,7 @@ class AxisTask:
         """(p*, v*, [phi*, theta*, psi*]) of every env now, (N, 3) each (m, m/s, rad): the position task's target,
         or on a set-point task the start's x, y at the set-point height, at rest, at the set-point attitude."""
         if self.position_task:
-            p_star, v_star, psi_star = self.targets.at(self.loop.t)
-            attitude = np.zeros((self.n, 3))  # level, at the target's heading
-            attitude[:, 2] = psi_star
-            return p_star, v_star, attitude
+            return position_target(self.targets, self.loop.t)
         r = self.reference()
         p_star = self.loop.plant.home.copy()
         p_star[:, 2] = r[:, 0]
@@ -551,23 +547,13 @@ class AxisTask:
         if self.layout.names == ["axis"]:  # the paper's observation: clipped in _observe
             return core, no_flags if core_clipped is None else core_clipped
         loop, values = self.loop, {}
-        if core is None and self.observation == "state" and self.attitude == "quaternion":
-            # the whole state part compiled into one float64 array, the optional parts after it, then one clip
+        if core is None and self.observation == "state":  # the state observation (one function with the campaigns')
             plant = loop.plant
-            obs = np.empty((self.n, len(self.layout.bound)))
-            state_array(plant.qpos, plant.qvel, plant.home, target, obs)
-            if "fault_estimates" in self.layout.slices:
-                obs[:, self.layout.slices["fault_estimates"]] = loop.f_hat[:, :4]
-            if "last_action" in self.layout.slices:
-                obs[:, self.layout.slices["last_action"]] = self.last_action
-            obs, clipped = self.layout.clip(obs)
+            obs, clipped = state_observation(self.layout, self.attitude, plant.qpos, plant.qvel, plant.home, target,
+                                             loop.f_hat, self.last_action)  # fmt: skip
             return obs, clipped if core_clipped is None else clipped | core_clipped
         if core is not None:
             values["axis"] = core
-        elif self.observation == "state":
-            plant = loop.plant
-            values.update(state_values(plant.qpos[:, :7], plant.qvel[:, :6], plant.home, target,
-                                       self.attitude))  # fmt: skip
         else:
             p_star, _, att_star = target
             reference = np.column_stack([p_star[:, 2], att_star])  # [z, phi, theta, psi]: :meth:`reference`

@@ -38,7 +38,8 @@ from quadsim.physics.rotations import euler_from_quat, quat_wxyz_to_xyzw, wrap_a
 from quadsim.simulation import FLY_AWAY
 
 __all__ = [
-    "ATTITUDES", "BOUNDS", "OBSERVATIONS", "ObservationLayout", "sensors_parts", "state_array", "state_parts",
+    "ATTITUDES", "BOUNDS", "OBSERVATIONS", "ObservationLayout", "sensors_parts", "state_array", "state_observation",
+    "state_parts",
 ]  # fmt: skip
 
 OBSERVATIONS = ("paper", "measurement", "estimate", "state", "sensors")
@@ -123,6 +124,34 @@ def state_values(
         "position_error": p_star - qpos[:, 0:3], "velocity_error": v_star - qvel[:, 0:3],
         "attitude_error": wrap_angle(att_star - euler_from_quat(quat)),
     }  # fmt: skip
+
+
+def state_observation(
+    layout: ObservationLayout, attitude: str, qpos: np.ndarray, qvel: np.ndarray, home: np.ndarray,
+    targets: tuple[np.ndarray, np.ndarray, np.ndarray], fault_estimates: np.ndarray | None = None,
+    last_action: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The ``state`` observation of ``layout`` (N, D) float32 and its (N,) clipped flags: the state parts
+    (:func:`state_parts` with ``attitude``) from the plant's qpos (N, >= 7) and qvel (N, >= 6), the start ``home``
+    and the ``targets`` (p*, v*, [phi*, theta*, psi*]), then the optional parts the layout has (the observer's
+    fault estimates (N, 4), the last action), clipped to their bounds. The envs' observation and the campaigns'
+    policies' (:mod:`quadsim.campaigns.policy_controller`): one function for both. The quaternion attitude is
+    compiled into one array and one clip (:func:`state_array`, :meth:`ObservationLayout.clip`)."""
+    slices = layout.slices
+    if attitude == "quaternion":
+        obs = np.empty((len(qpos), len(layout.bound)))
+        state_array(qpos, qvel, home, targets, obs)
+        if "fault_estimates" in slices:
+            obs[:, slices["fault_estimates"]] = fault_estimates[:, :4]
+        if "last_action" in slices:
+            obs[:, slices["last_action"]] = last_action
+        return layout.clip(obs)
+    values = state_values(qpos[:, :7], qvel[:, :6], home, targets, attitude)
+    if "fault_estimates" in slices:
+        values["fault_estimates"] = fault_estimates[:, :4]
+    if "last_action" in slices:
+        values["last_action"] = last_action
+    return layout.assemble(values)
 
 
 def state_array(

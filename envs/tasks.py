@@ -40,8 +40,8 @@ import numpy as np
 from quadsim import kernels
 
 __all__ = [
-    "POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "reward_and_terms", "reward_terms",
-    "row_norms",
+    "POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "position_target",
+    "reward_and_terms", "reward_terms", "row_norms",
 ]  # fmt: skip
 
 TASKS = ("setpoint", "hover", "trajectory", "fault_recovery")
@@ -101,6 +101,15 @@ class TaskTargets:
             rel = (self.amplitude * (np.sin(arg) - np.sin(self.phase))).sum(axis=2)
             vel = (self.amplitude * self.frequency * np.cos(arg)).sum(axis=2)
         return self.home + rel, vel, np.zeros(n)
+
+
+def position_target(targets: TaskTargets, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(p*, v*, [phi*, theta*, psi*]) of a position task at the (N,) times ``t`` (s): ``targets``' point and
+    velocity (m, m/s) and a level attitude at its heading (rad), (N, 3) each."""
+    p_star, v_star, psi_star = targets.at(t)
+    attitude = np.zeros((len(p_star), 3))
+    attitude[:, 2] = psi_star
+    return p_star, v_star, attitude
 
 
 def row_norms(x: np.ndarray) -> np.ndarray:

@@ -263,15 +263,14 @@ class EnvPolicyController:
 
     def _target(self, reference: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(p*, v*, [phi*, theta*, psi*]) of every vehicle at times ``t``: AxisTask.target_state's."""
-        from quadsim.envs.tasks import TaskTargets
+        from quadsim.envs.tasks import TaskTargets, position_target
 
         n = len(t)
         if self.position_task:
             if self.targets is None or len(self.targets.home) != n:
                 self.targets = TaskTargets(self.task_name, self.home, **self._target_keywords)
             self.targets.home = self.home
-            p_star, v_star, psi_star = self.targets.at(t)
-            return p_star, v_star, np.stack([np.zeros(n), np.zeros(n), psi_star], axis=1)
+            return position_target(self.targets, t)
         p_star = self.home.copy()
         p_star[:, 2] = reference[:, 0]
         return p_star, np.zeros((n, 3)), np.array(reference[:, 1:], dtype=float)
@@ -286,7 +285,7 @@ class EnvPolicyController:
         loop). Every ``agent_dt`` of a vehicle its policy sees the env's observation and its action is held.
         """
         from quadsim.envs.action_modes import hover_map
-        from quadsim.envs.observation_modes import state_array, state_values
+        from quadsim.envs.observation_modes import state_observation
 
         state = np.asarray(state, dtype=float)
         n = len(state)
@@ -300,22 +299,9 @@ class EnvPolicyController:
             t = self._k * self.control_dt
             qpos, qvel = np.ascontiguousarray(state[:, 0:7]), np.ascontiguousarray(state[:, 7:13])
             target = self._target(np.atleast_2d(reference), t)
-            slices = self.layout.slices
-            if self.attitude == "quaternion":  # as AxisTask._observation: the compiled state part, then one clip
-                raw = np.empty((n, len(self.layout.bound)))
-                state_array(qpos, qvel, self.home, target, raw)
-                if "fault_estimates" in slices:
-                    raw[:, slices["fault_estimates"]] = fault_estimates[:, :4]
-                if "last_action" in slices:
-                    raw[:, slices["last_action"]] = self.action
-                obs, _ = self.layout.clip(raw)
-            else:
-                values = state_values(qpos, qvel, self.home, target, self.attitude)
-                if "fault_estimates" in slices:
-                    values["fault_estimates"] = fault_estimates[:, :4]
-                if "last_action" in slices:
-                    values["last_action"] = self.action
-                obs, _ = self.layout.assemble(values)
+            # the env's own observation function (envs.observation_modes.state_observation, as AxisTask builds it)
+            obs, _ = state_observation(self.layout, self.attitude, qpos, qvel, self.home, target,
+                                       np.asarray(fault_estimates, dtype=float), self.action)  # fmt: skip
             for i in np.nonzero(due)[0]:  # one vehicle a call (module docstring)
                 action, _ = self.model.predict(obs[i : i + 1], deterministic=True)
                 self.action[i] = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
