@@ -24,6 +24,7 @@ simulation loop keeps noise off unless a scenario asks for it.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -597,45 +598,11 @@ class DrydenTurbulence:
                 f"got {dt!r}"
             )
 
-        # Realise the unit-intensity forms (sigma = 1); the output matrix carries sigma_i.
-        blocks_a, blocks_b, blocks_c = [], [], []
-        for i in range(3):
-            num, den = self._form(i, 1.0)
-            ss_c = scipy.signal.tf2ss(num, den)
-            ad, bd, cd, _dd, _ = scipy.signal.cont2discrete(ss_c, self.dt, method="zoh")
-            blocks_a.append(ad)
-            blocks_b.append(bd)
-            blocks_c.append(cd)
-        self._ad = scipy.linalg.block_diag(*blocks_a)
-        self._bd = scipy.linalg.block_diag(*blocks_b)
-        c_mat = scipy.linalg.block_diag(*blocks_c)
-        # stationary state covariance under noise of variance 1/dt per channel
-        p = scipy.linalg.solve_discrete_lyapunov(self._ad, self._bd @ self._bd.T / self.dt)
-        p = 0.5 * (p + p.T)
-        var = np.einsum("ij,jk,ik->i", c_mat, p, c_mat)
-        corr = 1.0 / var
-        self.variance_correction = corr
-        self._c = c_mat * (self.sigma * np.sqrt(corr))[:, None]
-        evals, evecs = np.linalg.eigh(p)
-        self._p_sqrt = evecs * np.sqrt(np.clip(evals, 0.0, None))
+        # The discrete model and its block evaluation depend on (config, dt) alone: designed once per process for
+        # every turbulence of the same settings (a campaign's flights share them), read-only, the same arrays.
+        (self._ad, self._bd, self._c, self.variance_correction, self._p_sqrt, self._c_pow, self._ad_n, self._g,
+         self._tf) = _dryden_design(config, self.dt)  # fmt: skip
         self._noise_scale = 1.0 / math.sqrt(self.dt)
-
-        # Block evaluation of the same recursion (x_{k+1} = Ad x_k + Bd n_k, y_k = C x_k), BLOCK samples at a time:
-        # y_{s+j} = C Ad^j x_s + (forced response, scipy.signal.lfilter of each axis' discrete transfer function),
-        # x_{s+N} = Ad^N x_s + sum_i Ad^(N-1-i) Bd n_{s+i}.
-        n_blk = self._BLOCK
-        powers = [np.eye(self._ad.shape[0])]
-        for _ in range(n_blk):
-            powers.append(self._ad @ powers[-1])
-        self._c_pow = np.stack([self._c @ a for a in powers[:n_blk]])  # (N, 3, ns)
-        self._ad_n = powers[n_blk]
-        self._g = np.stack([powers[n_blk - 1 - i] @ self._bd for i in range(n_blk)])  # (N, ns, 3)
-        self._tf = []
-        offsets = np.cumsum([0] + [a.shape[0] for a in blocks_a])
-        for i in range(3):
-            sl = slice(offsets[i], offsets[i + 1])
-            b, a = scipy.signal.ss2tf(self._ad[sl, sl], self._bd[sl, i : i + 1], self._c[i : i + 1, sl], 0.0)
-            self._tf.append((b[0], a))
         self.reset(seed)
 
     @property
@@ -654,11 +621,7 @@ class DrydenTurbulence:
         return self._form(axis, self.sigma[axis])
 
     def _form(self, axis: int, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-        tau = self.scale_length[axis] / self.airspeed
-        if axis == 0:
-            return np.array([sigma * math.sqrt(2 * tau)]), np.array([tau, 1.0])
-        gain = sigma * math.sqrt(tau)
-        return gain * np.array([math.sqrt(3.0) * tau, 1.0]), np.array([tau * tau, 2 * tau, 1.0])
+        return _dryden_form(self.config, axis, sigma)
 
     def reset(self, seed: int | np.random.SeedSequence | None = None) -> None:
         """Reseed the noise, draw the initial state from the stationary distribution, restart at k = 0."""
@@ -727,6 +690,65 @@ _KIND_KEYS: dict[str, tuple[str, ...]] = {
     "none": (),
 }
 _REQUIRED: dict[str, tuple[str, ...]] = {"constant": ("velocity",), "gust": ("amplitude", "onset", "duration")}
+
+
+@functools.lru_cache(maxsize=32)
+def _dryden_design(config: DrydenConfig, dt: float) -> tuple:
+    """The discrete Dryden model of ``config`` at ``dt`` and its block evaluation (DrydenTurbulence's docstring):
+    (Ad, Bd, C, variance correction, stationary covariance's square root, C Ad^j for a block, Ad^N, the block's
+    input gains, the per-axis discrete transfer functions), every array read-only."""
+    # Realise the unit-intensity forms (sigma = 1); the output matrix carries sigma_i.
+    blocks_a, blocks_b, blocks_c = [], [], []
+    for i in range(3):
+        num, den = _dryden_form(config, i, 1.0)
+        ss_c = scipy.signal.tf2ss(num, den)
+        ad, bd, cd, _dd, _ = scipy.signal.cont2discrete(ss_c, dt, method="zoh")
+        blocks_a.append(ad)
+        blocks_b.append(bd)
+        blocks_c.append(cd)
+    ad = scipy.linalg.block_diag(*blocks_a)
+    bd = scipy.linalg.block_diag(*blocks_b)
+    c_mat = scipy.linalg.block_diag(*blocks_c)
+    # stationary state covariance under noise of variance 1/dt per channel
+    p = scipy.linalg.solve_discrete_lyapunov(ad, bd @ bd.T / dt)
+    p = 0.5 * (p + p.T)
+    var = np.einsum("ij,jk,ik->i", c_mat, p, c_mat)
+    corr = 1.0 / var
+    variance_correction = corr
+    c = c_mat * (config.intensities * np.sqrt(corr))[:, None]
+    evals, evecs = np.linalg.eigh(p)
+    p_sqrt = evecs * np.sqrt(np.clip(evals, 0.0, None))
+
+    # Block evaluation of the same recursion (x_{k+1} = Ad x_k + Bd n_k, y_k = C x_k), BLOCK samples at a time:
+    # y_{s+j} = C Ad^j x_s + (forced response, scipy.signal.lfilter of each axis' discrete transfer function),
+    # x_{s+N} = Ad^N x_s + sum_i Ad^(N-1-i) Bd n_{s+i}.
+    n_blk = DrydenTurbulence._BLOCK
+    powers = [np.eye(ad.shape[0])]
+    for _ in range(n_blk):
+        powers.append(ad @ powers[-1])
+    c_pow = np.stack([c @ a for a in powers[:n_blk]])  # (N, 3, ns)
+    ad_n = powers[n_blk]
+    g = np.stack([powers[n_blk - 1 - i] @ bd for i in range(n_blk)])  # (N, ns, 3)
+    tf = []
+    offsets = np.cumsum([0] + [a.shape[0] for a in blocks_a])
+    for i in range(3):
+        sl = slice(offsets[i], offsets[i + 1])
+        b, a = scipy.signal.ss2tf(ad[sl, sl], bd[sl, i : i + 1], c[i : i + 1, sl], 0.0)
+        tf.append((b[0], a))
+    arrays = (ad, bd, c, variance_correction, p_sqrt, c_pow, ad_n, g)
+    for a in arrays:
+        a.flags.writeable = False
+    return (*arrays, tuple(tf))
+
+
+def _dryden_form(config: DrydenConfig, axis: int, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator (descending powers of s) of the continuous shaping filter of ``axis`` with
+    intensity ``sigma`` (DrydenTurbulence's docstring)."""
+    tau = config.scale_lengths[axis] / config.speed
+    if axis == 0:
+        return np.array([sigma * math.sqrt(2 * tau)]), np.array([tau, 1.0])
+    gain = sigma * math.sqrt(tau)
+    return gain * np.array([math.sqrt(3.0) * tau, 1.0]), np.array([tau * tau, 2 * tau, 1.0])
 
 
 def _one(mapping: Any, path: str, dt: float, seed: int | None) -> WindModel | None:
