@@ -307,8 +307,14 @@ class PID:
             self._allocate(shape)
         if self.integral.shape != shape:
             return None
-        return (*self._flat_gains, self.dt, self.integral.reshape(-1), self.rate.reshape(-1), self._last.reshape(-1),
-                self._started.reshape(-1))  # fmt: skip
+        state = (self.integral, self.rate, self._last, self._started)
+        views = self.__dict__.get("_kernel_views")
+        # the views of last time while they are views of this state (a reset or a copy of the PID makes new arrays,
+        # and a copied view is no view: both take new ones)
+        if views is None or any(v.base is not a for v, a in zip(views[-4:], state, strict=True)):
+            views = (*self._flat_gains, self.dt, *(a.reshape(-1) for a in state))
+            self._kernel_views = views
+        return views
 
     def _allocate(self, measurement_shape: tuple[int, ...]) -> None:
         """The state (zeros, not started; C-contiguous, updated in place through flat views) in the shape of

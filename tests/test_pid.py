@@ -108,3 +108,33 @@ def test_step_responses_meet_the_specs(params, axis):
     assert r.settling_time_s <= max_settling
     assert abs(r.steady_state_error) <= 1e-3 * abs(r.step)
     assert r.saturated_periods == 0
+
+
+def test_kernel_arrays_are_views_of_this_pids_state_after_copies_and_resets():
+    """What the closed loop's compiled chain updates is the PID's own state: its kernel views write into it, a
+    deep copy's into the copy's (not the original's), and after a reset into the new state."""
+    import copy
+
+    from quadsim import kernels
+    from quadsim.physics.params import QuadParams
+
+    pid = AttitudeAltitudePID(QuadParams.preset("paper"), 0.01, n=2).pid
+    shape = (2, 4)
+
+    def run(p, y):
+        arrays = p.kernel_arrays(shape)
+        out, sat = np.empty(8), np.empty(8, dtype=bool)
+        empty = np.empty(0)
+        kernels.pid_update(np.zeros(8), np.full(8, y), empty, False, *arrays, out, sat)
+        return out
+
+    run(pid, 0.01)
+    twin = copy.deepcopy(pid)
+    run(twin, 0.03)
+    assert np.all(pid._last == 0.01) and np.all(twin._last == 0.03)  # the copy's update left the original alone
+    run(pid, 0.03)
+    for name in ("integral", "rate", "_last", "_started"):  # the same update on each: the same state
+        np.testing.assert_array_equal(getattr(pid, name), getattr(twin, name))
+    pid.reset()
+    run(pid, 0.02)
+    assert pid.integral.shape == shape and np.all(pid._last == 0.02) and np.all(pid._started)

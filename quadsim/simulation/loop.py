@@ -705,7 +705,9 @@ class ClosedLoop:
         self._faults_in = accepts(self.controller, "fault_estimates")  # the observer's actuator estimates (N, 4)
         #: The rate loop of a thrust_rates controller (quadsim.control.rate_loop), None for the other levels.
         self.rate_loop = RateLoop([c.body for c in configs]) if self.command_level == "thrust_rates" else None
-        self._termination_masks = np.empty((4, n), dtype=bool)  # non-finite, crash, flip, away: _terminate's
+        # non-finite, crash, flip, away: _terminate's (4, N) masks, and their rows as views, taken once
+        self._termination_masks = np.empty((4, n), dtype=bool)
+        self._termination_rows = tuple(self._termination_masks)
         self.schedules = [c.faults or FaultSchedule(()) for c in configs]
         self.faults = FaultBank(self.schedules)
         #: Width of the measured vector: the paper's four outputs, or all eight when any vehicle flies more sensors.
@@ -1205,7 +1207,7 @@ class ClosedLoop:
             return False
         update, xi, u_trim, no = arrays if g else (_NO_MATRIX, _NO_MATRIX, _NO_VECTOR, 0)
         xi_out = np.empty(xi.shape)
-        non_finite, crash, flip, away = self._termination_masks
+        non_finite, crash, flip, away = self._termination_rows
         bad = kernels.end_chain(bool(g), update, xi, np.ascontiguousarray(u), u_trim, np.ascontiguousarray(y_f),
                                 xi_out, no, self.f_hat, self._end_columns, self.k, self.plant.qpos, self.plant.qvel,
                                 self._start, self._fly_away3, self._limited, CRASH_HEIGHT, non_finite, crash, flip,
@@ -1222,6 +1224,8 @@ class ClosedLoop:
         """(mask (4,), values (N, 4)) of an override or command hook ({index: value}, or an (N, 4) array of all
         four) for the control chain."""
         if isinstance(hook, np.ndarray):
+            if hook.shape == (self.n, 4) and hook.dtype == np.float64 and hook.flags.c_contiguous:
+                return self._all_mask, hook  # an action mode's (N, 4) command, as it is
             return self._all_mask, np.ascontiguousarray(np.broadcast_to(hook, (self.n, 4)), dtype=float)
         if not hook:
             return self._no_mask, self._no_values
@@ -1456,7 +1460,7 @@ class ClosedLoop:
         """Mark the vehicles stepped this period that crashed, flipped, flew away or went non-finite."""
         # non-finite, crash, flip (body z . world z = 1 - 2 (x^2 + y^2) <= 0) and fly-away (some axis of the offset
         # from the start beyond the limit), compiled over the vehicles: kernels.termination
-        non_finite, crash, flip, away = self._termination_masks  # (4, N) bool, written by the kernel each period
+        non_finite, crash, flip, away = self._termination_rows  # (N,) bool each, written by the kernel each period
         bad = kernels.termination(self.plant.qpos, self.plant.qvel, self._start, self._fly_away3, self._limited,
                                   CRASH_HEIGHT, non_finite, crash, flip, away)  # fmt: skip
         self._stop_terminated(stepped, bad)
@@ -1464,7 +1468,7 @@ class ClosedLoop:
     def _stop_terminated(self, stepped: np.ndarray, bad: int) -> None:
         """Stop the vehicles of ``stepped`` that the termination kernel's masks (``bad`` of them failing some test)
         or MuJoCo's instability warnings (non-finite state) condemn."""
-        non_finite, crash, flip, away = self._termination_masks
+        non_finite, crash, flip, away = self._termination_rows
         failed = self.plant.failed()
         # np.count_nonzero: a direct C call, several times cheaper than .any() on a few vehicles
         if not bad and not np.count_nonzero(failed):
