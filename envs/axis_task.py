@@ -634,7 +634,7 @@ class AxisTask:
             else:
                 want = "(1,) (a value in [-1, 1])" if dim == 1 else f"({dim},) (values in [-1, 1])"
             raise ValueError(f"QuadFaultEnv.step: action must have shape {want}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise ValueError(f"QuadFaultEnv.step: action must be finite, got {actions!r}")
         return a.reshape(self.n, dim)
 
@@ -654,7 +654,7 @@ class AxisTask:
             stopped = np.nonzero(~loop.active)[0].tolist()
             raise RuntimeError(f"QuadFaultEnv.step called after the episode terminated (envs {stopped}); call reset()")
         actions = np.asarray(actions, dtype=float).reshape(self.n, self.action_mode.dim)
-        clipped = np.clip(actions, -1.0, 1.0)
+        clipped = np.minimum(np.maximum(actions, -1.0), 1.0)  # np.clip's values, without its Python wrapper
         override, command = (None, None) if self.action_mode.per_period else self.action_mode.hooks(clipped)
         self._agent_step = {
             "actions": actions,
