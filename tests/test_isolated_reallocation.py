@@ -79,3 +79,17 @@ def test_the_isolator_checks_its_settings():
         OnlineIsolator(ACT, dt=0.01, hold=-1.0)
     with pytest.raises(ValueError, match="no threshold for channels"):
         OnlineIsolator(("T", "wind"), dt=0.01)
+
+
+def test_the_first_rotor_dropped_stays_dropped():
+    """One rotor is dropped, the first isolated, for the rest of the flight: rotor 1 off at 1 s, then rotor 4
+    losing 90 % of its thrust at 3 s (which the restarted estimates blame) leaves rotor 1 the one dropped."""
+    faults = FaultSchedule([
+        FaultSpec(target="rotor1", kind="rotor_off", onset=1.0),
+        FaultSpec(target="rotor4", kind="loss_of_effectiveness", onset=3.0, effectiveness=0.1),
+    ])  # fmt: skip
+    config = SimulationConfig(airframe="firefly", duration=6.0, faults=faults, reallocate="isolated",
+                              observer_channels=ACT)  # fmt: skip
+    _, seen = _fly(config, 6.0)
+    first = seen.index("rotor1")
+    assert set(seen[first:]) == {"rotor1"} and len(seen) > 350  # flown past the second fault

@@ -1321,7 +1321,7 @@ class ClosedLoop:
             else:
                 self.f_hat[np.ix_(g.rows, g.columns)] = g.observer.update(u[g.rows], y_o[g.rows])[1]
         for i, isolator in self._isolators.items():  # the isolation of the estimates the next period flies on
-            if step[i] and not self._dropped[i]:
+            if step[i] and self._dropped[i] is None:  # until a rotor is dropped (rotor1 is index 0)
                 held = isolator.update(self.f_hat[i, self._isolated_columns[i]])
                 if held.startswith("rotor"):  # reallocated from the next period on: the estimate restarts
                     self._dropped[i] = int(held[len("rotor") :]) - 1
