@@ -9,6 +9,7 @@ import tomllib
 import gymnasium as gym
 import numpy as np
 import pytest
+from hover_controllers import RatesHover, RotorHover
 from stable_baselines3 import PPO
 
 import quadsim  # noqa: F401  (registers the env ids)
@@ -20,11 +21,9 @@ from quadsim.campaigns.runner import chunks_of, run_chunk
 from quadsim.envs import ENV_IDS
 from quadsim.envs.axis_task import ACTUATOR_CHANNELS
 from quadsim.faults import FaultSchedule, FaultSpec
-from quadsim.physics.mixer import Mixer
 from quadsim.physics.params import QuadParams
 from quadsim.simulation import FLY_AWAY, SimulationConfig, constant_reference, simulate
 
-G = 9.81
 TINY = """
 name = "levels"
 chunk_size = 4
@@ -64,40 +63,6 @@ class AccelHover:
         v = 4.0 * (reference - y)
         v[:, 1:] = 30.0 * (reference[:, 1:] - y[:, 1:]) - 10.0 * gyro
         return v
-
-
-class RatesHover:
-    """Collective thrust and body rates: rates proportional to the attitude error, T from a PD on z."""
-
-    command_level = "thrust_rates"
-
-    def __init__(self, m):
-        self.m = m
-
-    def reset(self, ids=None):
-        pass
-
-    def command(self, reference, y, *, state):
-        T = self.m * (G + 4.0 * (reference[:, 0] - y[:, 0]) - 3.0 * state[:, 9])
-        return np.column_stack([T, 6.0 * (reference[:, 1:] - y[:, 1:])])
-
-
-class RotorHover:
-    """Rotor thrusts: a PD on z and the attitude, mixed to the rotors by the inverse of the plus quad's mixer."""
-
-    command_level = "rotors"
-
-    def __init__(self, params):
-        self.m, self.inertia = params.m, np.asarray(params.inertia)
-        self.inverse = np.linalg.inv(np.asarray(Mixer(params).matrix))
-
-    def reset(self, ids=None):
-        pass
-
-    def command(self, reference, y, *, state):
-        T = self.m * (G + 4.0 * (reference[:, 0] - y[:, 0]) - 3.0 * state[:, 9])
-        tau = self.inertia * (30.0 * (reference[:, 1:] - y[:, 1:]) - 10.0 * state[:, 10:13])
-        return np.column_stack([T, tau]) @ self.inverse.T
 
 
 def accel_factory(*, params, control_dt, n):

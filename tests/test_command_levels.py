@@ -6,58 +6,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hover_controllers import RatesHover, RotorHover
 
 from quadsim.control.protocols import COMMAND_LEVELS, CommandController, accepts, command_level
 from quadsim.control.rate_loop import RATE_GAIN, RateLoop
 from quadsim.envs.action_modes import RATE_LIMIT, action_mode
 from quadsim.faults import FaultSchedule, FaultSpec
 from quadsim.physics.airframe import Airframe
-from quadsim.physics.mixer import Mixer
 from quadsim.physics.params import QuadParams
 from quadsim.simulation import ClosedLoop, SimulationConfig, constant_reference, simulate
 
 PAPER = QuadParams.preset("paper")
-G = 9.81
-
-
-class RotorHover:
-    """Rotor-level hover: a PD on z and on the attitude, mapped to rotor thrusts by the design's inverse of B."""
-
-    command_level = "rotors"
-
-    def __init__(self, design, n=1):
-        self.B = design.effectiveness() if isinstance(design, Airframe) else np.asarray(Mixer(design).matrix)
-        self.m = design.mass if isinstance(design, Airframe) else design.m
-        self.inertia = np.asarray(design.rigid_body().inertia if isinstance(design, Airframe) else design.inertia)
-        self.seen = []
-
-    def reset(self, ids=None):
-        pass
-
-    def command(self, reference, y, *, state):
-        self.seen.append(state.copy())
-        vz = state[:, 9]
-        w = state[:, 10:13]
-        T = self.m * (G + 4.0 * (reference[:, 0] - y[:, 0]) - 3.0 * vz)
-        tau = self.inertia * (30.0 * (reference[:, 1:] - y[:, 1:]) - 10.0 * w)
-        u = np.column_stack([T, tau])
-        return u @ np.linalg.pinv(self.B).T
-
-
-class RatesHover:
-    """Thrust-and-rates hover: rates proportional to the attitude error, T from a PD on z."""
-
-    command_level = "thrust_rates"
-
-    def __init__(self, m):
-        self.m = m
-
-    def reset(self, ids=None):
-        pass
-
-    def command(self, reference, y, *, gyro=None, state=None):
-        T = self.m * (G + 4.0 * (reference[:, 0] - y[:, 0]) - 3.0 * state[:, 9])
-        return np.column_stack([T, 6.0 * (reference[:, 1:] - y[:, 1:])])
 
 
 def test_levels_are_declared_and_checked():
