@@ -102,7 +102,8 @@ class ActionMode:
         #: The inertia tensor J (kg m^2) where it has products of inertia (the rate loop's coupled torques), else None.
         self.inertia_matrix = body.inertia_matrix if getattr(body, "has_products", False) else None
         self.damping = channel_damping(body)[1:]
-        self.rate_loop = RateLoop([body])  # the rate loop of thrust_rates (quadsim.control.rate_loop), any N rows
+        #: The rate loop of ``thrust_rates`` (quadsim.control.rate_loop; any N rows), None for the other modes.
+        self.rate_loop = RateLoop([body]) if name == "thrust_rates" else None
         self.airframe = airframe
         if airframe is None:
             self.mixer = Mixer(params)

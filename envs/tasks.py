@@ -41,7 +41,7 @@ from quadsim import kernels
 
 __all__ = [
     "POSITION_TASKS", "TASKS", "TRAJECTORIES", "TaskTargets", "position_reward", "position_target",
-    "reward_and_terms", "reward_terms", "row_norms",
+    "reward_and_terms", "row_norms",
 ]  # fmt: skip
 
 TASKS = ("setpoint", "hover", "trajectory", "fault_recovery")
@@ -127,23 +127,19 @@ def position_reward(
     """The terms of the position tasks' reward (module docstring), (N,) each, from (N, 3) errors (m, m/s), body
     rates (rad/s) and (N, dim) clipped actions."""
     norms = np.column_stack([row_norms(position_error), row_norms(velocity_error), row_norms(body_rates)])
-    return reward_terms(norms, action)
-
-
-def reward_terms(norms: np.ndarray, action: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`position_reward`'s terms from the (N, 3) norms [|p* - p| (m), |v* - v| (m/s), |omega| (rad/s)]::
-
-        alive 2,   position -tanh(|p* - p| / 0.5),   velocity -0.5 tanh |v* - v|,   rates -0.2 tanh(|omega| / 2),
-        action -0.1 mean(a^2)
-
-    (one ``np.tanh`` over the three columns: NumPy's tanh of an element does not depend on the array around it)."""
     return reward_and_terms(norms, action)[1]
 
 
 def reward_and_terms(norms: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """(reward (N,), :func:`reward_terms`): the terms and their sum in the order of ``sum(terms.values())``, the
-    tanh in NumPy and the rest compiled (:func:`quadsim.kernels.position_terms`) for actions of fewer than eight
-    entries (NumPy's row sums add those in index order)."""
+    """(reward (N,), terms) of the position tasks from the (N, 3) norms [|p* - p| (m), |v* - v| (m/s), |omega|
+    (rad/s)] and the (N, dim) clipped actions::
+
+        alive 2,   position -tanh(|p* - p| / 0.5),   velocity -0.5 tanh |v* - v|,   rates -0.2 tanh(|omega| / 2),
+        action -0.1 mean(a^2),   reward = their sum in that order
+
+    one ``np.tanh`` over the three columns (NumPy's tanh of an element does not depend on the array around it), the
+    rest compiled (:func:`quadsim.kernels.position_terms`) for actions of fewer than eight entries (NumPy's row sums
+    add those in index order)."""
     n = len(norms)
     t = np.tanh(norms / _REWARD_SCALES)
     action = np.asarray(action, dtype=float)
